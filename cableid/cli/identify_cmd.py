@@ -1,0 +1,36 @@
+"""``cableid identify`` — the contract's command line, plus optional extras."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+
+def identify(
+    log: Path = typer.Argument(..., help="Log file (MCAP) of the run."),
+    robot: Path = typer.Option(..., "--robot", help="Nominal robot file (TOML)."),
+    output: Path = typer.Option(..., "--output", help="Calibrated robot file to write (TOML)."),
+    topics: Optional[Path] = typer.Option(None, "--topics", help="Topic map (TOML)."),  # noqa: UP045
+    method: str = typer.Option(
+        "auto",
+        "--method",
+        help="Estimator: auto (fuse all available), kinematic, force, joint, rls, gradient, "
+        "kalman, ukf.",
+    ),
+    report: Optional[Path] = typer.Option(  # noqa: UP045
+        None, "--report", help="Directory for a report (PNG plots, Markdown, estimate MCAP)."
+    ),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar or summary."),
+) -> None:
+    """Identify anchors, length offsets and friction from LOG; write the calibrated robot."""
+    from cableid.identification import identify_files
+
+    identify_files(
+        log, robot, output, topics=topics, method=method, report=report, progress=not quiet
+    )
+
+
+def register(app: typer.Typer) -> None:
+    app.command("identify")(identify)

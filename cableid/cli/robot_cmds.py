@@ -1,0 +1,49 @@
+"""``cableid robot check`` and ``cableid workspace``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+robot_app = typer.Typer(help="Robot files.", no_args_is_help=True)
+
+
+@robot_app.command("check")
+def check(file: Path = typer.Argument(..., help="Robot file (TOML).")) -> None:
+    """Validate a robot file and print a summary."""
+    from cableid.robot import load_robot
+
+    r = load_robot(file)
+    kind = "planar" if r.dimension == 2 else "spatial"
+    typer.echo(
+        f"{r.name}: {kind} robot, {r.n_cables} cables, mass {r.mass:g} kg, "
+        f"gravity {[float(g) for g in r.gravity]}"
+    )
+    for c in r.cables:
+        fr = " friction=stribeck" if c.friction is not None else ""
+        typer.echo(
+            f"  {c.name}: anchor {[round(float(a), 6) for a in c.anchor]} "
+            f"offset {c.length_offset:g} m tension [{c.tension_min:g}, {c.tension_max:g}] N{fr}"
+        )
+
+
+def workspace(
+    robot: Path = typer.Argument(..., help="Robot file (TOML)."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Write a PNG of the workspace."),  # noqa: UP045
+    margin: float = typer.Option(
+        0.25, "--margin", help="Anchor uncertainty [m] for the lower/upper bound workspaces."
+    ),
+    resolution: float = typer.Option(0.25, "--resolution", help="Grid spacing [m]."),
+    csv: Optional[Path] = typer.Option(None, "--csv", help="Write the grid as CSV."),  # noqa: UP045
+) -> None:
+    """Compute the wrench-feasible workspace (thesis eq. 2.31, Figs. 4.7 and 4.12)."""
+    from cableid.workspace import workspace_command
+
+    typer.echo(workspace_command(robot, plot=plot, margin=margin, resolution=resolution, csv=csv))
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(robot_app, name="robot")
+    app.command("workspace")(workspace)

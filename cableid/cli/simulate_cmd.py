@@ -1,0 +1,49 @@
+"""``cableid simulate`` — the contract's command line, plus optional extras."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+
+def simulate(
+    plant: Path = typer.Option(..., "--plant", help="Robot file of the plant (the truth)."),
+    robot: Path = typer.Option(..., "--robot", help="Robot file the controller believes."),
+    controller: str = typer.Option(..., "--controller", help="pid, pda, smsata or ba."),
+    estimator: str = typer.Option(
+        "rls", "--estimator", help="Online anchor estimator: rls, gradient, kalman or none."
+    ),
+    target: Optional[str] = typer.Option(  # noqa: UP045
+        None, "--target", help="Set point X,Y[,Z] [m]; default (6, -10) as in thesis ch. 4."
+    ),
+    duration: float = typer.Option(40.0, "--duration", help="Simulated time [s]."),
+    output: Optional[Path] = typer.Option(None, "--output", help="Write the run as MCAP."),  # noqa: UP045
+    summary: Optional[Path] = typer.Option(  # noqa: UP045
+        None, "--summary", help="Write the JSON summary."
+    ),
+    encoding: str = typer.Option("ros2", "--encoding", help="MCAP encoding: ros2 or json."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="Write a PNG of the run."),  # noqa: UP045
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="Print no summary."),
+) -> None:
+    """Run the closed-loop simulator: PLANT is integrated, ROBOT is what the controller knows."""
+    from cableid.simulation import simulate_files
+
+    simulate_files(
+        plant,
+        robot,
+        controller=controller,
+        estimator=estimator,
+        target=target,
+        duration=duration,
+        output=output,
+        summary=summary,
+        encoding=encoding,
+        plot=plot,
+        echo=not quiet,
+    )
+
+
+def register(app: typer.Typer) -> None:
+    app.command("simulate")(simulate)

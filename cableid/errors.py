@@ -1,0 +1,83 @@
+"""Exceptions raised by cableid.
+
+Every error cableid raises on purpose derives from :class:`CableidError`; each subclass also
+derives from the built-in exception a caller would naturally catch (``ValueError``,
+``FileNotFoundError`` ...). Messages name the offending thing and give expected vs actual, so
+that the CLI can print them as a single line.
+"""
+
+from __future__ import annotations
+
+
+class CableidError(Exception):
+    """Base class of every error raised by cableid on bad input or failed work."""
+
+
+class InputFileNotFoundError(CableidError, FileNotFoundError):
+    """An input file does not exist or cannot be read."""
+
+
+class RobotFileError(CableidError, ValueError):
+    """A robot file is missing keys, has wrong vector sizes or impossible values."""
+
+
+class TopicMapError(CableidError, ValueError):
+    """A topic-map file is malformed."""
+
+
+class LogError(CableidError, ValueError):
+    """A log cannot be used: not MCAP, empty, a missing topic or field, unknown cable names."""
+
+
+class NotMcapError(LogError):
+    """The file is not an MCAP file."""
+
+
+class MissingStreamError(LogError):
+    """A required stream (topic) is missing from the log or has no valid samples."""
+
+
+class CableNameError(LogError):
+    """Cable names in the log do not match the robot file."""
+
+
+class IdentificationError(CableidError, RuntimeError):
+    """Identification could not produce estimates."""
+
+
+class NotIdentifiableError(IdentificationError, ValueError):
+    """The run does not determine the parameters (too little motion, rank deficiency)."""
+
+
+class InfeasibleTensionError(CableidError, ValueError):
+    """No tension vector within the bounds produces the requested wrench."""
+
+
+class SimulationError(CableidError, RuntimeError):
+    """The simulation could not be run (diverged, invalid set-up)."""
+
+
+class PipelineError(CableidError, ValueError):
+    """A pipeline file is malformed or a batch could not be run."""
+
+
+class GateFailedError(PipelineError):
+    """One or more runs of a batch failed a gate."""
+
+
+__all__ = [
+    "CableNameError",
+    "CableidError",
+    "GateFailedError",
+    "IdentificationError",
+    "InfeasibleTensionError",
+    "InputFileNotFoundError",
+    "LogError",
+    "MissingStreamError",
+    "NotIdentifiableError",
+    "NotMcapError",
+    "PipelineError",
+    "RobotFileError",
+    "SimulationError",
+    "TopicMapError",
+]
