@@ -1,0 +1,370 @@
+"""The built-in science steps: ``simulate``, ``identify``, ``validate``.
+
+They are thin: the work is done by :mod:`cableid.synthetic` (logging runs with known truth),
+:mod:`cableid.logs` (MCAP), :mod:`cableid.identification` and :mod:`cableid.simulation`; the
+steps turn those results into scalar metrics for the gates, details for the reports and plots.
+
+Metrics (all SI):
+
+identify
+    ``n_samples``; ``residual_rms``; ``anchor_std_max`` [m] (largest anchor coordinate std);
+    ``length_offset_std_max`` [m]; ``friction_std_max``; with a truth robot also
+    ``anchor_error_nominal`` / ``anchor_error_calibrated`` [m] (largest anchor distance to the
+    truth), ``anchor_error_ratio`` (calibrated / nominal), ``length_offset_error`` [m],
+    ``friction_error_max`` [N or N s/m] (largest error of an identified friction parameter).
+validate
+    ``nominal.<key>`` and ``calibrated.<key>`` for every numeric key of the simulator's summary
+    (``l2_error``, ``max_error_first_5s``, ``max_error_last_5s``, ``energy``, ``tension_min``,
+    ``tension_max``, ``final_anchor_error`` ...); ``ratio.<key>`` = calibrated / nominal for the
+    error keys; ``calibrated.tension_violation`` [N] (how far the calibrated run's tensions went
+    outside the plant's bounds, 0 when inside).
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from cableid.errors import PipelineError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cableid.pipeline.steps import RunContext
+
+DEFAULT_TARGET_2D = (6.0, -10.0)
+"""Thesis ch. 4 set point [m], the simulator's default for planar robots."""
+
+
+def _max_distance(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.linalg.norm(np.asarray(a) - np.asarray(b), axis=-1)))
+
+
+# -- simulate -------------------------------------------------------------------------------
+def simulate_step(ctx: RunContext, encoding: str | None = None) -> None:
+    """Generate the run's logging run (``simulate`` inputs) and write it as ``log.mcap``.
+
+    For a ``logs`` input the log already exists and nothing is done. The run is simulated from
+    the input's ``truth`` robot with :func:`cableid.synthetic.synthetic_run`, seeded with the
+    run's seed; ``encoding`` overrides the input's.
+    """
+    inp = ctx.task.input
+    if inp.kind != "simulate":
+        return
+    assert inp.simulate is not None  # noqa: S101 - guaranteed by InputSpec.kind
+    from cableid.logs import write_run
+    from cableid.synthetic import Noise, synthetic_run
+
+    sim = inp.simulate
+    kwargs: dict[str, Any] = dict(sim.extra)
+    if "noise" in kwargs:
+        noise = kwargs["noise"]
+        if not isinstance(noise, dict):
+            raise PipelineError(f"input {inp.name!r}: simulate.noise must be a table")
+        try:
+            kwargs["noise"] = Noise(**noise)
+        except (TypeError, ValueError) as err:
+            raise PipelineError(f"input {inp.name!r}: simulate.noise: {err}") from None
+    truth = ctx.truth()
+    run = synthetic_run(truth, trajectory=sim.trajectory, duration=sim.duration,
+                        seed=ctx.task.seed, **kwargs)
+    path = ctx.out_dir / "log.mcap"
+    write_run(path, run, truth, encoding=encoding or sim.encoding)
+    ctx.log = path
+    ctx.add_artifact("log", path)
+    ctx.info["log"] = {"simulated": True, "encoding": encoding or sim.encoding,
+                       "duration_s": sim.duration, "trajectory": sim.trajectory}
+
+
+# -- identify -------------------------------------------------------------------------------
+def identify_step(ctx: RunContext, method: str = "auto", plot: bool = True,
+                  **options: Any) -> None:
+    """Read the log and identify the robot (anchors, length offsets, friction).
+
+    Parameters
+    ----------
+    method : str
+        Passed to :func:`cableid.identification.identify`.
+    plot : bool
+        Draw the convergence and residual plots (when the batch writes plots).
+    **options
+        Further keyword arguments of ``identify``.
+    """
+    from cableid.identification import identify
+    from cableid.logs import read_run
+    from cableid.robot import save_robot
+
+    if ctx.log is None:
+        raise PipelineError(
+            f"run {ctx.task.name}: no log to identify from (add a 'simulate' step before "
+            "'identify' for a simulate input)"
+        )
+    robot = ctx.robot()
+    topics = None
+    if ctx.task.input.topics is not None:
+        from cableid.logs import load_topic_map
+
+        topics = load_topic_map(ctx.task.input.topics)
+    run = read_run(ctx.log, robot, topics)
+    ctx.data["run"] = run
+    res = identify(run, robot, method=method, **options)
+    cal = res.robot
+    ctx.data["identification"] = res
+    ctx.data["calibrated"] = cal
+    truth = ctx.truth()
+
+    m = ctx.metrics
+    m["n_samples"] = float(getattr(res, "n_samples", len(run.pose_t)))
+    m["residual_rms"] = float(np.max(np.atleast_1d(np.asarray(res.residual_rms, float))))
+    m["identification_success"] = 1.0 if getattr(res, "success", True) else 0.0
+    stds = [c.anchor_std for c in cal.cables if c.anchor_std is not None]
+    if stds:
+        m["anchor_std_max"] = float(np.max(stds))
+    ostd = [c.length_offset_std for c in cal.cables if c.length_offset_std is not None]
+    if ostd:
+        m["length_offset_std_max"] = float(np.max(ostd))
+    fstd = [s for c in cal.cables if c.friction is not None
+            for s in _friction_std(c.friction) if s is not None]
+    if fstd:
+        m["friction_std_max"] = float(np.max(fstd))
+    info: dict[str, Any] = {
+        "cables": list(cal.cable_names),
+        "anchors_nominal": robot.anchors, "anchors_calibrated": cal.anchors,
+        "anchor_std": [None if c.anchor_std is None else c.anchor_std for c in cal.cables],
+        "length_offsets_nominal": robot.length_offsets,
+        "length_offsets_calibrated": cal.length_offsets,
+        "length_offset_std": [c.length_offset_std for c in cal.cables],
+        "message": str(getattr(res, "message", "")),
+        "method": str((cal.identification or {}).get("estimator", method)),
+    }
+    if cal.has_friction:
+        info["friction_calibrated"] = {
+            c.name: _friction_values(c.friction) for c in cal.cables
+        }
+    if truth is not None:
+        info["anchors_truth"] = truth.anchors
+        info["length_offsets_truth"] = truth.length_offsets
+        m["anchor_error_nominal"] = _max_distance(robot.anchors, truth.anchors)
+        m["anchor_error_calibrated"] = _max_distance(cal.anchors, truth.anchors)
+        if m["anchor_error_nominal"] > 0:
+            m["anchor_error_ratio"] = m["anchor_error_calibrated"] / m["anchor_error_nominal"]
+        m["length_offset_error"] = float(np.max(np.abs(cal.length_offsets
+                                                       - truth.length_offsets)))
+        if cal.has_friction and truth.has_friction:
+            err = [np.abs(c.friction.theta - t.friction.theta)
+                   for c, t in zip(cal.cables, truth.cables, strict=True)]
+            m["friction_error_max"] = float(np.max(err))
+            info["friction_truth"] = {c.name: _friction_values(c.friction)
+                                      for c in truth.cables}
+    ctx.info["identification"] = info
+    if ctx.task.outputs.robots:
+        path = save_robot(cal, ctx.out_dir / "calibrated.toml")
+        ctx.add_artifact("calibrated_robot", path)
+    if plot and ctx.task.outputs.plots:
+        _identification_plots(ctx, res, truth)
+
+
+def _friction_values(f: Any) -> dict[str, float]:
+    from cableid.robot import FRICTION_IDENTIFIED
+
+    return {k: float(getattr(f, k)) for k in FRICTION_IDENTIFIED}
+
+
+def _friction_std(f: Any) -> list[float | None]:
+    from cableid.robot import FRICTION_IDENTIFIED
+
+    return [getattr(f, f"{k}_std") for k in FRICTION_IDENTIFIED]
+
+
+def _identification_plots(ctx: RunContext, res: Any, truth: Any) -> None:
+    from cableid.pipeline import plots
+
+    names = [str(n) for n in getattr(res, "names", [])]
+    history = getattr(res, "history", None)
+    if isinstance(history, np.ndarray) and history.ndim == 2 and history.shape[0] > 1:
+        ref = None
+        theta = np.asarray(getattr(res, "theta", []), dtype=float).ravel()
+        if truth is not None and theta.size == history.shape[1]:
+            ref = _truth_vector(names, truth)
+        step = max(1, history.shape[0] // 4000)
+        path = plots.convergence_plot(ctx.out_dir / "convergence.png", history[::step],
+                                      names, ref, title=f"{ctx.task.name}: convergence")
+        ctx.add_artifact("convergence", path)
+    resid = getattr(res, "residuals", None)
+    if resid is not None:
+        r = np.asarray(resid, dtype=float)
+        r = r.reshape(r.shape[0], -1) if r.ndim else r.reshape(1, 1)
+        if r.shape[0] > 1:
+            labels = _residual_labels(r.shape[1], ctx.data["calibrated"])
+            path = plots.residuals_plot(ctx.out_dir / "residuals.png", np.arange(r.shape[0]),
+                                        r, labels, title=f"{ctx.task.name}: residuals")
+            ctx.add_artifact("residuals", path)
+
+
+def _residual_labels(m: int, robot: Any) -> list[str]:
+    if m == robot.n_cables:
+        return list(robot.cable_names)
+    if m == robot.dimension:
+        return ["x", "y", "z"][:m]
+    return [f"r{j}" for j in range(m)]
+
+
+def _truth_vector(names: list[str], truth: Any) -> np.ndarray | None:
+    """Truth values in the order of the identification's parameter names, when they parse.
+
+    Understands names like ``c1.anchor.x`` / ``c1.anchor[0]`` / ``c1.length_offset`` /
+    ``c1.friction.viscous``; returns ``None`` otherwise (the plot then uses final values).
+    """
+    out = []
+    axes = {"x": 0, "y": 1, "z": 2}
+    for name in names:
+        parts = name.replace("[", ".").replace("]", "").split(".")
+        try:
+            cable = truth.cables[truth.cable_index(parts[0])]
+        except (KeyError, IndexError):
+            return None
+        if len(parts) >= 3 and parts[1] == "anchor":
+            k = axes.get(parts[2], int(parts[2]) if parts[2].isdigit() else None)
+            if k is None:
+                return None
+            out.append(cable.anchor[k])
+        elif len(parts) == 2 and parts[1] == "length_offset":
+            out.append(cable.length_offset)
+        elif len(parts) >= 3 and parts[1] == "friction" and cable.friction is not None:
+            out.append(getattr(cable.friction, parts[2]))
+        else:
+            return None
+    return np.asarray(out, dtype=float)
+
+
+# -- validate -------------------------------------------------------------------------------
+_ERROR_KEYS = ("l2_error", "max_error_first_5s", "max_error_last_5s", "final_anchor_error")
+
+
+def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "none",
+                  duration: float = 20.0, target: list[float] | None = None,
+                  plot: bool = True, **options: Any) -> None:
+    """Closed-loop validation: the truth plant with the nominal and the calibrated model.
+
+    The controller (PID by default, which cannot adapt, so a model error shows as an offset)
+    believes first the nominal robot, then the calibrated one; both runs use the same plant,
+    set point, duration and seed. Summary metrics are recorded as ``nominal.*``,
+    ``calibrated.*`` and ``ratio.*`` (calibrated / nominal).
+
+    Parameters
+    ----------
+    controller, estimator : str
+        As for ``cableid simulate``.
+    duration : float
+        Simulated time [s].
+    target : list of float, optional
+        Set point [m] (default: the simulator's, thesis (6, -10) for planar robots).
+    **options
+        Further keyword arguments of :func:`cableid.simulation.simulate` (``dt`` ...).
+    """
+    from cableid.simulation import simulate
+
+    truth = ctx.truth()
+    if truth is None:
+        raise PipelineError(
+            f"step 'validate' needs a 'truth' robot (the plant) in input {ctx.task.input.name!r}"
+        )
+    if "calibrated" not in ctx.data:
+        raise PipelineError("step 'validate' needs 'identify' before it")
+    models = {"nominal": ctx.robot(), "calibrated": ctx.data["calibrated"]}
+    kwargs = dict(options)
+    if target is not None:
+        kwargs["target"] = np.asarray(target, dtype=float)
+    if "seed" in inspect.signature(simulate).parameters:
+        kwargs.setdefault("seed", ctx.task.seed)
+    summaries: dict[str, dict[str, Any]] = {}
+    traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    paths: dict[str, np.ndarray] = {}
+    for label, model in models.items():
+        res = simulate(truth, model, controller, estimator, duration=duration, **kwargs)
+        summary = dict(res.summary())
+        summaries[label] = summary
+        for k, v in summary.items():
+            if isinstance(v, int | float) and not isinstance(v, bool):
+                ctx.metrics[f"{label}.{k}"] = float(v)
+        tr = _trace(res, kwargs.get("target"), truth.dimension)
+        if tr is not None:
+            traces[label] = (tr[0], tr[1])
+            paths[f"validation {label}"] = tr[2]
+    for k in _ERROR_KEYS:
+        a, b = ctx.metrics.get(f"nominal.{k}"), ctx.metrics.get(f"calibrated.{k}")
+        if a is not None and b is not None:
+            ctx.metrics[f"ratio.{k}"] = _ratio(b, a)
+    cal = summaries["calibrated"]
+    if "tension_min" in cal and "tension_max" in cal:
+        tmin, tmax = float(np.min(truth.tension_min)), float(np.max(truth.tension_max))
+        ctx.metrics["calibrated.tension_violation"] = max(
+            0.0, tmin - float(cal["tension_min"]), float(cal["tension_max"]) - tmax
+        )
+    ctx.info["validation"] = {"controller": controller, "estimator": estimator,
+                              "duration_s": duration, "summaries": summaries}
+    ctx.data["validation_paths"] = paths
+    if plot and ctx.task.outputs.plots and traces:
+        from cableid.pipeline import plots
+
+        path = plots.validation_plot(
+            ctx.out_dir / "validation.png", traces,
+            title=f"{ctx.task.name}: {controller} on the truth plant, nominal vs calibrated model",
+        )
+        ctx.add_artifact("validation", path)
+
+
+def _ratio(num: float, den: float) -> float:
+    if den == 0:
+        return 1.0 if num == 0 else math.inf
+    return num / den
+
+
+def _trace(res: Any, target: Any, d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(t, |p - target|, p) of a simulation result, or ``None`` if it has no trajectory."""
+    t = p = None
+    for tn, pn in (("t", "p"), ("t", "position"), ("time", "position")):
+        if hasattr(res, tn) and hasattr(res, pn):
+            t, p = np.asarray(getattr(res, tn), float), np.asarray(getattr(res, pn), float)
+            break
+    if t is None and hasattr(res, "to_run"):
+        run = res.to_run()
+        t, p = np.asarray(run.pose_t, float), np.asarray(run.pose, float)
+    if t is None or p is None or p.ndim != 2:
+        return None
+    tgt = getattr(res, "target", None)
+    if tgt is None:
+        tgt = target
+    if tgt is None:
+        tgt = DEFAULT_TARGET_2D if d == 2 else np.zeros(d)
+    tgt = np.asarray(tgt, dtype=float)
+    if tgt.ndim == 2:  # a trajectory of set points, one per sample
+        tgt = tgt[: len(p)]
+    return t, np.linalg.norm(p - tgt, axis=-1), p
+
+
+# -- after the last step --------------------------------------------------------------------
+def workspace_figure(ctx: RunContext) -> None:
+    """Workspace plot of the run: anchors before/after/truth, identification and validation
+    paths (drawn once all steps ran, from what they left in the context)."""
+    if not ctx.task.outputs.plots or "calibrated" not in ctx.data:
+        return
+    from cableid.pipeline import plots
+
+    anchors = {"nominal": ctx.robot().anchors, "calibrated": ctx.data["calibrated"].anchors}
+    truth = ctx.truth()
+    if truth is not None:
+        anchors["truth"] = truth.anchors
+    paths: dict[str, np.ndarray] = {}
+    run = ctx.data.get("run")
+    if run is not None:
+        pose = np.asarray(run.pose)
+        paths["logged run"] = pose[:: max(1, len(pose) // 3000)]
+    paths.update(ctx.data.get("validation_paths", {}))
+    path = plots.workspace_plot(ctx.out_dir / "workspace.png", anchors, paths,
+                                title=f"{ctx.task.name}: anchors and paths")
+    ctx.add_artifact("workspace", path)
+
+
+__all__ = ["identify_step", "simulate_step", "validate_step", "workspace_figure"]

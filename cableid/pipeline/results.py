@@ -1,0 +1,177 @@
+"""Result objects of a batch: one :class:`RunResult` per run, a :class:`BatchResult` overall.
+
+Both are plain, picklable frozen dataclasses holding JSON-friendly values, so a worker process
+(or a Dask worker on another machine) can send them back, and ``to_dict`` gives the report JSON.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from cableid.pipeline.gates import GateOutcome
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What one run produced.
+
+    Attributes
+    ----------
+    name : str
+        Run name, ``"<input>/<log stem>"`` or ``"<input>/<k>"``.
+    input : str
+        Name of its input group.
+    index : int
+        Position in the batch.
+    seed : int
+        Seed the run used.
+    status : str
+        ``"ok"``, or ``"error"`` when a step raised (the batch goes on without it).
+    error : str or None
+        ``"<ExceptionType>: <message>"`` of the failure.
+    failed_step : str or None
+        Name of the step that raised.
+    metrics : dict of str to float
+        Scalar results the gates check (``anchor_std_max`` [m], ``residual_rms``,
+        ``calibrated.max_error_last_5s`` [m], ``ratio.l2_error`` ...).
+    info : dict
+        Details for the reports (anchors before/after, std, friction, messages), JSON-ready.
+    artifacts : dict of str to str
+        Files the run wrote (kind -> path relative to the batch output directory).
+    elapsed : dict of str to float
+        Wall-clock time per step [s] (not part of the reproducible result).
+    """
+
+    name: str
+    input: str
+    index: int
+    seed: int
+    status: str
+    error: str | None = None
+    failed_step: str | None = None
+    metrics: Mapping[str, float] = field(default_factory=dict)
+    info: Mapping[str, Any] = field(default_factory=dict)
+    artifacts: Mapping[str, str] = field(default_factory=dict)
+    elapsed: Mapping[str, float] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when every step completed."""
+        return self.status == "ok"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (non-finite metrics become ``None``)."""
+        return {
+            "name": self.name,
+            "input": self.input,
+            "index": self.index,
+            "seed": self.seed,
+            "status": self.status,
+            "error": self.error,
+            "failed_step": self.failed_step,
+            "metrics": {k: _json_float(v) for k, v in self.metrics.items()},
+            "info": dict(self.info),
+            "artifacts": dict(self.artifacts),
+            "elapsed_s": dict(self.elapsed),
+        }
+
+
+def _json_float(v: float) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """The outcome of :func:`cableid.pipeline.run_pipeline`.
+
+    Attributes
+    ----------
+    name : str
+        Pipeline name.
+    pipeline : Path
+        The pipeline file.
+    out : Path
+        Output directory.
+    executor : str
+        Executor that ran the batch (``serial``, ``process`` or ``dask``).
+    runs : tuple of RunResult
+        In batch order.
+    gates : tuple of GateOutcome
+        One per (run, gate) pair checked, plus a ``completed`` outcome per run.
+    reports : dict of str to Path
+        Report files written (``markdown``, ``html``, ``json``, plots ...).
+    elapsed : float
+        Wall-clock time of the batch [s].
+    """
+
+    name: str
+    pipeline: Path
+    out: Path
+    executor: str
+    runs: tuple[RunResult, ...]
+    gates: tuple[GateOutcome, ...]
+    reports: Mapping[str, Path] = field(default_factory=dict)
+    elapsed: float = 0.0
+
+    @property
+    def passed(self) -> bool:
+        """True when every run completed and met every gate."""
+        return all(g.passed for g in self.gates)
+
+    @property
+    def failures(self) -> tuple[GateOutcome, ...]:
+        """The gate outcomes that failed, in batch order."""
+        return tuple(g for g in self.gates if not g.passed)
+
+    def run(self, name: str) -> RunResult:
+        """The run called ``name``; raises ``KeyError`` if there is none."""
+        for r in self.runs:
+            if r.name == name:
+                return r
+        raise KeyError(name)
+
+    def to_frame(self) -> pd.DataFrame:
+        """One row per run: status, error and every metric (columns), indexed by run name."""
+        rows = []
+        for r in self.runs:
+            row: dict[str, Any] = {"run": r.name, "input": r.input, "status": r.status,
+                                   "error": r.error}
+            row.update(r.metrics)
+            row["gates_failed"] = sum(
+                1 for g in self.gates if g.run == r.name and not g.passed
+            )
+            rows.append(row)
+        return pd.DataFrame(rows).set_index("run")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The machine-readable report (``batch.json``)."""
+        return {
+            "name": self.name,
+            "pipeline": str(self.pipeline),
+            "executor": self.executor,
+            "passed": self.passed,
+            "n_runs": len(self.runs),
+            "n_failed_runs": sum(1 for r in self.runs if not r.ok),
+            "elapsed_s": self.elapsed,
+            "runs": [r.to_dict() for r in self.runs],
+            "gates": [g.to_dict() for g in self.gates],
+            "failures": [g.to_dict() for g in self.failures],
+            "reports": {k: _rel(v, self.out) for k, v in self.reports.items()},
+        }
+
+
+def _rel(path: Path, base: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(Path(base).resolve()))
+    except ValueError:
+        return str(path)
+
+
+__all__ = ["BatchResult", "RunResult"]
