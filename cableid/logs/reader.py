@@ -1,0 +1,453 @@
+"""Reading the three streams of a log into a :class:`~cableid.logs.run.Run`.
+
+The file is walked once from the start (:mod:`cableid.logs.mcapfile`); each batch of messages
+is decoded with the specialised CDR (:mod:`cableid.logs.cdr`) or JSON
+(:mod:`cableid.logs.jsonfmt`) decoders into numeric arrays, chunk by chunk, so memory stays
+proportional to the numeric data. Damage is repaired per the contract and reported.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from cableid._files import check_readable
+from cableid.errors import CableidError, CableNameError, LogError, MissingStreamError
+from cableid.logs import cdr, jsonfmt
+from cableid.logs.mcapfile import ChannelInfo, MessageBatch, WalkResult, walk
+from cableid.logs.run import DamageReport, Run, StreamReport
+from cableid.logs.topics import STREAMS, TopicMap, as_topic_map
+
+if TYPE_CHECKING:
+    from cableid.robot import Robot
+
+_BATCH = 1 << 16
+_JOINT_ROLES = ("cable_state", "command")
+_EXPECTED_TYPE = {"pose": (cdr.POSE_STAMPED, jsonfmt.POSE_IN_FRAME),
+                  "cable_state": (cdr.JOINT_STATE, jsonfmt.JOINT_STATE),
+                  "command": (cdr.JOINT_STATE, jsonfmt.JOINT_STATE)}
+
+
+@dataclass
+class TopicStats:
+    """Messages of one topic (any topic, also those cableid does not use)."""
+
+    topic: str
+    messages: int = 0
+    encodings: set[str] = field(default_factory=set)
+    schemas: set[str] = field(default_factory=set)
+    first_log_ns: int | None = None
+    last_log_ns: int | None = None
+
+
+@dataclass
+class StreamData:
+    """A cleaned stream: sorted, finite, unique stamps.
+
+    Attributes
+    ----------
+    stamp_ns : ndarray of int64, shape (m,)
+        Sample times [epoch ns].
+    values : ndarray, shape (m, k)
+        Pose (m, 3) or the main array of a JointState stream (position, or effort for the
+        command stream).
+    velocity, effort : ndarray (m, n) or None
+        Only for the cable-state stream.
+    report : StreamReport
+    """
+
+    stamp_ns: np.ndarray
+    values: np.ndarray
+    velocity: np.ndarray | None
+    effort: np.ndarray | None
+    report: StreamReport
+
+
+class _Accumulator:
+    """Numeric parts of one stream, in file order, before cleaning."""
+
+    def __init__(self, role: str, topic: str) -> None:
+        self.role = role
+        self.topic = topic
+        self.messages = 0
+        self.log_time_stamps = 0
+        self.encodings: set[str] = set()
+        self.stamps: list[np.ndarray] = []
+        self.parts: list[list[np.ndarray | None]] = []  # pose: [xyz]; joint: [pos, vel, eff]
+
+    def add(self, stamp: np.ndarray, log_time: np.ndarray, arrays: list[np.ndarray | None]):
+        zero = stamp == 0
+        if zero.any():
+            self.log_time_stamps += int(zero.sum())
+            stamp = np.where(zero, log_time.astype(np.int64), stamp)
+        self.messages += stamp.size
+        self.stamps.append(stamp)
+        self.parts.append(arrays)
+
+    def column(self, j: int, width: int) -> np.ndarray | None:
+        parts = [p[j] for p in self.parts]
+        if all(p is None for p in parts):
+            return None
+        return np.concatenate([
+            np.full((s.size, width), np.nan) if p is None else p
+            for s, p in zip(self.stamps, parts, strict=True)
+        ])
+
+
+class _Collector:
+    """Dispatches message batches to the decoders of the stream channels."""
+
+    def __init__(self, topics: TopicMap, cable_names: Sequence[str] | None) -> None:
+        self.topics = topics
+        self.walk = WalkResult()
+        self.cable_names: tuple[str, ...] | None = (
+            None if cable_names is None else tuple(cable_names))
+        self.streams: dict[str, _Accumulator] = {}
+        self.stats: dict[str, TopicStats] = {}
+        self._decoders: dict[int, Any] = {}
+        self._perm: dict[tuple[str, ...], np.ndarray] = {}
+
+    # -- channel set-up -------------------------------------------------------------------
+    def _decoder(self, cid: int):
+        dec = self._decoders.get(cid)
+        if dec is not None:
+            return dec
+        ch = self.walk.channels.get(cid)
+        if ch is None:
+            dec = (None, None)
+        else:
+            st = self.stats.setdefault(ch.topic, TopicStats(ch.topic))
+            st.encodings.add(ch.message_encoding)
+            schema = self.walk.schemas.get(ch.schema_id)
+            if schema is not None:
+                st.schemas.add(schema.name)
+            role = self.topics.role_of(ch.topic)
+            dec = (st, None if role is None else self._stream_decoder(role, ch))
+        self._decoders[cid] = dec
+        return dec
+
+    def _stream_decoder(self, role: str, ch: ChannelInfo):
+        acc = self.streams.setdefault(role, _Accumulator(role, ch.topic))
+        acc.encodings.add(ch.message_encoding)
+        schema = self.walk.schemas.get(ch.schema_id)
+        name = schema.name if schema is not None else ""
+        cdr_type, json_type = _EXPECTED_TYPE[role]
+        if ch.message_encoding == "cdr":
+            if name != cdr_type:
+                raise LogError(f"topic {ch.topic}: expected schema {cdr_type}, got "
+                               f"{name or 'no schema'!r}")
+            return (self._cdr_pose if role == "pose" else self._cdr_joint), acc
+        if ch.message_encoding == "json":
+            return (self._json_pose if role == "pose" else self._json_joint), acc
+        raise LogError(f"topic {ch.topic}: unsupported message encoding "
+                       f"{ch.message_encoding!r}; expected cdr or json")
+
+    # -- batches --------------------------------------------------------------------------
+    def __call__(self, batch: MessageBatch) -> None:
+        for start in range(0, batch.channel.size, _BATCH):
+            sl = slice(start, start + _BATCH)
+            self._batch(batch.buffer, batch.channel[sl], batch.log_time[sl],
+                        batch.offset[sl], batch.size[sl])
+
+    def _batch(self, buf, channel, log_time, offset, size) -> None:
+        ids = np.unique(channel)
+        for cid in ids.tolist():
+            if ids.size == 1:
+                lt, off, sz = log_time, offset, size
+            else:
+                sel = channel == cid
+                lt, off, sz = log_time[sel], offset[sel], size[sel]
+            st, dec = self._decoder(cid)
+            if st is None:
+                continue
+            st.messages += lt.size
+            lo, hi = int(lt.min()), int(lt.max())
+            st.first_log_ns = lo if st.first_log_ns is None else min(st.first_log_ns, lo)
+            st.last_log_ns = hi if st.last_log_ns is None else max(st.last_log_ns, hi)
+            if dec is not None:
+                fn, acc = dec
+                try:
+                    fn(acc, buf, lt, off, sz)
+                except cdr.CdrError as err:
+                    raise LogError(f"topic {acc.topic}: {err}") from None
+
+    def _cdr_pose(self, acc: _Accumulator, buf, lt, off, sz) -> None:
+        k = lt.size
+        stamp = np.empty(k, dtype=np.int64)
+        xyz = np.empty((k, 3))
+        for d in cdr.decode_pose_batch(buf, off, sz):
+            stamp[d.rows] = d.stamp_ns
+            xyz[d.rows] = d.values[0]
+        acc.add(stamp, lt, [xyz])
+
+    def _json_pose(self, acc: _Accumulator, buf, lt, off, sz) -> None:
+        msgs = jsonfmt.loads_batch(buf, off, sz, acc.topic)
+        stamp, xyz = jsonfmt.pose_columns(msgs, acc.topic)
+        acc.add(stamp, lt, [xyz])
+
+    def _permutation(self, names: tuple[str, ...], topic: str) -> np.ndarray:
+        perm = self._perm.get(names)
+        if perm is not None:
+            return perm
+        if len(set(names)) != len(names):
+            dup = sorted({n for n in names if names.count(n) > 1})
+            raise CableNameError(f"topic {topic}: cable name(s) repeated in one message: "
+                                 f"{', '.join(dup)}")
+        if self.cable_names is None:
+            self.cable_names = names
+        robot = self.cable_names
+        unknown = [n for n in names if n not in robot]
+        missing = [n for n in robot if n not in names]
+        if unknown or missing:
+            parts = []
+            if unknown:
+                parts.append(f"cable name(s) {', '.join(unknown)} not in the robot file")
+            if missing:
+                parts.append(f"robot cable(s) {', '.join(missing)} missing from the message")
+            raise CableNameError(f"topic {topic}: {'; '.join(parts)} "
+                                 f"(robot cables: {', '.join(robot)})")
+        perm = np.array([names.index(n) for n in robot], dtype=np.intp)
+        self._perm[names] = perm
+        return perm
+
+    def _joint_arrays(self, acc, k, groups) -> list[np.ndarray | None]:
+        """Fill (k, n) arrays in robot order from decoded groups of (rows, names, arrays)."""
+        n = len(self.cable_names) if self.cable_names is not None else None
+        out: list[np.ndarray | None] = [None, None, None]
+        for rows, names, arrays in groups:
+            perm = self._permutation(names, acc.topic)
+            n = perm.size
+            for j, arr in enumerate(arrays):
+                if arr is None:
+                    continue
+                if arr.shape[1] != len(names):
+                    field_name = ("position", "velocity", "effort")[j]
+                    raise LogError(f"topic {acc.topic}: field {field_name} has {arr.shape[1]} "
+                                   f"values for {len(names)} names")
+                if out[j] is None:
+                    out[j] = np.full((k, n), np.nan)
+                out[j][rows] = arr[:, perm]  # type: ignore[index]
+        return out
+
+    def _cdr_joint(self, acc: _Accumulator, buf, lt, off, sz) -> None:
+        k = lt.size
+        stamp = np.empty(k, dtype=np.int64)
+        groups = []
+        for d in cdr.decode_joint_state_batch(buf, off, sz):
+            stamp[d.rows] = d.stamp_ns
+            groups.append((d.rows, d.layout.names, d.values))  # type: ignore[union-attr]
+        acc.add(stamp, lt, self._joint_arrays(acc, k, groups))
+
+    def _json_joint(self, acc: _Accumulator, buf, lt, off, sz) -> None:
+        msgs = jsonfmt.loads_batch(buf, off, sz, acc.topic)
+        k = len(msgs)
+        stamp = np.empty(k, dtype=np.int64)
+        groups = []
+        for rows, names, st, arrays in jsonfmt.joint_state_columns(msgs, acc.topic):
+            stamp[rows] = st
+            groups.append((rows, names, arrays))
+        acc.add(stamp, lt, self._joint_arrays(acc, k, groups))
+
+
+@dataclass
+class Scan:
+    """Everything one pass over a log found: cleaned streams, per-topic counts, damage."""
+
+    path: Path
+    topics: TopicMap
+    walk: WalkResult
+    stats: dict[str, TopicStats]
+    streams: dict[str, StreamData]
+    cable_names: tuple[str, ...]
+    report: DamageReport
+
+
+def _clean(acc: _Accumulator, dimension: int, n: int) -> StreamData:
+    stamp = np.concatenate(acc.stamps) if acc.stamps else np.empty(0, dtype=np.int64)
+    velocity = effort = None
+    if acc.role == "pose":
+        values = acc.column(0, 3)
+        used = values[:, :dimension]
+        finite = np.isfinite(used).all(axis=1)
+    else:
+        position, velocity, effort = (acc.column(j, n) for j in range(3))
+        if acc.role == "command":
+            if effort is None:
+                raise LogError(f"topic {acc.topic}: field effort (commanded tension) is empty "
+                               "in every message")
+            values, velocity, effort = effort, None, None
+            finite = np.isfinite(values).all(axis=1)
+        else:
+            if position is None:
+                raise LogError(f"topic {acc.topic}: field position (encoder cable length) is "
+                               "empty in every message")
+            values = position
+            finite = np.isfinite(values).all(axis=1)
+            for extra in (velocity, effort):
+                if extra is not None:
+                    finite &= np.isfinite(extra).all(axis=1)
+    nonfinite = int(stamp.size - finite.sum())
+    if nonfinite:
+        stamp = stamp[finite]
+        values = values[finite]
+        velocity = None if velocity is None else velocity[finite]
+        effort = None if effort is None else effort[finite]
+    reordered = 0
+    if stamp.size > 1:
+        late = stamp[1:] < np.maximum.accumulate(stamp)[:-1]
+        reordered = int(late.sum())
+        if reordered:
+            order = np.argsort(stamp, kind="stable")
+            stamp = stamp[order]
+            values = values[order]
+            velocity = None if velocity is None else velocity[order]
+            effort = None if effort is None else effort[order]
+    duplicates = 0
+    if stamp.size > 1:
+        keep = np.r_[True, stamp[1:] != stamp[:-1]]
+        duplicates = int(stamp.size - keep.sum())
+        if duplicates:
+            stamp = stamp[keep]
+            values = values[keep]
+            velocity = None if velocity is None else velocity[keep]
+            effort = None if effort is None else effort[keep]
+    report = StreamReport(
+        topic=acc.topic, messages=acc.messages, kept=int(stamp.size), nonfinite=nonfinite,
+        reordered=reordered, duplicates=duplicates, log_time_stamps=acc.log_time_stamps,
+        encodings=tuple(sorted(acc.encodings)),
+    )
+    if stamp.size == 0:
+        raise MissingStreamError(
+            f"topic {acc.topic} ({acc.role.replace('_', ' ')} stream) has no valid samples: "
+            f"{acc.messages} messages, {nonfinite} dropped with NaN/infinite values")
+    return StreamData(stamp, values, velocity, effort, report)
+
+
+def scan(
+    path: str | os.PathLike[str],
+    topics: TopicMap | str | os.PathLike[str] | None = None,
+    cable_names: Sequence[str] | None = None,
+    dimension: int = 3,
+    *,
+    progress: bool = False,
+) -> Scan:
+    """Walk a log once and return its cleaned streams (see :func:`read_run`).
+
+    ``cable_names=None`` takes the names (and their order) from the first JointState message.
+    Raises the errors listed in :func:`read_run`.
+    """
+    tm = as_topic_map(topics)
+    p = check_readable(path, "log")
+    col = _Collector(tm, cable_names)
+    status = None
+    if progress and sys.stderr.isatty():
+        from rich.console import Console
+
+        status = Console(stderr=True).status(f"reading {p.name}")
+        status.start()
+    try:
+        walk(p, col, col.walk)  # channels are looked up in col.walk as they arrive
+    except CableidError:
+        raise
+    except (OSError, struct.error, ValueError, IndexError, KeyError) as err:
+        raise LogError(f"{p}: cannot read log ({type(err).__name__}: {err})") from err
+    finally:
+        if status is not None:
+            status.stop()
+    w = col.walk
+    found = sorted(col.stats)
+    for role in ("pose", "cable_state"):
+        topic = getattr(tm, role)
+        acc = col.streams.get(role)
+        if acc is None or acc.messages == 0:
+            listing = ", ".join(found) if found else "none"
+            what = "not in the log" if acc is None else "has no messages"
+            raise MissingStreamError(f"{role.replace('_', ' ')} topic {topic} {what} "
+                                     f"(topics found: {listing})")
+    names = col.cable_names or ()
+    streams: dict[str, StreamData] = {}
+    for role in STREAMS:
+        acc = col.streams.get(role)
+        if acc is None or acc.messages == 0:
+            continue
+        streams[role] = _clean(acc, dimension, len(names))
+    report = DamageReport(
+        streams={role: s.report for role, s in streams.items()},
+        truncated=w.truncated, truncated_at=w.truncated_at, truncated_reason=w.truncated_reason,
+    )
+    return Scan(p, tm, w, col.stats, streams, tuple(names), report)
+
+
+def read_run(
+    path: str | os.PathLike[str],
+    robot: Robot,
+    topics: TopicMap | str | os.PathLike[str] | None = None,
+    *,
+    progress: bool = False,
+) -> Run:
+    """Read the pose, cable-state and (optional) command streams of an MCAP log.
+
+    Parameters
+    ----------
+    path : path-like
+        MCAP file, ROS 2 CDR and/or JSON channels (decided per channel by its encoding).
+    robot : Robot
+        Gives the cable names (matched whatever their order in each message; arrays come out
+        in the robot file's order) and the dimension (pose columns used).
+    topics : TopicMap or path of a topic-map TOML, optional
+        Defaults to ``/platform/pose``, ``/cables/state``, ``/cables/command``.
+    progress : bool
+        Show a status line on a terminal while reading.
+
+    Returns
+    -------
+    Run
+        Times relative to ``t0_ns`` (earliest sample of any stream); ``velocity``/``tension``
+        None when the log has no such arrays; ``command_t``/``command`` None without a command
+        stream; ``report`` says what was repaired.
+
+    Raises
+    ------
+    InputFileNotFoundError
+        Missing or unreadable file.
+    NotMcapError
+        Empty file or not MCAP.
+    MissingStreamError
+        Pose or cable-state topic missing (the message lists the topics found), or a stream
+        left with no valid samples.
+    CableNameError
+        A message names a cable not in the robot file, or lacks one of its cables.
+    LogError
+        A required field is missing or malformed, an unsupported encoding or schema.
+    """
+    s = scan(path, topics, robot.cable_names, robot.dimension, progress=progress)
+    starts = [int(d.stamp_ns[0]) for d in s.streams.values()]
+    t0 = min(starts)
+
+    def rel(stamp: np.ndarray) -> np.ndarray:
+        return (stamp - t0).astype(np.float64) * 1e-9
+
+    pose = s.streams["pose"]
+    cable = s.streams["cable_state"]
+    command = s.streams.get("command")
+    return Run(
+        t0_ns=t0,
+        cable_names=robot.cable_names,
+        dimension=robot.dimension,
+        pose_t=rel(pose.stamp_ns),
+        pose=np.ascontiguousarray(pose.values[:, : robot.dimension]),
+        cable_t=rel(cable.stamp_ns),
+        length=cable.values,
+        velocity=cable.velocity,
+        tension=cable.effort,
+        command_t=None if command is None else rel(command.stamp_ns),
+        command=None if command is None else command.values,
+        report=s.report,
+    )

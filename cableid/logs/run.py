@@ -1,0 +1,259 @@
+"""A logged run as numpy arrays, and the report of what was repaired while reading it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from cableid.logs.topics import STREAMS
+
+
+@dataclass(frozen=True)
+class StreamReport:
+    """What happened to one stream while it was read.
+
+    Attributes
+    ----------
+    topic : str
+        Topic of the stream.
+    messages : int
+        Messages found on the topic.
+    kept : int
+        Samples kept in the run.
+    nonfinite : int
+        Samples dropped because a used value was NaN or infinite (or missing).
+    reordered : int
+        Samples whose stamp was earlier than the one before (the stream was sorted).
+    duplicates : int
+        Samples dropped because their stamp repeated an earlier one.
+    log_time_stamps : int
+        Samples whose stamp was zero, timed by the MCAP log time instead.
+    encodings : tuple of str
+        Message encodings seen on the topic (``"cdr"``, ``"json"``).
+    """
+
+    topic: str
+    messages: int = 0
+    kept: int = 0
+    nonfinite: int = 0
+    reordered: int = 0
+    duplicates: int = 0
+    log_time_stamps: int = 0
+    encodings: tuple[str, ...] = ()
+
+    @property
+    def damaged(self) -> bool:
+        """True when samples were dropped or reordered."""
+        return bool(self.nonfinite or self.reordered or self.duplicates)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (TOML/JSON friendly)."""
+        return {
+            "topic": self.topic,
+            "messages": self.messages,
+            "kept": self.kept,
+            "nonfinite_dropped": self.nonfinite,
+            "reordered": self.reordered,
+            "duplicate_stamps_dropped": self.duplicates,
+            "log_time_stamps": self.log_time_stamps,
+        }
+
+
+@dataclass(frozen=True)
+class DamageReport:
+    """Per-stream counts of repairs made while reading a log, and truncation.
+
+    Attributes
+    ----------
+    streams : dict of str to StreamReport
+        Keyed by stream role (``"pose"``, ``"cable_state"``, ``"command"``); absent streams
+        are left out.
+    truncated : bool
+        True when the file ended before its footer (cut off mid-write) and was read up to the
+        break.
+    truncated_at : int or None
+        Byte offset of the first record that could not be read, when truncated.
+    truncated_reason : str
+        What was found at the break.
+    """
+
+    streams: dict[str, StreamReport] = field(default_factory=dict)
+    truncated: bool = False
+    truncated_at: int | None = None
+    truncated_reason: str = ""
+
+    @property
+    def damaged(self) -> bool:
+        """True when anything was repaired or the file was truncated."""
+        return self.truncated or any(s.damaged for s in self.streams.values())
+
+    def lines(self) -> list[str]:
+        """One line per repair, for stderr; empty when the log was clean."""
+        out = []
+        if self.truncated:
+            out.append(f"log truncated at byte {self.truncated_at} ({self.truncated_reason}); "
+                       "read up to the break")
+        for role in STREAMS:
+            s = self.streams.get(role)
+            if s is None:
+                continue
+            if s.nonfinite:
+                out.append(f"{s.topic}: dropped {s.nonfinite} of {s.messages} samples with NaN, "
+                           "infinite or missing values")
+            if s.reordered:
+                out.append(f"{s.topic}: {s.reordered} samples out of order; sorted by stamp")
+            if s.duplicates:
+                out.append(f"{s.topic}: dropped {s.duplicates} samples with repeated stamps")
+            if s.log_time_stamps:
+                out.append(f"{s.topic}: {s.log_time_stamps} samples had a zero stamp; "
+                           "used the log time")
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict for the ``[identification]`` table of a calibrated robot file.
+
+        Keys: ``truncated`` (bool), ``truncated_at`` (int, only when truncated),
+        ``truncated_reason`` (only when truncated) and one sub-table per stream role with the
+        counts of :meth:`StreamReport.to_dict`.
+        """
+        out: dict[str, Any] = {"truncated": self.truncated}
+        if self.truncated:
+            out["truncated_at"] = int(self.truncated_at or 0)
+            out["truncated_reason"] = self.truncated_reason
+        for role in STREAMS:
+            if role in self.streams:
+                out[role] = self.streams[role].to_dict()
+        return out
+
+
+def _array(value: Any, name: str, ndim: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim != ndim:
+        raise ValueError(f"Run.{name} must be {ndim}-D, got shape {arr.shape}")
+    return arr
+
+
+@dataclass
+class Run:
+    """A logged run: one time base per stream, arrays in the robot file's cable order.
+
+    Times are float seconds relative to ``t0_ns`` (UNIX-epoch nanoseconds of the earliest
+    sample of any stream), so float64 keeps sub-microsecond resolution.
+
+    Attributes
+    ----------
+    t0_ns : int
+        Epoch ns of time 0.
+    cable_names : tuple of str
+        Cable names, in the order of the per-cable columns (the robot file's order).
+    dimension : int
+        2 or 3: number of pose coordinates used.
+    pose_t : ndarray, shape (Np,)
+        Pose sample times [s], increasing.
+    pose : ndarray, shape (Np, dimension)
+        Platform position [m].
+    cable_t : ndarray, shape (Nc,)
+        Cable-state sample times [s], increasing.
+    length : ndarray, shape (Nc, n)
+        Encoder cable lengths [m].
+    velocity : ndarray, shape (Nc, n), or None
+        Cable length rates [m/s]; None when the log has no velocity arrays.
+    tension : ndarray, shape (Nc, n), or None
+        Measured tensions [N]; None when the log has no effort in the cable state.
+    command_t : ndarray, shape (Nk,), or None
+        Command sample times [s]; None when the log has no command stream.
+    command : ndarray, shape (Nk, n), or None
+        Commanded tensions [N].
+    report : DamageReport
+        What was repaired while reading (empty for a run made in memory).
+    """
+
+    t0_ns: int
+    cable_names: tuple[str, ...]
+    dimension: int
+    pose_t: np.ndarray
+    pose: np.ndarray
+    cable_t: np.ndarray
+    length: np.ndarray
+    velocity: np.ndarray | None = None
+    tension: np.ndarray | None = None
+    command_t: np.ndarray | None = None
+    command: np.ndarray | None = None
+    report: DamageReport = field(default_factory=DamageReport)
+
+    def __post_init__(self) -> None:
+        self.t0_ns = int(self.t0_ns)
+        self.cable_names = tuple(str(c) for c in self.cable_names)
+        n = len(self.cable_names)
+        if self.dimension not in (2, 3):
+            raise ValueError(f"Run.dimension must be 2 or 3, got {self.dimension!r}")
+        self.pose_t = _array(self.pose_t, "pose_t", 1)
+        self.pose = _array(self.pose, "pose", 2)
+        if self.pose.shape != (self.pose_t.shape[0], self.dimension):
+            raise ValueError(f"Run.pose must have shape {(self.pose_t.shape[0], self.dimension)}"
+                             f", got {self.pose.shape}")
+        self.cable_t = _array(self.cable_t, "cable_t", 1)
+        nc = self.cable_t.shape[0]
+        for name in ("length", "velocity", "tension"):
+            value = getattr(self, name)
+            if value is None and name != "length":
+                continue
+            arr = _array(value, name, 2)
+            if arr.shape != (nc, n):
+                raise ValueError(f"Run.{name} must have shape {(nc, n)}, got {arr.shape}")
+            setattr(self, name, arr)
+        if (self.command_t is None) != (self.command is None):
+            raise ValueError("Run.command_t and Run.command must both be given or both None")
+        if self.command_t is not None:
+            self.command_t = _array(self.command_t, "command_t", 1)
+            self.command = _array(self.command, "command", 2)
+            if self.command.shape != (self.command_t.shape[0], n):
+                raise ValueError(f"Run.command must have shape {(self.command_t.shape[0], n)}, "
+                                 f"got {self.command.shape}")
+
+    @property
+    def n_cables(self) -> int:
+        """Number of cables ``n``."""
+        return len(self.cable_names)
+
+    @property
+    def duration(self) -> float:
+        """Time from the first to the last sample of any stream [s]."""
+        ends = [t[-1] for t in (self.pose_t, self.cable_t, self.command_t)
+                if t is not None and t.size]
+        return float(max(ends)) if ends else 0.0
+
+    def to_frame(self, stream: str) -> pd.DataFrame:
+        """One stream as a DataFrame indexed by time ``t`` [s].
+
+        Parameters
+        ----------
+        stream : {"pose", "cable_state", "command"}
+
+        Returns
+        -------
+        DataFrame
+            ``pose``: columns ``x, y[, z]``; ``cable_state``: ``length.<cable>``, and
+            ``velocity.<cable>`` / ``tension.<cable>`` when present; ``command``:
+            ``command.<cable>`` (empty frame when the run has no command stream).
+        """
+        if stream == "pose":
+            cols = ["x", "y", "z"][: self.dimension]
+            return pd.DataFrame(self.pose, columns=cols, index=pd.Index(self.pose_t, name="t"))
+        if stream == "cable_state":
+            parts = {"length": self.length, "velocity": self.velocity, "tension": self.tension}
+            data: dict[str, np.ndarray] = {}
+            for q, arr in parts.items():
+                if arr is not None:
+                    for i, c in enumerate(self.cable_names):
+                        data[f"{q}.{c}"] = arr[:, i]
+            return pd.DataFrame(data, index=pd.Index(self.cable_t, name="t"))
+        if stream == "command":
+            if self.command is None or self.command_t is None:
+                return pd.DataFrame(index=pd.Index([], dtype=float, name="t"))
+            data = {f"command.{c}": self.command[:, i] for i, c in enumerate(self.cable_names)}
+            return pd.DataFrame(data, index=pd.Index(self.command_t, name="t"))
+        raise ValueError(f"stream must be one of {', '.join(STREAMS)}, got {stream!r}")

@@ -1,0 +1,359 @@
+"""Writing runs as MCAP logs (``ros2``: CDR with ROS 2 message definitions; ``json``).
+
+Message records are built with numpy for whole streams at once (fixed-layout CDR payloads from
+:mod:`cableid.logs.cdr`), interleaved in log-time order and cut into zstd-compressed chunks with
+message indexes; the summary (schemas, channels, statistics, chunk/attachment/metadata indexes,
+summary offsets) and footer are written with the ``mcap`` library's record classes. The robot
+file is stored as an attachment and run facts as a metadata record.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import time
+import zlib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from mcap.data_stream import RecordBuilder
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
+
+from cableid import __version__
+from cableid._files import atomic_output
+from cableid.logs import cdr, jsonfmt
+from cableid.logs.mcapfile import MAGIC, OP_CHUNK
+from cableid.logs.run import Run
+from cableid.logs.topics import TopicMap
+
+if TYPE_CHECKING:
+    from cableid.robot import Robot
+
+ENCODINGS = ("ros2", "json")
+CHUNK_SIZE = 1 << 20
+ROBOT_ATTACHMENT = "robot.toml"
+METADATA_NAME = "cableid.run"
+
+
+@dataclass
+class _Stream:
+    topic: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+    message_encoding: str
+    stamp_ns: np.ndarray  # (N,) int64
+    records: np.ndarray  # uint8, concatenated message records (with placeholders for channel)
+    rec_start: np.ndarray  # (N,) int64
+    rec_size: np.ndarray  # (N,) int64
+
+
+def _headers(n: int, sizes: np.ndarray, stamp_ns: np.ndarray) -> np.ndarray:
+    """Message record headers (N, 31): opcode, length, channel 0, sequence, log/publish time."""
+    h = np.zeros((n, 31), dtype=np.uint8)
+    h[:, 0] = 0x05
+    h[:, 1:9] = (sizes + 22).astype("<u8").view(np.uint8).reshape(n, 8)
+    h[:, 11:15] = np.arange(n, dtype="<u4").view(np.uint8).reshape(n, 4)
+    t = stamp_ns.astype("<u8").view(np.uint8).reshape(n, 8)
+    h[:, 15:23] = t
+    h[:, 23:31] = t
+    return h
+
+
+def _fixed_records(payload: np.ndarray, stamp_ns: np.ndarray):
+    n, length = payload.shape
+    rec = np.empty((n, 31 + length), dtype=np.uint8)
+    rec[:, :31] = _headers(n, np.full(n, length, dtype=np.int64), stamp_ns)
+    rec[:, 31:] = payload
+    size = np.full(n, 31 + length, dtype=np.int64)
+    return rec.reshape(-1), np.arange(n, dtype=np.int64) * (31 + length), size
+
+
+def _variable_records(payloads: list[bytes], stamp_ns: np.ndarray):
+    n = len(payloads)
+    sizes = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=n)
+    heads = _headers(n, sizes, stamp_ns)
+    hb = heads.tobytes()
+    parts: list[bytes] = []
+    for k, p in enumerate(payloads):
+        parts.append(hb[31 * k:31 * k + 31])
+        parts.append(p)
+    blob = np.frombuffer(b"".join(parts), dtype=np.uint8)
+    size = sizes + 31
+    start = np.concatenate([[0], np.cumsum(size)[:-1]]).astype(np.int64)
+    return blob, start, size
+
+
+def _stamps(run: Run, t: np.ndarray) -> np.ndarray:
+    return run.t0_ns + np.rint(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64)
+
+
+def _streams(run: Run, encoding: str, topics: TopicMap) -> list[_Stream]:
+    names = run.cable_names
+    xyz = np.zeros((run.pose.shape[0], 3))
+    xyz[:, : run.dimension] = run.pose
+    jobs: list[tuple[str, str, np.ndarray, dict[str, Any]]] = [
+        ("pose", topics.pose, _stamps(run, run.pose_t), {"xyz": xyz}),
+        ("joint", topics.cable_state, _stamps(run, run.cable_t),
+         {"position": run.length, "velocity": run.velocity, "effort": run.tension}),
+    ]
+    if run.command is not None and run.command_t is not None:
+        jobs.append(("joint", topics.command, _stamps(run, run.command_t),
+                     {"position": None, "velocity": None, "effort": run.command}))
+    out = []
+    for kind, topic, stamp, data in jobs:
+        if encoding == "ros2":
+            if kind == "pose":
+                payload = cdr.encode_pose(stamp, data["xyz"])
+                sname, sdata = cdr.POSE_STAMPED, cdr.POSE_STAMPED_MSGDEF
+            else:
+                payload = cdr.encode_joint_state(stamp, names, **data)
+                sname, sdata = cdr.JOINT_STATE, cdr.JOINT_STATE_MSGDEF
+            recs = _fixed_records(payload, stamp)
+            out.append(_Stream(topic, sname, "ros2msg", sdata.encode(), "cdr", stamp, *recs))
+        else:
+            if kind == "pose":
+                payloads = jsonfmt.dumps_pose(stamp, data["xyz"])
+                sname, schema = jsonfmt.POSE_IN_FRAME, jsonfmt.POSE_IN_FRAME_SCHEMA
+            else:
+                payloads = jsonfmt.dumps_joint_state(stamp, names, **data)
+                sname, schema = jsonfmt.JOINT_STATE, jsonfmt.JOINT_STATE_SCHEMA
+            recs = _variable_records(payloads, stamp)
+            out.append(_Stream(topic, sname, "jsonschema", json.dumps(schema).encode(), "json",
+                               stamp, *recs))
+    return out
+
+
+def _message_index(channel: int, log_time: np.ndarray, offset: np.ndarray) -> bytes:
+    pairs = np.stack([log_time.astype("<u8"), offset.astype("<u8")], axis=1).tobytes()
+    body = len(pairs)
+    head = np.zeros(1, dtype=[("op", "u1"), ("len", "<u8"), ("ch", "<u2"), ("n", "<u4")])
+    head[0] = (0x07, 2 + 4 + body, channel, body)
+    return head.tobytes() + pairs
+
+
+def _chunk_record(data: bytes, start: int, end: int, compressor) -> tuple[bytes, str, int]:
+    if compressor is not None:
+        comp, name = compressor.compress(data), "zstd"
+    else:
+        comp, name = data, ""
+    b = RecordBuilder()
+    b.start_record(OP_CHUNK)  # type: ignore[arg-type]
+    b.write8(start)
+    b.write8(end)
+    b.write8(len(data))
+    b.write4(zlib.crc32(data))
+    b.write_prefixed_string(name)
+    b.write8(len(comp))
+    b.write(comp)
+    b.finish_record()
+    return b.end(), name, len(comp)
+
+
+def write_mcap(
+    fh: io.BufferedWriter,
+    streams: list[_Stream],
+    *,
+    profile: str,
+    metadata: Mapping[str, str],
+    attachment: bytes | None,
+    chunk_size: int = CHUNK_SIZE,
+    compression: str = "zstd",
+) -> None:
+    """Write ``streams`` as a complete, indexed MCAP file to the open binary file ``fh``."""
+    compressor = None
+    if compression == "zstd":
+        import zstandard
+
+        compressor = zstandard.ZstdCompressor(level=3)
+    b = RecordBuilder()
+    fh.write(MAGIC)
+    Header(profile=profile, library=f"cableid {__version__}").write(b)
+    schemas, channels = [], []
+    for i, s in enumerate(streams, start=1):
+        schemas.append(Schema(id=i, name=s.schema_name, encoding=s.schema_encoding,
+                              data=s.schema_data))
+        channels.append(Channel(id=i, topic=s.topic, message_encoding=s.message_encoding,
+                                schema_id=i, metadata={}))
+    for rec in (*schemas, *channels):
+        rec.write(b)
+    fh.write(b.end())
+    pos = fh.tell()
+
+    # all messages in log-time order (ties: stream order), records from one shared blob
+    blob = np.concatenate([s.records for s in streams]) if streams else np.empty(0, np.uint8)
+    base = np.cumsum([0] + [s.records.size for s in streams])[:-1]
+    times = np.concatenate([s.stamp_ns for s in streams])
+    chan = np.concatenate([np.full(s.stamp_ns.size, i, dtype=np.int64)
+                           for i, s in enumerate(streams, start=1)])
+    src = np.concatenate([s.rec_start + base[i] for i, s in enumerate(streams)])
+    size = np.concatenate([s.rec_size for s in streams])
+    order = np.lexsort((chan, times))
+    times, chan, src, size = times[order], chan[order], src[order], size[order]
+    # channel ids into the record headers (bytes 9-10 of each record)
+    cid = chan.astype("<u2").view(np.uint8).reshape(-1, 2)
+    blob[src[:, None] + np.array([9, 10])] = cid
+
+    ends = np.cumsum(size)
+    chunk_of = (ends - 1) // chunk_size
+    bounds = np.flatnonzero(np.r_[True, chunk_of[1:] != chunk_of[:-1], True])
+    chunk_indexes = []
+    for a, z in zip(bounds[:-1], bounds[1:], strict=True):
+        sz = size[a:z]
+        local = np.concatenate([[0], np.cumsum(sz)[:-1]])
+        total = int(sz.sum())
+        gather = np.repeat(src[a:z] - local, sz) + np.arange(total)
+        data = blob[gather].tobytes()
+        t_lo, t_hi = int(times[a:z].min()), int(times[a:z].max())
+        rec, comp_name, comp_size = _chunk_record(data, t_lo, t_hi, compressor)
+        chunk_start = pos
+        fh.write(rec)
+        pos += len(rec)
+        index_start = pos
+        offsets: dict[int, int] = {}
+        parts = []
+        for c in np.unique(chan[a:z]).tolist():
+            sel = chan[a:z] == c
+            offsets[c] = index_start + sum(len(p) for p in parts)
+            parts.append(_message_index(c, times[a:z][sel], local[sel]))
+        idx = b"".join(parts)
+        fh.write(idx)
+        pos += len(idx)
+        chunk_indexes.append(ChunkIndex(
+            message_start_time=t_lo, message_end_time=t_hi, chunk_start_offset=chunk_start,
+            chunk_length=len(rec), message_index_offsets=offsets,
+            message_index_length=len(idx), compression=comp_name, compressed_size=comp_size,
+            uncompressed_size=len(data)))
+
+    attachment_indexes = []
+    if attachment is not None:
+        now = time.time_ns()
+        start_t = int(times.min()) if times.size else 0
+        Attachment(create_time=now, log_time=start_t, name=ROBOT_ATTACHMENT,
+                   media_type="application/toml", data=attachment).write(b)
+        rec = b.end()
+        attachment_indexes.append(AttachmentIndex(
+            offset=pos, length=len(rec), log_time=start_t, create_time=now,
+            data_size=len(attachment), name=ROBOT_ATTACHMENT, media_type="application/toml"))
+        fh.write(rec)
+        pos += len(rec)
+    Metadata(name=METADATA_NAME, metadata=dict(metadata)).write(b)
+    rec = b.end()
+    metadata_index = MetadataIndex(offset=pos, length=len(rec), name=METADATA_NAME)
+    fh.write(rec)
+    pos += len(rec)
+    DataEnd(data_section_crc=0).write(b)
+    rec = b.end()
+    fh.write(rec)
+    pos += len(rec)
+
+    summary_start = pos
+    counts = {i: int(s.stamp_ns.size) for i, s in enumerate(streams, start=1)}
+    stats = Statistics(
+        message_count=int(times.size), schema_count=len(schemas), channel_count=len(channels),
+        attachment_count=len(attachment_indexes), metadata_count=1,
+        chunk_count=len(chunk_indexes),
+        message_start_time=int(times.min()) if times.size else 0,
+        message_end_time=int(times.max()) if times.size else 0,
+        channel_message_counts=counts)
+    groups = [(0x03, schemas), (0x04, channels), (0x0B, [stats]), (0x08, chunk_indexes),
+              (0x0A, attachment_indexes), (0x0D, [metadata_index])]
+    sb = RecordBuilder()
+    offsets_list = []
+    for opcode, records in groups:
+        if not records:
+            continue  # no empty groups: validators flag them
+        g0 = sb.count
+        for r in records:
+            r.write(sb)
+        offsets_list.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + g0,
+                                          group_length=sb.count - g0))
+    summary_offset_start = summary_start + sb.count
+    for so in offsets_list:
+        so.write(sb)
+    summary = sb.end()
+    crc = zlib.crc32(summary)
+    crc = zlib.crc32(np.array([(0x02, 20, summary_start, summary_offset_start)], dtype=[
+        ("op", "u1"), ("len", "<u8"), ("a", "<u8"), ("b", "<u8")]).tobytes(), crc)
+    fh.write(summary)
+    Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
+           summary_crc=crc).write(b)
+    fh.write(b.end())
+    fh.write(MAGIC)
+
+
+def write_run(
+    path: str | os.PathLike[str],
+    run: Run,
+    robot: Robot | None = None,
+    *,
+    encoding: str = "ros2",
+    metadata: Mapping[str, Any] | None = None,
+    topics: TopicMap | None = None,
+) -> Path:
+    """Write ``run`` as an MCAP log in the contract's format, atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        Output file; replaced only when writing succeeded.
+    run : Run
+        Streams to write. Stamps (and log times) are ``t0_ns + t * 1e9`` ns.
+    robot : Robot, optional
+        Stored as the attachment ``robot.toml`` (the robot file text).
+    encoding : {"ros2", "json"}
+        ``ros2``: ``geometry_msgs/msg/PoseStamped`` and ``sensor_msgs/msg/JointState`` in CDR
+        with ``ros2msg`` schemas (profile ``ros2``); ``json``: ``foxglove.PoseInFrame`` and
+        ``cableid.JointState`` with ``jsonschema`` schemas.
+    metadata : mapping, optional
+        Extra run facts for the ``cableid.run`` metadata record (values stringified).
+    topics : TopicMap, optional
+        Topic names (defaults of the contract).
+
+    Returns
+    -------
+    Path
+    """
+    if encoding not in ENCODINGS:
+        raise ValueError(f"encoding must be one of {', '.join(ENCODINGS)}, got {encoding!r}")
+    tm = topics or TopicMap()
+    streams = _streams(run, encoding, tm)
+    facts: dict[str, str] = {
+        "t0_ns": str(run.t0_ns),
+        "dimension": str(run.dimension),
+        "cables": ",".join(run.cable_names),
+        "duration_s": f"{run.duration:.9g}",
+        "encoding": encoding,
+        "writer": f"cableid {__version__}",
+    }
+    if robot is not None:
+        facts["robot"] = robot.name
+    for k, v in (metadata or {}).items():
+        facts[str(k)] = v if isinstance(v, str) else json.dumps(v, default=str)
+    attachment = None
+    if robot is not None:
+        from cableid.robot import dumps_robot
+
+        attachment = dumps_robot(robot).encode("utf-8")
+    target = Path(path)
+    with atomic_output(target) as tmp, open(tmp, "wb") as fh:
+        write_mcap(fh, streams, profile="ros2" if encoding == "ros2" else "",
+                   metadata=facts, attachment=attachment)
+    return target
