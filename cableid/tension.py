@@ -485,7 +485,7 @@ def _single_pose(A, wrench, tmin, tmax, method, rtol) -> TensionResult | None:
     res = math.sqrt(sum(
         (sum(rows[r][k] * tc[k] for k in range(n)) - wl[r]) ** 2 for r in range(d)))
     ok = ok and res <= 10 * tol
-    return TensionResult(np.array(tc), np.bool_(ok), np.float64(res), method, iterations)
+    return TensionResult(np.array(tc), np.asarray(ok), np.asarray(res), method, iterations)
 
 
 def distribute(
@@ -568,7 +568,7 @@ def distribute(
     res = _residual(A3, t, w2)
     ok = in_bounds & (res <= tol * 10)
     if single:
-        return TensionResult(t[0], ok[0], res[0], method, iterations)
+        return TensionResult(t[0], np.asarray(ok[0]), np.asarray(res[0]), method, iterations)
     return TensionResult(t, ok, res, method, iterations)
 
 
@@ -585,14 +585,6 @@ def feasible(
     return distribute(A, wrench, tmin, tmax, method="qp").feasible
 
 
-def static_wrench(robot_mass: float, gravity: np.ndarray, f_ext: np.ndarray | None = None):
-    """Force the cables must apply to hold the platform at rest: ``-m g - f_ext`` [N], (d,)."""
-    w = -float(robot_mass) * np.asarray(gravity, dtype=float)
-    if f_ext is not None:
-        w = w - np.asarray(f_ext, dtype=float)
-    return w
-
-
 __all__ = [
     "TensionResult",
     "distribute",
@@ -600,6 +592,5 @@ __all__ = [
     "homogeneous_3cable",
     "homogeneous_4cable",
     "nullspace",
-    "static_wrench",
 ]
 

@@ -1,0 +1,492 @@
+"""Wrench-feasible workspace (thesis eq. 2.31, Figs. 4.7 and 4.12), as data and as a plot.
+
+A platform position ``p`` belongs to the static wrench-feasible workspace when some tension
+vector within the cable bounds holds the platform at rest there::
+
+    exists tension with  A(p) @ tension = w,   tmin <= tension <= tmax,
+    w = -mass * gravity - f_ext
+
+(``CONTRACT.md`` sign convention, ``f_ext`` an optional external force). The test is exact: it
+is the feasibility of the bounded QP of :func:`cableid.tension.distribute` (``method="qp"``).
+
+Interpretation of eq. 2.31 for the thesis' robots (zero gravity, no external force): the wrench
+is zero, so the tensions are purely internal, ``tension = N h`` in the nullspace of ``A``.
+Eq. 2.31 asks for such a homogeneous solution that is non-negative and lies in
+``0 < tmin <= tension <= tmax``. Since a nullspace vector can be scaled freely, this holds
+exactly when ``A`` has a strictly positive nullspace vector whose largest-to-smallest
+component ratio (cable by cable, relative to the bounds) fits in ``[tmin, tmax]``: for the
+3-cable robot, when ``p`` is inside the anchor triangle and the ratio of the homogeneous tensions
+of eq. 3.5 is at most ``tmax / tmin``. That is the general condition above with ``w = 0``; a
+zero ``tmin`` would make ``tension = 0`` trivially "feasible", so for ``w = 0`` a cable with
+``tmin = 0`` is required to carry at least ``1e-3 * tmax`` (1 N if ``tmax`` is infinite).
+
+Anchor uncertainty (thesis: +-0.25 m): the "lower" and "upper" bound robots have *every*
+anchor coordinate moved by ``-margin`` and ``+margin`` (as in the thesis' figures; for such a
+uniform shift the workspace moves rigidly with the anchors). As an extra, the "robust"
+workspace is the set of positions feasible for every robot whose anchors are each anywhere in
+their ``+-margin`` box, approximated by the intersection over the box corners (all corner
+combinations when there are at most :data:`MAX_CORNER_COMBINATIONS`, else that many seeded
+random ones plus the uniform shifts).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from cableid._files import atomic_output
+from cableid.errors import CableidError
+from cableid.kinematics import cable_lengths, structure_matrix
+from cableid.robot import Robot, load_robot
+from cableid.tension import distribute
+
+MAX_CORNER_COMBINATIONS = 256
+"""Largest number of anchor-box corner combinations the robust workspace enumerates."""
+
+MAX_GRID_POINTS = 4_000_000
+"""Largest grid :func:`workspace_command` accepts (a finer resolution is refused)."""
+
+
+class WorkspaceError(CableidError, ValueError):
+    """Invalid workspace request (resolution, margin, grid size, plot of a 3-D robot slice)."""
+
+
+@dataclass(frozen=True)
+class WorkspaceGrid:
+    """Feasibility of a static wrench on a regular grid.
+
+    Attributes
+    ----------
+    axes : tuple of ndarray
+        Grid coordinates [m] along x, y (and z), each shape (n_k,).
+    mask : ndarray of bool, shape (n_x, n_y) or (n_x, n_y, n_z)
+        True where a tension within the bounds holds the platform (``indexing="ij"``).
+    wrench : ndarray, shape (d,)
+        Force the cables must apply [N].
+    anchors : ndarray, shape (n, d)
+        Anchors [m] the grid was computed for.
+    label : str
+        Name of the region ("actual", "lower", "upper", "robust", ...).
+    """
+
+    axes: tuple[np.ndarray, ...]
+    mask: np.ndarray
+    wrench: np.ndarray
+    anchors: np.ndarray
+    label: str = "actual"
+
+    @property
+    def dimension(self) -> int:
+        """2 or 3."""
+        return len(self.axes)
+
+    @property
+    def cell(self) -> float:
+        """Area [m^2] (or volume [m^3]) of one grid cell."""
+        return float(np.prod([_spacing(a) for a in self.axes]))
+
+    @property
+    def measure(self) -> float:
+        """Area [m^2] (planar) or volume [m^3] (spatial) of the feasible region."""
+        return float(np.count_nonzero(self.mask)) * self.cell
+
+    @property
+    def fraction(self) -> float:
+        """Feasible share of the grid points."""
+        return float(np.count_nonzero(self.mask)) / max(self.mask.size, 1)
+
+    def points(self) -> np.ndarray:
+        """All grid points [m], shape (M, d), in ``mask.ravel()`` order."""
+        return _grid_points(self.axes)
+
+    def contains(self, p: np.ndarray) -> np.ndarray:
+        """Whether positions (..., d) fall on a feasible cell (nearest grid point)."""
+        p = np.atleast_2d(np.asarray(p, dtype=float))
+        idx = []
+        for k, ax in enumerate(self.axes):
+            i = np.rint((p[:, k] - ax[0]) / _spacing(ax)).astype(int)
+            inside = (i >= 0) & (i < ax.size)
+            idx.append(np.clip(i, 0, ax.size - 1))
+            if k == 0:
+                ok = inside
+            else:
+                ok = ok & inside
+        return ok & self.mask[tuple(idx)]
+
+    def to_frame(self) -> pd.DataFrame:
+        """One row per grid point: ``x``, ``y`` (``z``) [m] and ``feasible``."""
+        pts = self.points()
+        frame = pd.DataFrame(pts, columns=list("xyz"[: self.dimension]))
+        frame["feasible"] = self.mask.ravel()
+        return frame
+
+
+@dataclass(frozen=True)
+class WorkspaceSet:
+    """Workspaces of one robot for its actual anchors and their uncertainty bounds.
+
+    ``regions`` maps labels ("actual", "lower", "upper", "robust") to :class:`WorkspaceGrid`
+    on the same grid; ``margin`` is the anchor uncertainty [m].
+    """
+
+    robot: Robot
+    regions: dict[str, WorkspaceGrid] = field(default_factory=dict)
+    margin: float = 0.0
+    n_corner_combinations: int = 0
+
+    def to_frame(self) -> pd.DataFrame:
+        """One row per grid point: coordinates and a bool column per region."""
+        first = next(iter(self.regions.values()))
+        frame = pd.DataFrame(first.points(), columns=list("xyz"[: first.dimension]))
+        for label, grid in self.regions.items():
+            frame[label] = grid.mask.ravel()
+        return frame
+
+
+def _spacing(ax: np.ndarray) -> float:
+    return float(ax[1] - ax[0]) if ax.size > 1 else 1.0
+
+
+def _grid_points(axes: Sequence[np.ndarray]) -> np.ndarray:
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return np.stack([m.ravel() for m in mesh], axis=-1)
+
+
+def _check_axes(robot: Robot, xs, ys, zs) -> tuple[np.ndarray, ...]:
+    axes = [np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)]
+    if robot.dimension == 3:
+        if zs is None:
+            raise WorkspaceError("a spatial (3-D) robot needs grid coordinates zs")
+        axes.append(np.asarray(zs, dtype=float))
+    elif zs is not None:
+        raise WorkspaceError("a planar (2-D) robot takes no zs")
+    for name, ax in zip("xyz", axes, strict=False):
+        if ax.ndim != 1 or ax.size == 0 or not np.all(np.isfinite(ax)):
+            raise WorkspaceError(f"grid {name}s must be a non-empty finite vector")
+        if ax.size > 1 and not np.all(np.diff(ax) > 0):
+            raise WorkspaceError(f"grid {name}s must be increasing")
+    return tuple(axes)
+
+
+def static_wrench(robot: Robot, f_ext: np.ndarray | None = None) -> np.ndarray:
+    """Force [N] the cables must apply to hold the platform at rest, ``-m g - f_ext``, (d,)."""
+    w = -robot.mass * np.asarray(robot.gravity, dtype=float)
+    if f_ext is not None:
+        f = np.asarray(f_ext, dtype=float)
+        if f.shape != (robot.dimension,):
+            raise WorkspaceError(
+                f"external wrench must have {robot.dimension} components, got shape {f.shape}"
+            )
+        w = w - f
+    return w
+
+
+def _effective_bounds(robot: Robot, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = robot.tension_min, robot.tension_max
+    if not np.any(w):
+        floor = np.where(np.isfinite(hi), 1e-3 * np.where(np.isfinite(hi), hi, 0.0), 1.0)
+        lo = np.where(lo > 0, lo, floor)
+    return lo, hi
+
+
+def feasible_points(
+    robot: Robot, points: np.ndarray, wrench: np.ndarray | None = None,
+    anchors: np.ndarray | None = None, *, chunk: int = 200_000,
+) -> np.ndarray:
+    """Whether each position (M, d) [m] is in the static wrench-feasible workspace, (M,) bool.
+
+    ``wrench`` is an optional external force [N] on the platform (d,); ``anchors`` (n, d)
+    replaces the robot's anchors. Positions within 1 um of an anchor are infeasible.
+    """
+    a = robot.anchors if anchors is None else np.asarray(anchors, dtype=float)
+    pts = np.atleast_2d(np.asarray(points, dtype=float))
+    w = static_wrench(robot, wrench)
+    lo, hi = _effective_bounds(robot, w)
+    out = np.zeros(pts.shape[0], dtype=bool)
+    for start in range(0, pts.shape[0], chunk):
+        p = pts[start:start + chunk]
+        ok = np.min(cable_lengths(a, p), axis=-1) > 1e-6
+        if np.any(ok):
+            A = structure_matrix(a, p[ok])
+            res = distribute(A, np.broadcast_to(w, (A.shape[0], w.size)), lo, hi, method="qp")
+            sub = np.zeros(p.shape[0], dtype=bool)
+            sub[ok] = res.feasible
+            out[start:start + chunk] = sub
+    return out
+
+
+def wrench_feasible_grid(
+    robot: Robot,
+    xs: np.ndarray,
+    ys: np.ndarray,
+    zs: np.ndarray | None = None,
+    wrench: np.ndarray | None = None,
+    *,
+    anchors: np.ndarray | None = None,
+    label: str = "actual",
+) -> WorkspaceGrid:
+    """Static wrench-feasible workspace of ``robot`` on a grid (thesis eq. 2.31).
+
+    Parameters
+    ----------
+    robot : Robot
+    xs, ys : ndarray, shape (n_x,), (n_y,)
+        Increasing grid coordinates [m].
+    zs : ndarray, shape (n_z,), optional
+        Required for a spatial robot.
+    wrench : ndarray, shape (d,), optional
+        External force [N] on the platform, besides gravity.
+    anchors : ndarray, shape (n, d), optional
+        Anchors to use instead of the robot's (uncertainty studies).
+    label : str
+        Name stored in the result.
+
+    Returns
+    -------
+    WorkspaceGrid
+        ``mask`` of shape (n_x, n_y[, n_z]).
+    """
+    axes = _check_axes(robot, xs, ys, zs)
+    a = robot.anchors if anchors is None else np.asarray(anchors, dtype=float)
+    mask = feasible_points(robot, _grid_points(axes), wrench, a)
+    return WorkspaceGrid(
+        axes=axes, mask=mask.reshape([ax.size for ax in axes]),
+        wrench=static_wrench(robot, wrench), anchors=a, label=label,
+    )
+
+
+def corner_combinations(
+    n: int, d: int, margin: float, *, limit: int = MAX_CORNER_COMBINATIONS, seed: int = 0
+) -> np.ndarray:
+    """Anchor displacements (K, n, d) [m] at the corners of each anchor's ``+-margin`` box.
+
+    All ``(2^d)^n`` combinations when they are at most ``limit``; otherwise the ``2^d`` uniform
+    shifts plus random combinations (seeded) up to ``limit``.
+    """
+    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=d)))  # (2^d, d)
+    total = len(corners) ** n
+    if total <= limit:
+        idx = np.array(list(itertools.product(range(len(corners)), repeat=n)))
+    else:
+        rng = np.random.default_rng(seed)
+        uniform = np.repeat(np.arange(len(corners))[:, None], n, axis=1)
+        rand = rng.integers(0, len(corners), size=(limit - len(corners), n))
+        idx = np.concatenate([uniform, rand])
+    return margin * corners[idx]
+
+
+def workspace_regions(
+    robot: Robot,
+    xs: np.ndarray,
+    ys: np.ndarray,
+    zs: np.ndarray | None = None,
+    *,
+    margin: float = 0.25,
+    wrench: np.ndarray | None = None,
+    robust: bool = True,
+) -> WorkspaceSet:
+    """Workspaces for the actual anchors and the anchor uncertainty bounds (Figs. 4.7, 4.12).
+
+    Regions: ``"actual"``; for ``margin > 0`` also ``"lower"`` (every anchor coordinate
+    ``-margin``), ``"upper"`` (``+margin``) and, with ``robust``, ``"robust"`` (feasible for
+    every corner combination of the anchors' ``+-margin`` boxes; a subset of ``"actual"``).
+    """
+    if not math.isfinite(margin) or margin < 0:
+        raise WorkspaceError(f"margin must be a non-negative number of metres, got {margin}")
+    regions = {"actual": wrench_feasible_grid(robot, xs, ys, zs, wrench)}
+    a = robot.anchors
+    n_comb = 0
+    if margin > 0:
+        for label, sign in (("lower", -1.0), ("upper", 1.0)):
+            regions[label] = wrench_feasible_grid(
+                robot, xs, ys, zs, wrench, anchors=a + sign * margin, label=label
+            )
+        if robust:
+            actual = regions["actual"]
+            pts = actual.points()
+            alive = actual.mask.ravel().copy()
+            shifts = corner_combinations(robot.n_cables, robot.dimension, margin)
+            n_comb = len(shifts)
+            for shift in shifts:
+                if not np.any(alive):
+                    break
+                idx = np.nonzero(alive)[0]
+                alive[idx] = feasible_points(robot, pts[idx], wrench, a + shift)
+            regions["robust"] = WorkspaceGrid(
+                axes=actual.axes, mask=alive.reshape(actual.mask.shape),
+                wrench=actual.wrench, anchors=a, label="robust",
+            )
+    return WorkspaceSet(robot=robot, regions=regions, margin=margin, n_corner_combinations=n_comb)
+
+
+_STYLES: dict[str, tuple[str, str]] = {
+    "actual": ("solid", "tab:blue"),
+    "lower": ("dotted", "tab:green"),
+    "upper": ("dashed", "tab:red"),
+    "robust": ("dashdot", "black"),
+}
+
+
+def plot_workspace(
+    workspaces: WorkspaceSet | WorkspaceGrid, path: str | Path, *, z: float | None = None,
+    title: str | None = None,
+) -> Path:
+    """Write a PNG of the workspace(s): actual shaded, lower dotted, upper dashed, robust dash-dot.
+
+    For a spatial robot the slice at height ``z`` [m] (default: the grid's middle) is drawn.
+    The file is written atomically (an existing file is replaced only on success).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    if isinstance(workspaces, WorkspaceGrid):
+        regions = {workspaces.label: workspaces}
+        anchors, name = workspaces.anchors, ""
+    else:
+        regions = workspaces.regions
+        anchors, name = workspaces.robot.anchors, workspaces.robot.name
+    first = next(iter(regions.values()))
+    xs, ys = first.axes[0], first.axes[1]
+    k = None
+    if first.dimension == 3:
+        zs = first.axes[2]
+        zz = 0.5 * (zs[0] + zs[-1]) if z is None else float(z)
+        k = int(np.argmin(np.abs(zs - zz)))
+    fig, ax = plt.subplots(figsize=(6.4, 6.4), dpi=110, layout="constrained")
+    try:
+        handles = []
+        for label, grid in regions.items():
+            m = grid.mask if k is None else grid.mask[:, :, k]
+            linestyle, color = _STYLES.get(label, ("solid", "gray"))
+            if label == "actual":
+                ax.contourf(xs, ys, m.T.astype(float), levels=[0.5, 1.5], colors=["#9ecae1"],
+                            alpha=0.6)
+            if np.any(m) and not np.all(m):
+                ax.contour(xs, ys, m.T.astype(float), levels=[0.5], linewidths=1.4,
+                           linestyles=linestyle, colors=color)
+            unit = "m^2" if grid.dimension == 2 else "m^3"
+            handles.append(Line2D([], [], color=color, linestyle=linestyle,  # type: ignore[arg-type]
+                                  label=f"{label} ({grid.measure:.3g} {unit})"))
+        ax.plot(anchors[:, 0], anchors[:, 1], "k^", ms=7)
+        for i, (x, y) in enumerate(anchors[:, :2]):
+            ax.annotate(f"a{i + 1}", (x, y), textcoords="offset points", xytext=(4, 4))
+        ax.set_aspect("equal")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        if title is None:
+            title = f"{name} wrench-feasible workspace" if name else "wrench-feasible workspace"
+            if k is not None:
+                title += f" (z = {first.axes[2][k]:.3g} m)"
+        ax.set_title(title)
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2,
+                  fontsize=8, frameon=False)
+        span = max(float(np.ptp(xs)), float(np.ptp(ys)), 1e-3)
+        ax.set_xlim(min(xs[0], anchors[:, 0].min()) - 0.05 * span,
+                    max(xs[-1], anchors[:, 0].max()) + 0.05 * span)
+        ax.set_ylim(min(ys[0], anchors[:, 1].min()) - 0.05 * span,
+                    max(ys[-1], anchors[:, 1].max()) + 0.05 * span)
+        ax.grid(True, alpha=0.3)
+        with atomic_output(path) as tmp:
+            fig.savefig(tmp, format="png")
+    finally:
+        plt.close(fig)
+    return Path(path)
+
+
+def _grid_for(robot: Robot, resolution: float) -> tuple[np.ndarray, ...]:
+    if not math.isfinite(resolution) or resolution <= 0:
+        raise WorkspaceError(f"resolution must be a positive number of metres, got {resolution}")
+    a = robot.anchors
+    lo, hi = a.min(axis=0), a.max(axis=0)
+    counts = np.floor((hi - lo) / resolution + 1e-9).astype(int) + 1
+    if int(np.prod(counts.astype(float))) > MAX_GRID_POINTS:
+        raise WorkspaceError(
+            f"resolution {resolution} m gives {int(np.prod(counts.astype(float)))} grid points, "
+            f"more than {MAX_GRID_POINTS}; use a coarser --resolution"
+        )
+    return tuple(lo[k] + resolution * np.arange(counts[k]) for k in range(robot.dimension))
+
+
+def workspace_command(
+    robot_path: str | Path,
+    plot: str | Path | None = None,
+    margin: float = 0.25,
+    resolution: float = 0.25,
+    csv: str | Path | None = None,
+    *,
+    robust: bool = True,
+) -> str:
+    """``cableid workspace``: compute the workspaces of a robot file; return a summary text.
+
+    The grid spans the anchors' bounding box at ``resolution`` [m]. ``plot`` writes a PNG,
+    ``csv`` the grid (coordinates and a 0/1 column per region). Outputs are written atomically.
+
+    Raises
+    ------
+    InputFileNotFoundError, RobotFileError
+        For a missing or invalid robot file.
+    WorkspaceError
+        For a non-positive resolution, a negative margin or too fine a grid.
+    """
+    robot = load_robot(robot_path)
+    if not math.isfinite(margin) or margin < 0:
+        raise WorkspaceError(f"margin must be a non-negative number of metres, got {margin}")
+    axes = _grid_for(robot, resolution)
+    ws = workspace_regions(robot, *axes, margin=margin, robust=robust)
+    unit = "m^2" if robot.dimension == 2 else "m^3"
+    box = float(np.prod([ax.size * resolution for ax in axes]))
+    w = static_wrench(robot)
+    lines = [
+        f"{robot.name}: wrench-feasible workspace, static wrench "
+        f"{[round(float(x), 6) + 0.0 for x in w]} N, tensions "
+        f"[{robot.tension_min.min():g}, {robot.tension_max.max():g}] N",
+        f"  grid {' x '.join(str(ax.size) for ax in axes)} points at {resolution:g} m over the "
+        f"anchor box ({box:.4g} {unit} of cells)",
+    ]
+    describe = {
+        "actual": "actual anchors",
+        "lower": f"anchors -{margin:g} m",
+        "upper": f"anchors +{margin:g} m",
+        "robust": f"every anchor anywhere in +-{margin:g} m "
+                  f"({ws.n_corner_combinations} corner combinations)",
+    }
+    for label, grid in ws.regions.items():
+        lines.append(
+            f"  {label:<7} {grid.measure:10.4g} {unit}  ({100 * grid.fraction:5.1f} % of grid)"
+            f"  {describe.get(label, '')}"
+        )
+    if csv is not None:
+        frame = ws.to_frame()
+        for label in ws.regions:
+            frame[label] = frame[label].astype(int)
+        with atomic_output(csv) as tmp:
+            frame.to_csv(tmp, index=False, float_format="%.6g")
+        lines.append(f"  csv: {csv}")
+    if plot is not None:
+        plot_workspace(ws, plot)
+        lines.append(f"  plot: {plot}")
+    return "\n".join(lines)
+
+
+__all__ = [
+    "MAX_CORNER_COMBINATIONS",
+    "WorkspaceError",
+    "WorkspaceGrid",
+    "WorkspaceSet",
+    "corner_combinations",
+    "feasible_points",
+    "plot_workspace",
+    "static_wrench",
+    "workspace_command",
+    "workspace_regions",
+    "wrench_feasible_grid",
+]
