@@ -90,9 +90,10 @@ def _single_threaded_blas() -> Iterator[None]:
 class ProcessExecutor:
     """A local pool of worker processes (``concurrent.futures``, ``spawn`` start method).
 
-    A worker that dies (segfault, out of memory) breaks the pool; the tasks that were still
-    pending are then resubmitted to a fresh pool, and a task that was in a pool that broke
-    twice is reported through ``on_error`` so that the rest of the batch completes.
+    A worker that dies (segfault, out-of-memory killer, ``os._exit``) breaks the pool and every
+    unfinished task with it. The unfinished tasks are then run again one at a time in a
+    one-worker pool, where the task that breaks it is known to be the culprit: it is reported
+    through ``on_error`` and the others complete.
     """
 
     name = "process"
@@ -104,16 +105,14 @@ class ProcessExecutor:
 
     def imap(self, fn, tasks, on_error):  # type: ignore[no-untyped-def]
         """Yield ``(i, fn(tasks[i]))`` in completion order."""
-        pending = list(range(len(tasks)))
-        attempts = dict.fromkeys(pending, 0)
         ctx = multiprocessing.get_context("spawn")
+        pending = list(range(len(tasks)))
+        isolated = False
         while pending:
-            n = min(self.workers, len(pending))
+            n = 1 if isolated else min(self.workers, len(pending))
+            broken: list[int] = []
             with _single_threaded_blas(), ProcessPoolExecutor(n, mp_context=ctx) as pool:
                 futures = {pool.submit(fn, tasks[i]): i for i in pending}
-                for i in pending:
-                    attempts[i] += 1
-                pending = []
                 not_done = set(futures)
                 while not_done:
                     done, not_done = wait(not_done, return_when=FIRST_COMPLETED)
@@ -121,16 +120,19 @@ class ProcessExecutor:
                         i = futures[fut]
                         try:
                             result = fut.result()
-                        except BrokenProcessPool as err:
-                            if attempts[i] >= 2:
-                                yield i, on_error(i, err)
-                            else:
-                                pending.append(i)
+                        except BrokenProcessPool:
+                            broken.append(i)
                         except Exception as err:  # noqa: BLE001 - e.g. unpicklable result
                             yield i, on_error(i, err)
                         else:
                             yield i, result
-            pending.sort()
+            broken.sort()
+            if broken and isolated:
+                # one worker, tasks in submission order: the first unfinished one broke it
+                culprit = broken.pop(0)
+                yield culprit, on_error(culprit, BrokenProcessPool(
+                    "the worker process died while running this task"))
+            pending, isolated = broken, isolated or bool(broken)
 
 
 class DaskExecutor:

@@ -269,6 +269,19 @@ def toy_raise(ctx: RunContext) -> None:
         _ = 1 / 0
 
 
+def toy_exit(ctx: RunContext) -> None:
+    """Kill the worker process (``os._exit``) for the runs in ``params.exit_runs``: a crash
+    no ``try`` can catch, as a segfault or the out-of-memory killer would be. In the main
+    process (serial executor) it raises instead, so it never ends the batch itself."""
+    import multiprocessing
+    import os
+
+    if ctx.task.name in ctx.params.get("exit_runs", []):
+        if multiprocessing.parent_process() is None:
+            raise SimulationError(f"toy_exit in the main process (run {ctx.task.name})")
+        os._exit(17)
+
+
 # -- real steps -----------------------------------------------------------------------------
 from cableid.pipeline._real import (  # noqa: E402
     identify_step,
@@ -285,6 +298,7 @@ STEPS: dict[str, StepFunction] = {
     "toy_fit": toy_fit,
     "toy_fail": toy_fail,
     "toy_raise": toy_raise,
+    "toy_exit": toy_exit,
 }
 """Built-in steps by name."""
 
@@ -297,6 +311,7 @@ __all__ = [
     "simulate_step",
     "step_parameters",
     "toy_data",
+    "toy_exit",
     "toy_fail",
     "toy_fit",
     "toy_raise",

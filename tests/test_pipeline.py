@@ -1,0 +1,332 @@
+"""Batch pipeline framework: spec parsing, gates, executors, error isolation, reports.
+
+These tests use the small toy steps of :mod:`cableid.pipeline.steps` (a seeded straight-line
+fit and steps that fail on request), so they check the framework itself quickly; the science
+steps are tested in ``test_pipeline_real.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from cableid.errors import InputFileNotFoundError, PipelineError
+from cableid.pipeline import (
+    evaluate_gates,
+    expand_runs,
+    load_pipeline,
+    make_executor,
+    run_pipeline,
+    run_task,
+)
+from cableid.pipeline.gates import check_value
+from cableid.pipeline.results import RunResult
+from cableid.pipeline.spec import GateSpec, run_seed, slugify
+
+TOY = """
+name = "toy"
+seed = 3
+
+[[inputs]]
+name = "a"
+params = {{ count = 3, slope = 2.0, noise = 0.1 }}
+
+[[inputs]]
+name = "b"
+params = {{ count = 2, slope = 5.0, noise = 0.1, fail_runs = {fail_runs}, exit_runs = {exit_runs} }}
+
+[[steps]]
+step = "toy_data"
+[[steps]]
+step = "toy_fail"
+[[steps]]
+step = "toy_exit"
+[[steps]]
+step = "toy_fit"
+plot = {plot}
+
+[[gates]]
+name = "slope known"
+metric = "slope_std"
+max = {std_max}
+
+[[gates]]
+name = "steep"
+metric = "slope"
+min = 4.5
+inputs = ["b"]
+"""
+
+
+def write_toy(tmp_path: Path, *, fail_runs=(), exit_runs=(), std_max=0.05,
+              plot=False) -> Path:
+    path = tmp_path / "toy.toml"
+    path.write_text(TOY.format(fail_runs=json.dumps(list(fail_runs)),
+                               exit_runs=json.dumps(list(exit_runs)), std_max=std_max,
+                               plot=str(plot).lower()))
+    return path
+
+
+# -- spec -----------------------------------------------------------------------------------
+def test_spec_expands_runs_with_names_seeds_and_dirs(tmp_path):
+    spec = load_pipeline(write_toy(tmp_path))
+    assert spec.name == "toy" and spec.seed == 3
+    assert [s.step for s in spec.steps] == ["toy_data", "toy_fail", "toy_exit", "toy_fit"]
+    assert spec.steps[3].params == {"plot": False}
+    tasks = expand_runs(spec, tmp_path / "out")
+    assert [t.name for t in tasks] == ["a/00", "a/01", "a/02", "b/00", "b/01"]
+    assert [t.index for t in tasks] == list(range(5))
+    assert tasks[3].out_dir == tmp_path / "out" / "runs" / "b__00"
+    assert len({t.seed for t in tasks}) == 5
+    # the seed is a function of (pipeline seed, run name) only
+    assert tasks[1].seed == run_seed(3, "a/01")
+    assert run_seed(3, "a/01") != run_seed(4, "a/01")
+
+
+def test_slugify_is_filesystem_safe():
+    assert slugify("thesis3/run 01") == "thesis3__run_01"
+    assert slugify("lab4/x.y-z") == "lab4__x.y-z"
+
+
+def test_logs_globs_resolve_relative_to_the_pipeline_file(tmp_path, robot3):
+    from cableid.robot import save_robot
+
+    (tmp_path / "logs" / "sub").mkdir(parents=True)
+    for name in ("r1.mcap", "r2.mcap", "sub/r3.mcap", "notes.txt"):
+        (tmp_path / "logs" / name).write_bytes(b"x")
+    save_robot(robot3, tmp_path / "nominal.toml")
+    (tmp_path / "p").mkdir()
+    pipe = tmp_path / "p" / "logs.toml"
+    pipe.write_text(textwrap.dedent("""
+        [[inputs]]
+        name = "t3"
+        robot = "../nominal.toml"
+        logs = ["../logs", "../logs/**/*.mcap"]
+        [[steps]]
+        step = "identify"
+    """))
+    spec = load_pipeline(pipe)
+    assert spec.name == "logs"
+    logs = [p.relative_to(tmp_path).as_posix() for p in spec.inputs[0].logs]
+    assert logs == ["logs/r1.mcap", "logs/r2.mcap", "logs/sub/r3.mcap"]
+    assert spec.inputs[0].robot == (tmp_path / "nominal.toml").resolve()
+    names = [t.name for t in expand_runs(spec, tmp_path / "out")]
+    assert names == ["t3/r1", "t3/r2", "t3/r3"]
+
+
+BAD_SPECS = [
+    ("[[steps]]\nstep='toy_fit'\n", "inputs"),
+    ("[[inputs]]\nname='a'\n", "steps"),
+    ("[[inputs]]\nname='a'\n[[steps]]\nstep='nope'\n", "unknown step 'nope'"),
+    ("[[inputs]]\nname='a'\n[[steps]]\nstep='no.such.module:f'\n", "cannot be imported"),
+    ("colour='red'\n[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n", "unknown key 'colour'"),
+    ("[[inputs]]\nname='a'\n[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n", "duplicate"),
+    ("[[inputs]]\nname='a b'\n[[steps]]\nstep='toy_fit'\n", "name"),
+    ("[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n[[gates]]\nmetric='x'\n",
+     "needs 'min' and/or 'max'"),
+    ("[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n[[gates]]\nmetric='x'\nmin=2\nmax=1\n",
+     "min (2) is greater than max (1)"),
+    ("[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n[[gates]]\nmetric='x'\nmax=1\n"
+     "inputs=['zz']\n", "unknown input 'zz'"),
+    ("[[inputs]]\nname='a'\nlogs='nowhere/*.mcap'\nrobot='r.toml'\n[[steps]]\nstep='toy_fit'\n",
+     "robot file not found"),
+    ("[[inputs]]\nname='a'\nparams={count=0}\n[[steps]]\nstep='toy_fit'\n", "positive integer"),
+    ("[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n[outputs]\nplots='yes'\n",
+     "outputs.plots"),
+    ("seed=-1\n[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n", "seed"),
+]
+
+
+@pytest.mark.parametrize(("text", "needle"), BAD_SPECS)
+def test_bad_pipeline_files_raise_naming_the_key(tmp_path, text, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(PipelineError) as info:
+        load_pipeline(path)
+    assert needle in str(info.value)
+    assert str(path) in str(info.value)
+
+
+def test_glob_matching_nothing_and_invalid_robot_are_errors(tmp_path, robot3):
+    from cableid.robot import save_robot
+
+    save_robot(robot3, tmp_path / "nominal.toml")
+    (tmp_path / "broken.toml").write_text("name = 'x'\ndimension = 2\nmass = -1.0\n")
+    p = tmp_path / "p.toml"
+    p.write_text("[[inputs]]\nname='a'\nrobot='nominal.toml'\nlogs='none/*.mcap'\n"
+                 "[[steps]]\nstep='identify'\n")
+    with pytest.raises(PipelineError, match=r"no log matches 'none/\*\.mcap'"):
+        load_pipeline(p)
+    p.write_text("[[inputs]]\nname='a'\nrobot='broken.toml'\nparams={}\n"
+                 "[[steps]]\nstep='toy_fit'\n")
+    with pytest.raises(PipelineError, match="missing key 'gravity'"):
+        load_pipeline(p)
+
+
+def test_missing_and_non_toml_pipeline_files(tmp_path):
+    with pytest.raises(InputFileNotFoundError, match="pipeline file not found"):
+        load_pipeline(tmp_path / "absent.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b"\x89PNG not toml [[[")
+    with pytest.raises(PipelineError, match="not a valid TOML pipeline file"):
+        load_pipeline(bad)
+
+
+# -- gates ----------------------------------------------------------------------------------
+finite = st.floats(-1e6, 1e6, allow_nan=False)
+
+
+@given(finite, st.one_of(st.none(), finite), st.one_of(st.none(), finite))
+def test_check_value_is_the_closed_interval(v, lo, hi):
+    expected = (lo is None or v >= lo) and (hi is None or v <= hi)
+    assert check_value(v, lo, hi) is expected
+
+
+def test_check_value_rejects_nan():
+    assert not check_value(math.nan, None, 1.0)
+    assert not check_value(math.nan, None, None)
+
+
+def _result(name, inp, metrics, status="ok"):
+    return RunResult(name=name, input=inp, index=0, seed=0, status=status,
+                     error=None if status == "ok" else "SimulationError: boom",
+                     failed_step=None if status == "ok" else "simulate", metrics=metrics)
+
+
+def test_gates_pass_fail_not_applicable_and_typos():
+    runs = [_result("a/0", "a", {"x": 1.0, "f": 3.0}), _result("a/1", "a", {"x": 2.5}),
+            _result("b/0", "b", {"x": 0.1}), _result("b/1", "b", {}, status="error")]
+    gates = [GateSpec("x small", "x", max=2.0), GateSpec("friction", "f", max=5.0),
+             GateSpec("typo", "xx", max=1.0, inputs=("b",))]
+    out = {(g.run, g.gate): g for g in evaluate_gates(runs, gates)}
+    assert out[("a/0", "x small")].status == "pass"
+    fail = out[("a/1", "x small")]
+    assert fail.status == "fail" and fail.value == 2.5
+    assert "run a/1" in fail.message and "'x small'" in fail.message and "2.5" in fail.message
+    assert out[("a/1", "friction")].status == "n/a"  # produced by another run: not applicable
+    assert out[("b/0", "typo")].status == "fail"      # produced by no run: a typo
+    assert "no run produces metric 'xx'" in out[("b/0", "typo")].message
+    assert ("a/0", "typo") not in out                  # gate restricted to input b
+    assert out[("b/1", "completed")].status == "fail"
+    assert "failed in step 'simulate'" in out[("b/1", "completed")].message
+    assert ("b/1", "x small") not in out
+
+
+# -- executors, results, isolation ----------------------------------------------------------
+def test_toy_fit_recovers_the_line_with_the_closed_form_std(tmp_path):
+    spec = load_pipeline(write_toy(tmp_path))
+    task = expand_runs(spec, tmp_path / "out")[3]   # b/00: slope 5, noise 0.1, n 200
+    res = run_task(task)
+    assert res.ok, res.error
+    # closed form: std(slope) = sigma / sqrt(sum (x - mean x)^2), x = linspace(0, 1, 200)
+    x = np.linspace(0, 1, 200)
+    std = 0.1 / math.sqrt(np.sum((x - x.mean()) ** 2))
+    assert res.metrics["slope_std"] == pytest.approx(std, rel=0.15)
+    assert abs(res.metrics["slope"] - 5.0) < 4 * std
+    assert res.metrics["residual_rms"] == pytest.approx(0.1, rel=0.15)
+    # a run is a pure function of its task
+    assert run_task(task).metrics == res.metrics
+
+
+def test_unknown_executor_and_bad_options():
+    with pytest.raises(PipelineError, match="unknown executor 'threads'"):
+        make_executor("threads")
+    with pytest.raises(PipelineError, match="--scheduler needs --executor dask"):
+        make_executor("process", scheduler="tcp://127.0.0.1:8786")
+    with pytest.raises(PipelineError, match="at least 1"):
+        make_executor("process", workers=0)
+
+
+def test_executors_give_identical_results_and_isolate_a_failing_run(tmp_path):
+    """serial, process pool and a real Dask LocalCluster: same metrics, same failures."""
+    path = write_toy(tmp_path, fail_runs=["b/01"])
+    batches = {ex: run_pipeline(path, tmp_path / ex, executor=ex, workers=2, progress=False)
+               for ex in ("serial", "process", "dask")}
+    ref = batches["serial"]
+    assert [r.name for r in ref.runs] == ["a/00", "a/01", "a/02", "b/00", "b/01"]
+    assert [r.status for r in ref.runs] == ["ok", "ok", "ok", "ok", "error"]
+    assert "toy failure requested" in ref.run("b/01").error
+    assert ref.run("b/01").failed_step == "toy_fail"
+    assert not ref.passed
+    assert [(g.run, g.gate) for g in ref.failures] == [("b/01", "completed")]
+    for name, batch in batches.items():
+        assert batch.executor == name
+        assert [r.name for r in batch.runs] == [r.name for r in ref.runs]
+        for a, b in zip(ref.runs, batch.runs, strict=True):
+            assert (a.status, a.error, a.seed) == (b.status, b.error, b.seed)
+            assert a.metrics == b.metrics       # bit-identical, whichever executor
+        assert [g.to_dict() for g in batch.gates] == [g.to_dict() for g in ref.gates]
+
+
+def test_a_worker_that_dies_is_reported_and_the_others_complete(tmp_path):
+    path = write_toy(tmp_path, exit_runs=["b/00"])
+    batch = run_pipeline(path, tmp_path / "out", executor="process", workers=2,
+                         progress=False)
+    status = {r.name: r.status for r in batch.runs}
+    assert status == {"a/00": "ok", "a/01": "ok", "a/02": "ok", "b/00": "error", "b/01": "ok"}
+    assert "worker process died" in batch.run("b/00").error
+    ref = run_task(expand_runs(load_pipeline(path), tmp_path / "x")[4])
+    assert batch.run("b/01").metrics == ref.metrics
+
+
+def test_an_unexpected_exception_is_reported_with_its_location(tmp_path):
+    path = tmp_path / "raise.toml"
+    path.write_text("[[inputs]]\nname='a'\nparams={count=2, fail_runs=['a/00']}\n"
+                    "[[steps]]\nstep='toy_data'\n[[steps]]\nstep='toy_raise'\n"
+                    "[[steps]]\nstep='toy_fit'\n")
+    batch = run_pipeline(path, tmp_path / "out", executor="serial", progress=False)
+    bad, good = batch.runs
+    assert bad.status == "error" and bad.failed_step == "toy_raise"
+    assert bad.error.startswith("ZeroDivisionError") and "steps.py:" in bad.error
+    assert good.ok and "slope" in good.metrics
+
+
+def test_a_failing_gate_fails_the_batch(tmp_path):
+    batch = run_pipeline(write_toy(tmp_path, std_max=0.01), tmp_path / "out",
+                         executor="serial", progress=False)
+    assert all(r.ok for r in batch.runs)
+    assert not batch.passed
+    failed = {(g.run, g.gate) for g in batch.failures}
+    assert failed == {(f"{i}", "slope known") for i in
+                      ("a/00", "a/01", "a/02", "b/00", "b/01")}
+    ok = run_pipeline(write_toy(tmp_path, std_max=0.05), tmp_path / "out2",
+                      executor="serial", progress=False)
+    assert ok.passed and ok.failures == ()
+
+
+# -- reports --------------------------------------------------------------------------------
+def test_reports_json_markdown_html_png(tmp_path):
+    batch = run_pipeline(write_toy(tmp_path, fail_runs=["b/01"], plot=True), tmp_path / "out",
+                         executor="serial", progress=False)
+    out = tmp_path / "out"
+    data = json.loads((out / "batch.json").read_text())
+    assert data["name"] == "toy" and data["passed"] is False
+    assert data["n_runs"] == 5 and data["n_failed_runs"] == 1
+    assert [r["name"] for r in data["runs"]] == [r.name for r in batch.runs]
+    assert data["runs"][0]["metrics"] == pytest.approx(dict(batch.runs[0].metrics))
+    assert data["failures"][0]["run"] == "b/01"
+    assert data["reports"]["markdown"] == "report.md"
+    md = (out / "report.md").read_text()
+    assert "# cableid batch `toy`: FAILED" in md
+    for r in batch.runs:
+        assert f"| {r.name} |" in md
+    assert "| b/01 | error in toy_fail |" in md
+    assert "slope_std" in md   # gated metrics get a column
+    html = (out / "report.html").read_text()
+    assert html.startswith("<!doctype html>") and "b/01" in html and "FAILED" in html
+    png = out / "runs" / "a__00" / "residuals.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "![Identification residuals](runs/a__00/residuals.png)" in md
+    run_md = (out / "runs" / "a__00" / "report.md").read_text()
+    assert "![Identification residuals](residuals.png)" in run_md
+    frame = batch.to_frame()
+    assert list(frame.index) == [r.name for r in batch.runs]
+    assert frame.loc["b/01", "status"] == "error"
+    assert frame.loc["a/00", "slope"] == batch.runs[0].metrics["slope"]
