@@ -239,6 +239,8 @@ def _truth_vector(names: list[str], truth: Any) -> np.ndarray | None:
 
 
 # -- validate -------------------------------------------------------------------------------
+_NOT_RESULTS = frozenset({"wall_time_s", "dt", "duration"})
+"""Summary keys that are settings or timings, not reproducible results."""
 _ERROR_KEYS = ("l2_error", "max_error_first_5s", "max_error_last_5s", "final_anchor_error")
 
 
@@ -261,7 +263,9 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
     target : list of float, optional
         Set point [m] (default: the simulator's, thesis (6, -10) for planar robots).
     **options
-        Further keyword arguments of :func:`cableid.simulation.simulate` (``dt`` ...).
+        Further keyword arguments of :func:`cableid.simulation.simulate` (``dt``,
+        ``compensation``, ``friction_estimation``, ``start`` ...); a ``gains`` table becomes
+        :class:`cableid.controllers.Gains`.
     """
     from cableid.simulation import simulate
 
@@ -274,6 +278,13 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
         raise PipelineError("step 'validate' needs 'identify' before it")
     models = {"nominal": ctx.robot(), "calibrated": ctx.data["calibrated"]}
     kwargs = dict(options)
+    if isinstance(kwargs.get("gains"), dict):
+        from cableid.controllers import Gains
+
+        try:
+            kwargs["gains"] = Gains(**kwargs["gains"])
+        except TypeError as err:
+            raise PipelineError(f"step 'validate': gains: {err}") from None
     if target is not None:
         kwargs["target"] = np.asarray(target, dtype=float)
     if "seed" in inspect.signature(simulate).parameters:
@@ -286,6 +297,8 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
         summary = dict(res.summary())
         summaries[label] = summary
         for k, v in summary.items():
+            if k in _NOT_RESULTS:
+                continue
             if isinstance(v, int | float) and not isinstance(v, bool):
                 ctx.metrics[f"{label}.{k}"] = float(v)
         tr = _trace(res, kwargs.get("target"), truth.dimension)
@@ -333,7 +346,9 @@ def _trace(res: Any, target: Any, d: int) -> tuple[np.ndarray, np.ndarray, np.nd
         t, p = np.asarray(run.pose_t, float), np.asarray(run.pose, float)
     if t is None or p is None or p.ndim != 2:
         return None
-    tgt = getattr(res, "target", None)
+    tgt = getattr(res, "p_des", None)
+    if tgt is None:
+        tgt = getattr(res, "target", None)
     if tgt is None:
         tgt = target
     if tgt is None:

@@ -18,6 +18,8 @@ A pipeline file says *what* to run; :mod:`cableid.pipeline.run` says how. Layout
     trajectory = "excitation"
     encoding = "ros2"           # or "json"
     [inputs.params]             # free-form values handed to every step of these runs
+    [inputs.steps.validate]     # step parameters for this input only (override [[steps]])
+    target = [0.5, -0.4]
 
     [[steps]]                   # executed in order for every run
     step = "simulate"           # a built-in step name, or "package.module:function"
@@ -62,7 +64,7 @@ from cableid._files import check_readable
 from cableid.errors import CableidError, PipelineError
 
 _TOP_KEYS = {"name", "description", "seed", "inputs", "steps", "gates", "outputs"}
-_INPUT_KEYS = {"name", "robot", "truth", "logs", "topics", "simulate", "params"}
+_INPUT_KEYS = {"name", "robot", "truth", "logs", "topics", "simulate", "params", "steps"}
 _SIM_KEYS = {
     "count", "duration", "trajectory", "encoding", "noise", "pose_rate", "cable_rate",
     "friction", "tension", "command", "velocity", "radius", "accel",
@@ -109,6 +111,12 @@ class InputSpec:
     simulate: SimulateSpec | None = None
     count: int = 1
     params: Mapping[str, Any] = field(default_factory=dict)
+    step_params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+    def params_for(self, step: StepSpec) -> dict[str, Any]:
+        """The parameters of ``step`` for this input: the pipeline's, overridden by the
+        input's ``[inputs.steps.<step>]`` table."""
+        return {**step.params, **self.step_params.get(step.step, {})}
 
     @property
     def kind(self) -> str:
@@ -323,6 +331,11 @@ def _parse_input(base: Path, raw: Any, k: int, seen: set[str]) -> InputSpec:
     params = raw.get("params", {})
     if not isinstance(params, dict):
         raise _fail(f"{where}.params", "must be a table")
+    step_params = raw.get("steps", {})
+    if not isinstance(step_params, dict) or not all(
+        isinstance(v, dict) for v in step_params.values()
+    ):
+        raise _fail(f"{where}.steps", "must hold one table per step ([inputs.steps.validate])")
     if "logs" in raw and "simulate" in raw:
         raise _fail(where, "give either 'logs' or 'simulate', not both")
     logs: tuple[Path, ...] = ()
@@ -358,7 +371,8 @@ def _parse_input(base: Path, raw: Any, k: int, seen: set[str]) -> InputSpec:
     else:
         count = _count(params.get("count", 1), f"{where}.params.count")
     return InputSpec(name=name, robot=robot, truth=truth, logs=logs, topics=topics,
-                     simulate=sim, count=count, params=dict(params))
+                     simulate=sim, count=count, params=dict(params),
+                     step_params={k: dict(v) for k, v in step_params.items()})
 
 
 def _parse_step(raw: Any, k: int) -> StepSpec:
@@ -444,6 +458,12 @@ def parse_pipeline(data: Mapping[str, Any], path: str | Path) -> PipelineSpec:
     if not isinstance(raw_steps, list) or not raw_steps:
         raise _fail("steps", "the pipeline needs at least one [[steps]] table")
     steps = tuple(_parse_step(raw, k) for k, raw in enumerate(raw_steps))
+    names = {s.step for s in steps}
+    for inp in inputs:
+        for step in inp.step_params:
+            if step not in names:
+                raise _fail(f"input {inp.name!r}.steps",
+                            f"step {step!r} is not in the pipeline's steps {sorted(names)}")
     raw_gates = data.get("gates", [])
     if not isinstance(raw_gates, list):
         raise _fail("gates", "must be an array of tables ([[gates]])")

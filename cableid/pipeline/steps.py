@@ -137,7 +137,7 @@ def run_task(task: RunTask) -> RunResult:
         t = time.perf_counter()
         try:
             fn = resolve_step(step.step)
-            fn(ctx, **dict(step.params))
+            fn(ctx, **task.input.params_for(step))
         except CableidError as err:
             status, error, failed = "error", f"{type(err).__name__}: {err}", step.step
         except Exception as err:  # noqa: BLE001 - isolate the run, report what broke
