@@ -258,3 +258,27 @@ def test_mixed_encodings_in_one_file(tmp_path):
     assert back.report.streams["pose"].encodings == ("json",)
     assert back.report.streams["cable_state"].encodings == ("cdr",)
     assert_same_run(run, back)
+
+
+@pytest.mark.parametrize("encoding", ["ros2", "json"])
+def test_third_party_validator_finds_nothing(tmp_path, encoding):
+    """``pymcap-cli doctor`` (strict message order): no errors, warnings or infos."""
+    import json
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("pymcap-cli")
+    exe = exe if exe.exists() else shutil.which("pymcap-cli")
+    if exe is None:
+        pytest.skip("pymcap-cli not installed")
+    path = write_run(tmp_path / "v.mcap", make_run(n_cable=300, n_pose=30), ROBOT4,
+                     encoding=encoding)
+    proc = subprocess.run([str(exe), "doctor", str(path), "--strict-message-order",
+                           "--format", "jsonl"], capture_output=True, text=True, timeout=120)
+    lines = [json.loads(x) for x in proc.stdout.splitlines() if x.startswith("{")]
+    summary = [x for x in lines if x["type"] == "summary"][0]
+    assert proc.returncode == 0, proc.stdout
+    assert (summary["errors"], summary["warnings"], summary["info"]) == (0, 0, 0)
+    assert summary["messages"] == 300 + 30 + 300
