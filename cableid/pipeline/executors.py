@@ -162,6 +162,7 @@ class DaskExecutor:
 
         logging.getLogger("distributed").setLevel(logging.ERROR)
         if self.scheduler:
+            _check_reachable(self.scheduler)
             try:
                 client = Client(self.scheduler, timeout="10s")
             except (OSError, TimeoutError) as err:
@@ -195,6 +196,23 @@ class DaskExecutor:
                     yield i, on_error(i, err)
                 else:
                     yield i, result
+
+
+def _check_reachable(address: str) -> None:
+    """Fail fast (instead of after Dask's connection timeout) when nothing listens there."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    if parts.scheme not in ("tcp", "tls") or not parts.hostname or not parts.port:
+        return  # other transports (inproc, ucx ...): let Dask judge
+    try:
+        with socket.create_connection((parts.hostname, parts.port), timeout=3.0):
+            pass
+    except OSError as err:
+        raise PipelineError(
+            f"cannot connect to the Dask scheduler {address!r} ({err.strerror or err})"
+        ) from None
 
 
 def make_executor(name: str = "process", *, workers: int | None = None,

@@ -1,0 +1,60 @@
+"""The main job: ``python -m cableid.demo --out out`` (what ``make demo`` runs).
+
+Runs ``pipelines/default.toml`` — calibration of the bundled logs in ``data/logs/`` and
+closed-loop validation of each calibration — and prints where the report is
+(``out/demo/report.md``, ``report.html``, ``batch.json``, plots under ``out/demo/``).
+
+The exit status is 0 when the report was written, even if a gate failed (the report and the
+console say which); it is non-zero only when the demo could not run at all. Use
+``cableid batch`` for a run that must fail on a gate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_PIPELINE = REPO / "pipelines" / "default.toml"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the demo pipeline; returns the exit status."""
+    parser = argparse.ArgumentParser(prog="python -m cableid.demo",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("out"),
+                        help="output directory (the report goes to OUT/demo/)")
+    parser.add_argument("--pipeline", type=Path, default=DEFAULT_PIPELINE,
+                        help="pipeline file (default: pipelines/default.toml)")
+    parser.add_argument("--executor", default="process", help="process, dask or serial")
+    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+
+    from cableid.errors import CableidError
+    from cableid.pipeline import run_pipeline
+
+    out = args.out / "demo"
+    try:
+        batch = run_pipeline(args.pipeline, out, executor=args.executor, workers=args.workers,
+                             progress=not args.quiet)
+    except CableidError as err:
+        sys.stderr.write(f"cableid.demo: error: {err}\n")
+        return 2
+    print(batch.to_frame().drop(columns=["error"]).to_string(float_format=lambda v: f"{v:.4g}")
+          if not args.quiet else "", end="\n" if not args.quiet else "")
+    n_ok = sum(1 for r in batch.runs if r.ok)
+    print(f"{len(batch.runs)} runs ({n_ok} completed), "
+          f"{'all gates passed' if batch.passed else f'{len(batch.failures)} gate failures'}, "
+          f"{batch.elapsed:.1f} s")
+    for g in batch.failures:
+        print(f"  gate failed: {g.message}")
+    print(f"report: {batch.reports['markdown']}")
+    if "html" in batch.reports:
+        print(f"        {batch.reports['html']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
