@@ -1,0 +1,213 @@
+"""Position controllers of thesis ch. 4 with internal tensions (and ch. 5 friction compensation).
+
+Four laws, each producing a wrench ``F`` that is mapped to tensions by the pseudo-inverse of
+the structure matrix the controller believes, ``tau = A^+ F + tau_0`` (eq. 2.22), and clipped
+to the cable bounds:
+
+- ``pid``: ``F = -Kp e - Kv e_dot - Ki int e`` with the inexact ``A~`` and ``tau~_0`` of the
+  initial anchors (eq. 4.110-4.111; the thesis prints ``-Ki int -e`` in 4.110 and ``-Ki int e``
+  in 4.111, only the latter is stabilising);
+- ``pda``: ``F = -Kp e - Kv e_dot`` (eq. 4.71), adaptive;
+- ``smsata``: ``F = M (-lambda p_dot - K1 sat(s/eps))``, ``s = e_dot + lambda e`` (eq. 4.42);
+- ``ba``: ``F = M (-K^2 e_1 - 2K e_2 + p_dd_d)`` (eq. 4.109), adaptive.
+
+All laws add gravity compensation ``-m g`` and the feed-forward ``m p_dd_d`` of the model
+(both zero in the thesis' horizontal set-point runs). The adaptive ones recompute ``A^`` and
+``tau^_0`` from the online anchor estimates (certainty equivalence, :mod:`cableid.simulation`).
+
+This module holds the gains and the pure, vectorised reference maths; the simulator runs the
+same maths compiled (``cableid.simulation._kernel``) and a test checks that both agree.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from cableid.errors import CableidError
+from cableid.kinematics import cable_vectors
+from cableid.tension import homogeneous_3cable, homogeneous_4cable
+
+CONTROLLERS = ("pid", "pda", "smsata", "ba")
+"""Controller names of the ``simulate`` command line."""
+ADAPTIVE = frozenset({"pda", "smsata", "ba"})
+"""Controllers that estimate the anchors online."""
+TAU0_METHODS = ("auto", "thesis", "closed_form")
+
+
+class ControllerError(CableidError, ValueError):
+    """Unknown controller or invalid gains."""
+
+
+def thesis_ba_gain(l2: float = 16.3084, e0: float = math.hypot(6.0, 10.0)) -> float:
+    """Backstepping gain ``K`` [1/s] the thesis does not give, chosen to match its L2 error.
+
+    With an exact model the BA closed loop is ``e'' + 2K e' + K^2 e = 0`` (double pole at -K),
+    so from rest ``int |e|^2 dt = 1.25 |e0|^2 / K``; solving for the thesis' reported
+    ``L2(e) = 16.3084`` (Table 4.2) gives ``K = 1.25 |e0|^2 / L2^2`` = 0.639 1/s.
+    """
+    return 1.25 * e0**2 / l2**2
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Controller gains and internal-tension constants (defaults: thesis Tables 4.1 / 4.3).
+
+    Attributes
+    ----------
+    kp, kv, ki : float
+        PD/PID gains [N/m], [N s/m], [N/(m s)] (thesis 5.0, 30.0, 0.01).
+    lam, k1, eps : float
+        Sliding surface pole [1/s], switching gain [m/s^2], boundary layer [m/s]
+        (thesis 0.2, 9.0, 5).
+    kb : float
+        Backstepping gain K [1/s] (not in the thesis; see :func:`thesis_ba_gain`).
+    alpha : float
+        Internal-tension constant of the 3-cable robot, eq. 3.5 [N/m^3] (thesis 0.1).
+    alpha1, alpha2 : float
+        Constants of the 4-cable robot, eq. 3.9 [N/m^4] (thesis 0.006).
+    tau0 : str
+        ``"thesis"`` (eq. 3.5 / 3.9, planar 3- and 4-cable robots only), ``"closed_form"``
+        (projection of the middle of the bounds onto the nullspace, any robot) or ``"auto"``
+        (thesis where it applies, closed form elsewhere).
+    """
+
+    kp: float = 5.0
+    kv: float = 30.0
+    ki: float = 0.01
+    lam: float = 0.2
+    k1: float = 9.0
+    eps: float = 5.0
+    kb: float = thesis_ba_gain()
+    alpha: float = 0.1
+    alpha1: float = 0.006
+    alpha2: float = 0.006
+    tau0: str = "auto"
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kv", "ki", "lam", "k1", "eps", "kb", "alpha", "alpha1", "alpha2"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ControllerError(f"gain {name} must be a finite number, got {v!r}")
+            if v < 0 or (name in ("eps",) and v == 0):
+                raise ControllerError(f"gain {name} must be positive, got {v}")
+            object.__setattr__(self, name, float(v))
+        if self.tau0 not in TAU0_METHODS:
+            raise ControllerError(f"tau0 must be one of {TAU0_METHODS}, got {self.tau0!r}")
+
+    def replace(self, **changes: float | str) -> Gains:
+        """A copy with some gains changed."""
+        return replace(self, **changes)  # type: ignore[arg-type]
+
+
+def check_controller(name: str) -> str:
+    """Return ``name`` lower-cased if it is a known controller, else raise ControllerError."""
+    key = str(name).strip().lower()
+    if key not in CONTROLLERS:
+        raise ControllerError(
+            f"unknown controller {name!r}; expected one of {', '.join(CONTROLLERS)}")
+    return key
+
+
+def tau0_method(gains: Gains, n: int, d: int) -> str:
+    """The internal-tension method used for an ``n``-cable, ``d``-D robot."""
+    thesis_ok = d == 2 and n in (3, 4)
+    if gains.tau0 == "thesis" and not thesis_ok:
+        raise ControllerError(
+            f"tau0='thesis' needs a planar 3- or 4-cable robot, got n={n}, dimension={d}")
+    if gains.tau0 == "closed_form" or not thesis_ok:
+        return "closed_form"
+    return "thesis3" if n == 3 else "thesis4"
+
+
+def control_wrench(controller: str, e: np.ndarray, e_dot: np.ndarray, e_int: np.ndarray,
+                   gains: Gains, mass: float, gravity: np.ndarray | None = None,
+                   a_des: np.ndarray | None = None) -> np.ndarray:
+    """Wrench ``F`` [N] the controller asks of the cables, vectorised over samples.
+
+    Parameters
+    ----------
+    controller : {"pid", "pda", "smsata", "ba"}
+    e, e_dot, e_int : ndarray, shape (..., d)
+        Position error ``p - p_d`` [m], its rate [m/s] and integral [m s].
+    gains : Gains
+    mass : float
+        Model mass [kg].
+    gravity, a_des : ndarray, shape (d,) or (..., d), optional
+        Model gravity [m/s^2] (compensated) and desired acceleration (feed-forward).
+    """
+    kind = check_controller(controller)
+    e = np.asarray(e, dtype=float)
+    e_dot = np.asarray(e_dot, dtype=float)
+    g = np.zeros(e.shape[-1]) if gravity is None else np.asarray(gravity, dtype=float)
+    ff = mass * ((0.0 if a_des is None else np.asarray(a_des, dtype=float)) - g)
+    if kind == "pid":
+        return ff - gains.kp * e - gains.kv * e_dot - gains.ki * np.asarray(e_int, dtype=float)
+    if kind == "pda":
+        return ff - gains.kp * e - gains.kv * e_dot
+    if kind == "smsata":
+        s = e_dot + gains.lam * e
+        return ff + mass * (-gains.lam * e_dot - gains.k1 * np.clip(s / gains.eps, -1.0, 1.0))
+    return ff + mass * (-gains.kb**2 * e - 2.0 * gains.kb * e_dot)
+
+
+def internal_tensions(anchors: np.ndarray, p: np.ndarray, gains: Gains,
+                      tmin: np.ndarray, tmax: np.ndarray) -> np.ndarray:
+    """Internal tensions ``tau_0`` [N] (nullspace of the model's ``A``), shape (..., n).
+
+    ``anchors`` (n, d) are the anchors the controller believes, ``p`` (..., d) the poses.
+    """
+    anchors = np.asarray(anchors, dtype=float)
+    p = np.asarray(p, dtype=float)
+    n, d = anchors.shape
+    method = tau0_method(gains, n, d)
+    if method == "thesis3":
+        t0 = homogeneous_3cable(anchors, p, gains.alpha)
+        b = cable_vectors(anchors, p)
+        c = np.cross(b[..., 1, :], b[..., 2, :]) + np.cross(b[..., 2, :], b[..., 0, :]) \
+            + np.cross(b[..., 0, :], b[..., 1, :])
+        return np.where(c[..., None] >= 0, t0, -t0)
+    if method == "thesis4":
+        return homogeneous_4cable(anchors, p, gains.alpha1, gains.alpha2)
+    b = cable_vectors(anchors, p)
+    u = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    tmin = np.asarray(tmin, dtype=float)
+    tmax = np.asarray(tmax, dtype=float)
+    tm = np.where(np.isfinite(tmax), 0.5 * (tmin + tmax), 2.0 * tmin + 1.0)
+    w = np.einsum("...nd,n->...d", u, tm)
+    M = np.einsum("...nd,...ne->...de", u, u)
+    y = np.linalg.solve(M, w[..., None])[..., 0]
+    return tm - np.einsum("...nd,...d->...n", u, y)
+
+
+def command_tensions(anchors: np.ndarray, p: np.ndarray, wrench: np.ndarray, gains: Gains,
+                     tmin: np.ndarray, tmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tensions ``clip(A^+ F + tau_0, tmin, tmax)`` [N] and a saturation mask, (..., n).
+
+    ``A`` is built from the believed ``anchors`` (n, d) at poses ``p`` (..., d).
+    """
+    anchors = np.asarray(anchors, dtype=float)
+    p = np.asarray(p, dtype=float)
+    b = cable_vectors(anchors, p)
+    u = b / np.linalg.norm(b, axis=-1, keepdims=True)  # (..., n, d) = A^T
+    M = np.einsum("...nd,...ne->...de", u, u)
+    y = np.linalg.solve(M, np.asarray(wrench, dtype=float)[..., None])[..., 0]
+    tau = np.einsum("...nd,...d->...n", u, y) + internal_tensions(anchors, p, gains, tmin, tmax)
+    clipped = np.clip(tau, tmin, tmax)
+    return clipped, clipped != tau
+
+
+__all__ = [
+    "ADAPTIVE",
+    "CONTROLLERS",
+    "ControllerError",
+    "Gains",
+    "check_controller",
+    "command_tensions",
+    "control_wrench",
+    "internal_tensions",
+    "tau0_method",
+    "thesis_ba_gain",
+]

@@ -1,0 +1,554 @@
+"""Closed-loop simulation: :func:`simulate` and its :class:`SimulationResult`.
+
+The plant (the truth) is a point-mass platform pulled by cables that only pull (a cable
+whose tension would be negative goes slack and is counted), with winch friction per cable and
+optional capstan pulley friction. The controller believes a *model* robot: its anchors are the
+initial guesses that adaptive controllers refine online. Anchor estimation uses the force
+balance ``sum_i w_i a_i = p + m (p_dd - g) / s`` with ``w_i = (tau_i / l_i) / s`` and
+``s = sum_i tau_i / l_i`` (measured tensions, encoder lengths plus the model's offsets, camera
+pose and the platform acceleration); with ``dynamic=False`` the acceleration term is dropped,
+which is the thesis' static model (eq. 3.10-3.14) and is biased while the platform moves.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from cableid.controllers import (
+    ADAPTIVE,
+    Gains,
+    check_controller,
+    internal_tensions,
+    tau0_method,
+)
+from cableid.errors import SimulationError
+from cableid.friction import Capstan, CoulombViscous, Dahl, FrictionModel, LuGre
+from cableid.robot import FRICTION_IDENTIFIED, Robot, StribeckFriction
+from cableid.simulation import _kernel as K
+from cableid.simulation.metrics import summary_metrics
+from cableid.simulation.sensors import SensorNoise, sample_streams
+from cableid.simulation.trajectories import SetPoint, Trajectory
+
+ESTIMATORS = ("rls", "gradient", "kalman", "none")
+"""Online anchor estimators of the ``simulate`` command line."""
+INTEGRATORS = ("rk4", "dopri")
+THESIS_TARGET = (6.0, -10.0)
+"""Default set point (thesis ch. 4) [m]."""
+T0_NS = 1_765_000_000_000_000_000
+"""Epoch ns of time 0 of simulated logs (large, like real UNIX stamps)."""
+DEFAULT_FRICTION_CONSTANTS = (0.01, 0.05, 0.002)
+"""``(vs1, vs2, psi)`` [m/s] used for compensation when the model has no friction table."""
+
+
+@dataclass(frozen=True)
+class Adaptation:
+    """Hyper-parameters of the online estimators (continuous time, thesis ch. 3-5).
+
+    Attributes
+    ----------
+    beta : float
+        RLS forgetting factor [1/s], ``P_dot = beta P - P phi phi^T P / m_s^2`` (thesis 1).
+    p0 : float
+        Initial anchor covariance ``P(0) = p0 I``.
+    normalise : float
+        ``alpha`` of the normalising signal ``m_s^2 = 1 + alpha phi^T phi``.
+    p_max : float
+        Bound on ``trace P``: forgetting stops above it (no covariance wind-up at rest).
+    gamma : float
+        Gradient adaptation gain (thesis 6).
+    q, r : float
+        Kalman-Bucy random-walk intensity and measurement-noise intensity.
+    dynamic : bool
+        Include the ``m (p_dd - g) / s`` term of the force balance (False: thesis' static
+        model).
+    friction_beta, friction_p0, friction_normalise, friction_p_max : float
+        The same for the per-cable friction RLS (eq. 5.25-5.28).
+    """
+
+    beta: float = 1.0
+    p0: float = 100.0
+    normalise: float = 1.0
+    p_max: float = 300.0
+    gamma: float = 6.0
+    q: float = 1e-3
+    r: float = 1e-2
+    dynamic: bool = True
+    friction_beta: float = 0.0
+    friction_p0: float = 1e3
+    friction_normalise: float = 1.0
+    friction_p_max: float = 1e4
+
+    def __post_init__(self) -> None:
+        for name in ("beta", "p0", "normalise", "p_max", "gamma", "q", "r", "friction_beta",
+                     "friction_p0", "friction_normalise", "friction_p_max"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise SimulationError(f"adaptation {name} must be a finite number >= 0, "
+                                      f"got {v!r}")
+        if self.r <= 0 or self.p0 <= 0:
+            raise SimulationError("adaptation r and p0 must be positive")
+
+
+def _check_estimator(name: str | None, controller: str) -> str:
+    key = "none" if name is None else str(name).strip().lower()
+    if key not in ESTIMATORS:
+        raise SimulationError(
+            f"unknown estimator {name!r}; expected one of {', '.join(ESTIMATORS)}")
+    return "none" if controller not in ADAPTIVE else key
+
+
+def _match_model(plant: Robot, model: Robot) -> Robot:
+    """``model`` with its cables in the plant's order; errors on name/dimension mismatch."""
+    if plant.dimension != model.dimension:
+        raise SimulationError(
+            f"plant and model have different dimensions: {plant.dimension} vs {model.dimension}")
+    if set(plant.cable_names) != set(model.cable_names) or plant.n_cables != model.n_cables:
+        raise SimulationError(
+            f"plant and model have different cable names: {list(plant.cable_names)} vs "
+            f"{list(model.cable_names)}")
+    if plant.cable_names == model.cable_names:
+        return model
+    order = [model.cable_index(c) for c in plant.cable_names]
+    from dataclasses import replace
+
+    return replace(model, cables=tuple(model.cables[i] for i in order))
+
+
+def _plant_friction(plant: Robot, friction: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Kernel codes (n,) and parameters (n, N_FRP) of the plant's winch friction."""
+    n = plant.n_cables
+    if friction is None:
+        models: list[Any] = [c.friction for c in plant.cables]
+    elif isinstance(friction, str):
+        if friction != "none":
+            raise SimulationError(f"friction must be a model, a list of models or 'none', "
+                                  f"got {friction!r}")
+        models = [None] * n
+    elif isinstance(friction, Sequence):
+        models = list(friction)
+        if len(models) != n:
+            raise SimulationError(f"expected {n} friction models, got {len(models)}")
+    else:
+        models = [friction] * n
+    codes = np.zeros(n, dtype=np.int64)
+    prm = np.zeros((n, K.N_FRP))
+    for i, m in enumerate(models):
+        if m is None:
+            continue
+        if isinstance(m, StribeckFriction):
+            codes[i] = K.FR_STRIBECK
+            prm[i, :8] = [*m.theta, m.stribeck_velocity_1, m.stribeck_velocity_2, m.deadband]
+        elif isinstance(m, CoulombViscous):
+            codes[i] = K.FR_COULOMB_VISCOUS
+            prm[i, :4] = [m.coulomb_pos, m.coulomb_neg, m.viscous, m.v_reg]
+        elif isinstance(m, Dahl):
+            codes[i] = K.FR_DAHL
+            prm[i, :3] = [m.sigma, m.coulomb, m.exponent]
+        elif isinstance(m, LuGre):
+            codes[i] = K.FR_LUGRE
+            prm[i, :6] = [m.sigma0, m.sigma1, m.sigma2, m.coulomb, m.static,
+                          m.stribeck_velocity]
+        else:
+            raise SimulationError(f"unsupported friction model for cable {i}: {m!r}")
+    return codes, prm
+
+
+def _capstan(n: int, capstan: Capstan | Sequence[Capstan | None] | None) -> np.ndarray:
+    if capstan is None:
+        return np.zeros(n)
+    items = list(capstan) if isinstance(capstan, Sequence) else [capstan] * n
+    if len(items) != n:
+        raise SimulationError(f"expected {n} capstan models, got {len(items)}")
+    return np.array([0.0 if c is None else c.mu * c.wrap for c in items])
+
+
+def _auto_alpha(gains: Gains, model: Robot, start: np.ndarray) -> tuple[Gains, float]:
+    """Keep the thesis' alpha when tau_0 at the start is inside the bounds, else rescale."""
+    anchors = model.anchors
+    t0 = internal_tensions(anchors, start, gains, model.tension_min, model.tension_max)
+    method = tau0_method(gains, model.n_cables, model.dimension)
+    if method == "closed_form":
+        return gains, 1.0
+    if np.min(t0) <= 0:
+        raise SimulationError(
+            f"start position {start.tolist()} is outside the workspace of the model robot "
+            "(an internal tension is not positive)")
+    lo, hi = model.tension_min, model.tension_max
+    if gains.tau0 == "thesis" or (np.all(t0 >= lo) and np.all(t0 <= hi)):
+        return gains, 1.0
+    goal = np.where(np.isfinite(hi), lo + 0.2 * (hi - lo), 2.0 * lo + 1.0)
+    scale = float(np.max(goal / t0))
+    return gains.replace(alpha=gains.alpha * scale, alpha1=gains.alpha1 * scale,
+                         alpha2=gains.alpha2 * scale), scale
+
+
+@dataclass
+class SimulationResult:
+    """A closed-loop run, sampled at every integration step.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Time [s].
+    p, v, a, p_des : ndarray, shape (N, d)
+        Platform position [m], velocity [m/s], acceleration [m/s^2] and the reference [m].
+    command, tension, friction, length, length_rate : ndarray, shape (N, n)
+        Commanded tension [N], actual (measured) tension [N], winch + pulley friction [N],
+        geometric cable length [m], length rate [m/s]; cables in the plant's order.
+    anchors : ndarray, shape (N, n, d)
+        The controller's anchor estimates [m].
+    friction_theta : ndarray, shape (N, n, 5)
+        Friction estimates (stribeck parameters) used for compensation.
+    slack : ndarray of int, shape (N,)
+        Number of slack cables at each sample.
+    saturated : ndarray of int, shape (N,)
+        Number of commanded tensions clipped to the model's bounds.
+    plant, model : Robot
+    controller, estimator, integrator : str
+    gains : Gains
+    info : dict
+        Wall time, compensation, internal-tension scaling, seed, sensors.
+    """
+
+    t: np.ndarray
+    p: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    p_des: np.ndarray
+    command: np.ndarray
+    tension: np.ndarray
+    friction: np.ndarray
+    length: np.ndarray
+    length_rate: np.ndarray
+    anchors: np.ndarray
+    friction_theta: np.ndarray
+    slack: np.ndarray
+    saturated: np.ndarray
+    plant: Robot
+    model: Robot
+    controller: str
+    estimator: str
+    integrator: str
+    gains: Gains
+    sensors: SensorNoise
+    seed: int = 0
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def error(self) -> np.ndarray:
+        """Position error ``p - p_d`` [m], (N, d)."""
+        return self.p - self.p_des
+
+    @property
+    def diverged(self) -> bool:
+        """True when the state became non-finite."""
+        return not bool(np.all(np.isfinite(self.p)))
+
+    @property
+    def n_slack_samples(self) -> int:
+        """Samples at which at least one cable was slack."""
+        return int(np.count_nonzero(self.slack))
+
+    def summary(self) -> dict[str, Any]:
+        """The contract's JSON summary keys plus run facts (slack, saturation, timing)."""
+        out: dict[str, Any] = summary_metrics(
+            self.t, self.error, self.tension, self.length_rate, self.plant.mass, self.v,
+            self.a, self.anchors[-1], self.plant.anchors)
+        out.update({
+            "controller": self.controller,
+            "estimator": self.estimator,
+            "integrator": self.integrator,
+            "duration": float(self.t[-1]),
+            "dt": float(self.t[1] - self.t[0]) if self.t.size > 1 else 0.0,
+            "target": [float(x) for x in self.p_des[-1]],
+            "final_position": [float(x) for x in self.p[-1]],
+            "initial_anchor_error": float(np.max(np.linalg.norm(
+                self.anchors[0] - self.plant.anchors, axis=-1))),
+            "final_anchors": {c: [float(x) for x in self.anchors[-1, i]]
+                              for i, c in enumerate(self.plant.cable_names)},
+            "slack_samples": self.n_slack_samples,
+            "saturated_samples": int(np.count_nonzero(self.saturated)),
+            "diverged": self.diverged,
+            "friction_compensation": bool(self.info.get("compensation", False)),
+            "wall_time_s": float(self.info.get("wall_time_s", float("nan"))),
+        })
+        return out
+
+    def to_frame(self) -> pd.DataFrame:
+        """The run as a DataFrame indexed by ``t``: positions, errors, tensions, estimates."""
+        axes = "xyz"[: self.p.shape[1]]
+        data: dict[str, np.ndarray] = {}
+        for j, ax in enumerate(axes):
+            data[f"p.{ax}"] = self.p[:, j]
+            data[f"v.{ax}"] = self.v[:, j]
+            data[f"p_des.{ax}"] = self.p_des[:, j]
+            data[f"e.{ax}"] = self.error[:, j]
+        for i, c in enumerate(self.plant.cable_names):
+            data[f"command.{c}"] = self.command[:, i]
+            data[f"tension.{c}"] = self.tension[:, i]
+            data[f"friction.{c}"] = self.friction[:, i]
+            data[f"length.{c}"] = self.length[:, i]
+            data[f"length_rate.{c}"] = self.length_rate[:, i]
+            for j, ax in enumerate(axes):
+                data[f"anchor.{c}.{ax}"] = self.anchors[:, i, j]
+        data["slack"] = self.slack
+        return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
+
+    def final_model(self) -> Robot:
+        """The model robot with the controller's final anchor estimates."""
+        return self.model.with_anchors(self.anchors[-1])
+
+    def to_run(self, sensors: SensorNoise | None = None, seed: int | None = None) -> Any:
+        """The run as the log streams a robot would record (:class:`cableid.logs.Run`).
+
+        Sensor noise, rates, latency and dropouts come from ``sensors`` (default: the ones the
+        simulation was run with).
+        """
+        from cableid.logs import Run
+
+        sens = self.sensors if sensors is None else sensors
+        rng = np.random.default_rng(self.seed + 1 if seed is None else seed)
+        s = sample_streams(self.t, self.p, self.length, self.length_rate, self.tension,
+                           self.command, self.plant.length_offsets, sens, rng)
+        return Run(t0_ns=T0_NS, cable_names=self.plant.cable_names,
+                   dimension=self.plant.dimension, pose_t=s["pose_t"], pose=s["pose"],
+                   cable_t=s["cable_t"], length=s["length"], velocity=s["velocity"],
+                   tension=s["tension"], command_t=s["command_t"], command=s["command"])
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """Everything the compiled kernel needs (arrays in the plant's cable order)."""
+
+    X0: np.ndarray
+    args: tuple[Any, ...]
+    n: int
+    d: int
+    nsteps: int
+    dt: float
+    gains: Gains
+    info: dict[str, Any]
+
+
+def _setup(plant: Robot, model: Robot, controller: str, estimator: str, *, target: Any,
+           duration: float, dt: float, friction: Any, compensation: bool,
+           friction_estimation: bool | None, trajectory: Trajectory | None,
+           sensors: SensorNoise, seed: int, gains: Gains, adaptation: Adaptation,
+           start: Any, capstan: Any, integrator: str) -> _Setup:
+    if not isinstance(duration, int | float) or not math.isfinite(duration) or duration <= 0:
+        raise SimulationError(f"duration must be a positive number of seconds, got {duration!r}")
+    if not isinstance(dt, int | float) or not math.isfinite(dt) or dt <= 0 or dt > duration:
+        raise SimulationError(f"dt must be positive and at most the duration, got {dt!r}")
+    if integrator not in INTEGRATORS:
+        raise SimulationError(f"unknown integrator {integrator!r}; expected rk4 or dopri")
+    model = _match_model(plant, model)
+    n, d = plant.n_cables, plant.dimension
+    if trajectory is None:
+        tgt = THESIS_TARGET if target is None else target
+        tgt_arr = np.asarray(tgt, dtype=float).ravel()
+        if d == 3 and target is None:
+            tgt_arr = np.array([*THESIS_TARGET, 0.0])
+        if tgt_arr.shape != (d,) or not np.all(np.isfinite(tgt_arr)):
+            raise SimulationError(
+                f"target must have {d} finite components (dimension = {d}), got {tgt!r}")
+        trajectory = SetPoint(tgt_arr)
+        p_start = np.zeros(d) if start is None else np.asarray(start, dtype=float)
+    else:
+        p_start = trajectory.start(d) if start is None else np.asarray(start, dtype=float)
+    if p_start.shape != (d,) or not np.all(np.isfinite(p_start)):
+        raise SimulationError(f"start must have {d} finite components, got {start!r}")
+    tkind, tprm, twp = trajectory.kernel_params(d)
+    gains, alpha_scale = _auto_alpha(gains, model, p_start)
+    method = tau0_method(gains, n, d)
+    tau0_code = {"thesis3": K.TAU0_THESIS3, "thesis4": K.TAU0_THESIS4,
+                 "closed_form": K.TAU0_CLOSED_FORM}[method]
+
+    nsteps = int(round(duration / dt))
+    rng = np.random.default_rng(seed)
+    nn = nsteps + 1
+    if sensors.feedback_position > 0 or sensors.feedback_velocity > 0 \
+            or sensors.feedback_tension > 0:
+        noise_p = sensors.feedback_position * rng.standard_normal((nn, d))
+        noise_v = sensors.feedback_velocity * rng.standard_normal((nn, d))
+        noise_t = sensors.feedback_tension * rng.standard_normal((nn, n))
+    else:
+        noise_p, noise_v, noise_t = np.zeros((1, d)), np.zeros((1, d)), np.zeros((1, n))
+
+    geo = np.zeros(K.N_GEO)
+    geo[K.G_MASS] = plant.mass
+    geo[K.G_G:K.G_G + d] = plant.gravity
+    ckind = {"pid": K.PID, "pda": K.PDA, "smsata": K.SMSATA, "ba": K.BA}[controller]
+    ctl = np.zeros(K.N_CTL)
+    ctl[[K.C_KIND, K.C_KP, K.C_KV, K.C_KI, K.C_LAM, K.C_K1, K.C_EPS, K.C_KB, K.C_TAU0,
+         K.C_ALPHA, K.C_ALPHA1, K.C_ALPHA2, K.C_COMP, K.C_MASS]] = [
+        ckind, gains.kp, gains.kv, gains.ki, gains.lam, gains.k1, gains.eps, gains.kb,
+        tau0_code, gains.alpha, gains.alpha1, gains.alpha2, float(compensation), model.mass]
+    ctl[K.C_G:K.C_G + d] = model.gravity
+    ekind = {"none": K.EST_NONE, "rls": K.EST_RLS, "gradient": K.EST_GRADIENT,
+             "kalman": K.EST_KALMAN}[estimator]
+    fest = compensation if friction_estimation is None else bool(friction_estimation)
+    est = np.zeros(K.N_EST)
+    est[[K.E_KIND, K.E_BETA, K.E_NORM, K.E_GAMMA, K.E_Q, K.E_R, K.E_PMAX, K.E_DYNAMIC,
+         K.E_FEST, K.E_FBETA, K.E_FNORM, K.E_FPMAX]] = [
+        ekind, adaptation.beta, adaptation.normalise, adaptation.gamma, adaptation.q,
+        adaptation.r, adaptation.p_max, float(adaptation.dynamic), float(fest),
+        adaptation.friction_beta, adaptation.friction_normalise, adaptation.friction_p_max]
+    fcode, fprm = _plant_friction(plant, friction)
+    fconst = np.zeros((n, 3))
+    theta_f0 = np.zeros((n, 5))
+    for i, c in enumerate(model.cables):
+        if c.friction is not None:
+            fconst[i] = [c.friction.stribeck_velocity_1, c.friction.stribeck_velocity_2,
+                         c.friction.deadband]
+            theta_f0[i] = c.friction.theta
+        else:
+            fconst[i] = DEFAULT_FRICTION_CONSTANTS
+    cap = _capstan(n, capstan)
+
+    X0 = np.zeros(K.state_size(n, d))
+    X0[:d] = p_start
+    ia = 3 * d
+    X0[ia:ia + n * d] = model.anchors.ravel()
+    iP = ia + n * d
+    X0[iP:iP + n * n] = (adaptation.p0 * np.eye(n)).ravel()
+    iF = iP + n * n + n
+    X0[iF:iF + 5 * n] = theta_f0.ravel()
+    iPF = iF + 5 * n
+    X0[iPF:] = np.tile((adaptation.friction_p0 * np.eye(5)).ravel(), n)
+
+    args = (n, d, plant.anchors.copy(), plant.length_offsets, model.length_offsets, geo, ctl,
+            model.tension_min, model.tension_max, est, fcode, fprm, cap, fconst, tkind, tprm,
+            twp, noise_p, noise_v, noise_t)
+    info = {"alpha_scale": alpha_scale, "tau0": method, "compensation": bool(compensation),
+            "friction_estimation": bool(fest), "seed": seed,
+            "trajectory": type(trajectory).__name__}
+    return _Setup(X0, args, n, d, nsteps, float(dt), gains, info)
+
+
+def _integrate(s: _Setup, integrator: str, rtol: float) -> tuple[np.ndarray, np.ndarray,
+                                                                   np.ndarray]:
+    if integrator == "rk4":
+        Xs, As = K.run_rk4(s.X0, s.nsteps, s.dt, *s.args)
+        return np.arange(s.nsteps + 1) * s.dt, Xs, As
+    from scipy.integrate import solve_ivp
+
+    T = np.arange(s.nsteps + 1) * s.dt
+    args = s.args
+
+    def fun(t: float, X: np.ndarray) -> np.ndarray:
+        return K.deriv_only(t, X, s.dt, *args)
+
+    sol = solve_ivp(fun, (0.0, T[-1]), s.X0, method="RK45", t_eval=T, rtol=rtol,
+                    atol=rtol * 1e-2)
+    if not sol.success or sol.y.shape[1] != T.size:
+        raise SimulationError(f"Dormand-Prince integration failed: {sol.message}")
+    Xs = np.ascontiguousarray(sol.y.T)
+    As = K.eval_alg(T, Xs, s.dt, *args)
+    return T, Xs, As
+
+
+def simulate(plant: Robot, model: Robot, controller: str = "pda", estimator: str | None = "rls",
+             *, target: Sequence[float] | np.ndarray | None = None, duration: float = 40.0,
+             dt: float = 1e-3, friction: FrictionModel | Sequence[FrictionModel | None] | str |
+             None = None, compensation: bool = False, friction_estimation: bool | None = None,
+             trajectory: Trajectory | None = None, sensors: SensorNoise | None = None,
+             seed: int = 0, gains: Gains | None = None, adaptation: Adaptation | None = None,
+             start: Sequence[float] | np.ndarray | None = None,
+             capstan: Capstan | Sequence[Capstan | None] | None = None,
+             integrator: str = "rk4", rtol: float = 1e-6) -> SimulationResult:
+    """Simulate the closed loop: ``plant`` is integrated, ``model`` is what the controller knows.
+
+    Parameters
+    ----------
+    plant, model : Robot
+        Same dimension and cable names (the model's cable order may differ).
+    controller : {"pid", "pda", "smsata", "ba"}
+    estimator : {"rls", "gradient", "kalman", "none"}
+        Online anchor estimator of the adaptive controllers (ignored for ``pid``).
+    target : sequence of d floats, optional
+        Set point [m]; default (6, -10) (thesis ch. 4). Ignored when ``trajectory`` is given.
+    duration, dt : float
+        Simulated time and step (RK4 step; output grid for Dormand-Prince) [s].
+    friction : friction model, list of models (one per cable), "none" or None
+        Plant winch friction; None uses the plant robot file's ``friction`` tables.
+    compensation : bool
+        Subtract the estimated friction ``f^(l_dot)`` from the command (thesis ch. 5); the
+        initial estimates are the model's friction tables (zero where it has none).
+    friction_estimation : bool, optional
+        Run the friction RLS online (default: on when compensating).
+    trajectory : Trajectory, optional
+        Reference to track instead of the set point; the start is its initial point.
+    sensors : SensorNoise, optional
+        Logged-stream and feedback noise; default small noise, ideal feedback.
+    seed : int
+        Seed of every random draw.
+    gains : Gains, optional
+        Thesis Table 4.1 gains by default.
+    adaptation : Adaptation, optional
+        Estimator hyper-parameters.
+    start : sequence of d floats, optional
+        Initial position [m] (default origin, or the trajectory's start).
+    capstan : Capstan or list, optional
+        Pulley friction (thesis eq. 5.6).
+    integrator : {"rk4", "dopri"}
+        Fixed-step RK4 (thesis ch. 4) or scipy's Dormand-Prince RK45 (thesis ch. 5).
+    rtol : float
+        Relative tolerance of Dormand-Prince.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    SimulationError
+        On inconsistent plant/model, unknown estimator, bad target or duration.
+    ControllerError
+        On an unknown controller or invalid gains.
+    """
+    ctrl = check_controller(controller)
+    est = _check_estimator(estimator, ctrl)
+    sens = SensorNoise() if sensors is None else sensors
+    g = Gains() if gains is None else gains
+    ad = Adaptation() if adaptation is None else adaptation
+    s = _setup(plant, model, ctrl, est, target=target, duration=duration, dt=dt,
+               friction=friction, compensation=compensation,
+               friction_estimation=friction_estimation, trajectory=trajectory, sensors=sens,
+               seed=seed, gains=g, adaptation=ad, start=start, capstan=capstan,
+               integrator=integrator)
+    t0 = time.perf_counter()
+    T, Xs, As = _integrate(s, integrator, rtol)
+    wall = time.perf_counter() - t0
+    n, d = s.n, s.d
+    ia = 3 * d
+    iF = ia + n * d + n * n + n
+    model_ordered = _match_model(plant, model)
+    info = dict(s.info, wall_time_s=wall)
+    return SimulationResult(
+        t=T, p=Xs[:, :d], v=Xs[:, d:2 * d], a=As[:, 5 * n:5 * n + d],
+        p_des=As[:, 5 * n + d + K.N_ALG_FIXED:5 * n + 2 * d + K.N_ALG_FIXED],
+        command=As[:, :n], tension=As[:, n:2 * n], friction=As[:, 2 * n:3 * n],
+        length=As[:, 3 * n:4 * n], length_rate=As[:, 4 * n:5 * n],
+        anchors=Xs[:, ia:ia + n * d].reshape(-1, n, d),
+        friction_theta=Xs[:, iF:iF + 5 * n].reshape(-1, n, 5),
+        slack=As[:, 5 * n + d].astype(np.int64), saturated=As[:, 5 * n + d + 1].astype(np.int64),
+        plant=plant, model=model_ordered, controller=ctrl, estimator=est,
+        integrator=integrator, gains=s.gains, sensors=sens, seed=seed, info=info)
+
+
+__all__ = [
+    "ESTIMATORS",
+    "FRICTION_IDENTIFIED",
+    "INTEGRATORS",
+    "THESIS_TARGET",
+    "Adaptation",
+    "SimulationResult",
+    "simulate",
+]

@@ -1,0 +1,155 @@
+"""``cableid simulate``: robot files in, an MCAP log and a JSON summary out.
+
+Everything is checked before anything is written; outputs go through
+:func:`cableid._files.atomic_output`, and the MCAP is moved into place only after the summary
+(and plot) have been written successfully, so a failure leaves no new file and existing files
+untouched.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from cableid._files import atomic_output
+from cableid.controllers import check_controller
+from cableid.errors import SimulationError
+from cableid.robot import Robot, load_robot
+from cableid.simulation.core import _check_estimator, _match_model, simulate
+
+ENCODINGS = ("ros2", "json")
+
+
+def parse_target(text: str | None, dimension: int) -> tuple[float, ...] | None:
+    """Parse ``"X,Y[,Z]"`` into ``dimension`` finite floats (None stays None).
+
+    Raises
+    ------
+    SimulationError
+        Naming the text and the expected number of components.
+    """
+    if text is None:
+        return None
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        raise SimulationError(
+            f"bad --target {text!r}: expected {dimension} comma-separated numbers") from None
+    if len(values) != dimension or not all(math.isfinite(v) for v in values):
+        raise SimulationError(
+            f"bad --target {text!r}: expected {dimension} finite comma-separated numbers "
+            f"(dimension = {dimension}), got {len(values)}")
+    return values
+
+
+def _load(path: str | Path, what: str) -> Robot:
+    robot = load_robot(path)
+    return robot
+
+
+@contextlib.contextmanager
+def _maybe_output(path: str | Path | None) -> Iterator[Path | None]:
+    if path is None:
+        yield None
+    else:
+        with atomic_output(path) as tmp:
+            yield tmp
+
+
+def _json_default(value: Any) -> Any:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return str(value)
+
+
+def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
+                   estimator: str | None = "rls", target: str | None = None,
+                   duration: float = 40.0, output: str | Path | None = None,
+                   summary: str | Path | None = None, encoding: str = "ros2",
+                   plot: str | Path | None = None, echo: bool = True,
+                   **kwargs: Any) -> dict[str, Any]:
+    """Run :func:`~cableid.simulation.simulate` on robot files and write the outputs.
+
+    Parameters
+    ----------
+    plant, robot : path
+        Robot files of the plant (integrated, the truth) and of the model the controller
+        believes (nominal or calibrated).
+    controller, estimator : str
+        As :func:`~cableid.simulation.simulate`; the estimator is ignored for ``pid``.
+    target : str, optional
+        ``"X,Y[,Z]"`` set point [m].
+    duration : float
+        Simulated time [s], positive.
+    output : path, optional
+        MCAP log of the run (contract format: pose 100 Hz, cable state and command 1 kHz).
+    summary : path, optional
+        JSON summary (contract keys ``l2_error``, ``max_error_first_5s``, ...).
+    encoding : {"ros2", "json"}
+    plot : path, optional
+        PNG of position, tensions and anchor estimates.
+    echo : bool
+        Print the main figures on stdout.
+    **kwargs
+        Passed on to :func:`~cableid.simulation.simulate`.
+
+    Returns
+    -------
+    dict
+        The summary.
+    """
+    ctrl = check_controller(controller)
+    est = _check_estimator(estimator, ctrl)
+    if encoding not in ENCODINGS:
+        raise SimulationError(f"unknown encoding {encoding!r}; expected ros2 or json")
+    if not isinstance(duration, int | float) or not math.isfinite(duration) or duration <= 0:
+        raise SimulationError(f"--duration must be a positive number of seconds, got {duration}")
+    plant_robot = _load(plant, "plant")
+    model_robot = _load(robot, "robot")
+    _match_model(plant_robot, model_robot)
+    tgt = parse_target(target, plant_robot.dimension)
+    result = simulate(plant_robot, model_robot, ctrl, est, target=tgt, duration=float(duration),
+                      **kwargs)
+    if result.diverged:
+        raise SimulationError("the simulation diverged (non-finite state); no output written")
+    summ = result.summary()
+    summ["plant"] = str(plant)
+    summ["robot"] = str(robot)
+    text = json.dumps(summ, indent=2, default=_json_default, allow_nan=True) + "\n"
+    run = result.to_run() if output is not None else None
+    with _maybe_output(output) as mcap_tmp, _maybe_output(summary) as sum_tmp, \
+            _maybe_output(plot) as plot_tmp:
+        if mcap_tmp is not None:
+            from cableid.logs import write_run
+
+            meta = {"generator": "cableid simulate", "controller": ctrl, "estimator": est,
+                    "plant": plant_robot.name, "model": model_robot.name}
+            write_run(mcap_tmp, run, plant_robot, encoding=encoding, metadata=meta)
+        if sum_tmp is not None:
+            sum_tmp.write_text(text, encoding="utf-8")
+        if plot_tmp is not None:
+            from cableid.simulation.plots import plot_result
+
+            plot_result(result, plot_tmp)
+    if echo:
+        _echo(summ)
+    return summ
+
+
+def _echo(s: dict[str, Any]) -> None:
+    keys = ("l2_error", "max_error_first_5s", "max_error_last_5s", "energy", "tension_min",
+            "tension_max", "final_anchor_error")
+    line = "  ".join(f"{k}={s[k]:.6g}" for k in keys)
+    sys.stdout.write(f"{s['controller']}/{s['estimator']}: {line}\n")
+    if s.get("slack_samples"):
+        sys.stdout.write(f"warning: a cable was slack at {s['slack_samples']} samples\n")
+
+
+__all__ = ["parse_target", "simulate_files"]
