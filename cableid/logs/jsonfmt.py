@@ -8,6 +8,7 @@ A batch of messages is parsed with one ``orjson.loads`` over the joined payloads
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -183,17 +184,23 @@ def _array(values: list, n: int, topic: str, name: str) -> np.ndarray | None:
     raise LogError(f"topic {topic}: field {name} has {bad} values for {n} names")
 
 
-def dumps_pose(stamp_ns: np.ndarray, xyz: np.ndarray, frame_id: str = "base") -> list[bytes]:
-    """``foxglove.PoseInFrame`` payloads, one per row of ``xyz`` (N, 3) [m]."""
+def dumps_pose(
+    stamp_ns: np.ndarray, xyz: np.ndarray, frame_id: str = "base"
+) -> Iterator[bytes]:
+    """``foxglove.PoseInFrame`` payloads, one per row of ``xyz`` (N, 3) [m], lazily.
+
+    (Lazily, because orjson's result objects keep a large allocation each: joining them as
+    they come keeps memory proportional to the data.)
+    """
     sec, nsec = np.divmod(np.asarray(stamp_ns, dtype=np.int64), 1_000_000_000)
     dumps = orjson.dumps
     q = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
-    return [
+    return (
         dumps({"timestamp": {"sec": s, "nsec": ns}, "frame_id": frame_id,
                "pose": {"position": {"x": x, "y": y, "z": z}, "orientation": q}})
         for s, ns, (x, y, z) in zip(sec.tolist(), nsec.tolist(),
                                     np.asarray(xyz, dtype=float).tolist(), strict=True)
-    ]
+    )
 
 
 def dumps_joint_state(
@@ -203,8 +210,8 @@ def dumps_joint_state(
     velocity: np.ndarray | None = None,
     effort: np.ndarray | None = None,
     frame_id: str = "",
-) -> list[bytes]:
-    """``cableid.JointState`` payloads; arrays (N, n) or None (empty lists)."""
+) -> Iterator[bytes]:
+    """``cableid.JointState`` payloads, lazily; arrays (N, n) or None (empty lists)."""
     sec, nsec = np.divmod(np.asarray(stamp_ns, dtype=np.int64), 1_000_000_000)
     count = sec.size
     names_list = list(names)
@@ -213,8 +220,8 @@ def dumps_joint_state(
     vel = empty if velocity is None else np.asarray(velocity, dtype=float).tolist()
     eff = empty if effort is None else np.asarray(effort, dtype=float).tolist()
     dumps = orjson.dumps
-    return [
+    return (
         dumps({"header": {"stamp": {"sec": s, "nanosec": ns}, "frame_id": frame_id},
                "name": names_list, "position": p, "velocity": v, "effort": f})
         for s, ns, p, v, f in zip(sec.tolist(), nsec.tolist(), pos, vel, eff, strict=True)
-    ]
+    )

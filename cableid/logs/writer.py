@@ -10,11 +10,12 @@ file is stored as an attachment and run facts as a metadata record.
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import os
 import time
 import zlib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -86,17 +87,26 @@ def _fixed_records(payload: np.ndarray, stamp_ns: np.ndarray):
     return rec.reshape(-1), np.arange(n, dtype=np.int64) * (31 + length), size
 
 
-def _variable_records(payloads: list[bytes], stamp_ns: np.ndarray):
-    n = len(payloads)
-    sizes = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=n)
-    heads = _headers(n, sizes, stamp_ns)
-    hb = heads.tobytes()
-    parts: list[bytes] = []
-    for k, p in enumerate(payloads):
-        parts.append(hb[31 * k:31 * k + 31])
-        parts.append(p)
-    blob = np.frombuffer(b"".join(parts), dtype=np.uint8)
-    size = sizes + 31
+def _variable_records(payloads: Iterable[bytes], stamp_ns: np.ndarray, batch: int = 4096):
+    n = stamp_ns.size
+    it = iter(payloads)
+    blobs: list[bytes] = []
+    all_sizes = []
+    for a in range(0, n, batch):
+        part = list(itertools.islice(it, batch))
+        sizes = np.fromiter((len(p) for p in part), dtype=np.int64, count=len(part))
+        heads = _headers(len(part), sizes, stamp_ns[a:a + len(part)])
+        heads[:, 11:15] = np.arange(a, a + len(part), dtype="<u4").view(np.uint8).reshape(-1, 4)
+        hb = heads.tobytes()
+        pieces: list[bytes] = []
+        for k, p in enumerate(part):
+            pieces.append(hb[31 * k:31 * k + 31])
+            pieces.append(p)
+        del part
+        blobs.append(b"".join(pieces))
+        all_sizes.append(sizes + 31)
+    blob = np.frombuffer(b"".join(blobs), dtype=np.uint8)
+    size = np.concatenate(all_sizes) if all_sizes else np.empty(0, dtype=np.int64)
     start = np.concatenate([[0], np.cumsum(size)[:-1]]).astype(np.int64)
     return blob, start, size
 
