@@ -1,0 +1,173 @@
+"""Samples of a run arranged for identification: streams aligned onto the camera's time base.
+
+The camera is the slowest stream (say 100 Hz) and the only one that measures the platform, so
+every model is evaluated at the pose stamps: encoder lengths are interpolated there (they are
+smooth and sampled ten times faster), tensions, commands and cable rates are averaged over the
+camera interval around each stamp (which keeps the averaging gain of the fast load cells), and
+the platform velocity and acceleration come from the Kalman/RTS smoother
+(:mod:`cableid.identification.smoothing`). Friction with load cells is fitted on the fast cable
+time base itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cableid.errors import IdentificationError
+from cableid.identification.smoothing import SmoothedPose, smooth_pose
+from cableid.logs.run import Run
+
+
+def interp_columns(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray,
+                   max_gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Linear interpolation of every column of ``values`` (Ns, m) at ``t_dst`` (N,).
+
+    Returns the values (N, m) and a mask (N,) of destination times inside the source range and
+    not inside a gap longer than ``max_gap`` [s] (missing messages).
+    """
+    out = np.empty((t_dst.shape[0], values.shape[1]))
+    for j in range(values.shape[1]):
+        out[:, j] = np.interp(t_dst, t_src, values[:, j])
+    k = np.clip(np.searchsorted(t_src, t_dst), 1, max(t_src.shape[0] - 1, 1))
+    gap = t_src[k] - t_src[k - 1] if t_src.shape[0] > 1 else np.full(t_dst.shape, np.inf)
+    ok = (t_dst >= t_src[0]) & (t_dst <= t_src[-1]) & (gap <= max_gap)
+    return out, ok
+
+
+def window_mean(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray,
+                half: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of ``values`` (Ns, m) over ``[t - half, t + half]`` around each ``t_dst`` (N,).
+
+    Cumulative sums make it O(N). Returns the means (N, m) and a mask (N,) of windows holding at
+    least one sample.
+    """
+    cs = np.concatenate([np.zeros((1, values.shape[1])), np.cumsum(values, axis=0)])
+    lo = np.searchsorted(t_src, t_dst - half, side="left")
+    hi = np.searchsorted(t_src, t_dst + half, side="right")
+    cnt = hi - lo
+    ok = cnt > 0
+    mean = (cs[hi] - cs[lo]) / np.maximum(cnt, 1)[:, None]
+    return mean, ok
+
+
+@dataclass(frozen=True)
+class AlignedData:
+    """Samples at the camera stamps (N of them) and the fast cable streams.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Pose stamps [s].
+    pose : ndarray, shape (N, d)
+        Raw camera positions [m].
+    smooth : SmoothedPose
+        Smoothed position, velocity, acceleration and glitch flags at ``t``.
+    encoder : ndarray, shape (N, n), or None
+        Encoder lengths at ``t`` [m].
+    encoder_ok : ndarray of bool, shape (N,)
+    tension : ndarray, shape (N, n), or None
+        Window-mean measured tensions [N].
+    command : ndarray, shape (N, n), or None
+        Window-mean commanded tensions [N].
+    ldot : ndarray, shape (N, n), or None
+        Window-mean cable rates [m/s] from the log's velocity arrays.
+    force_ok : ndarray of bool, shape (N,)
+        Samples usable in the force model (windows filled, away from smoother edges).
+    cable_t : ndarray, shape (Nc,)
+    cable_tension, cable_velocity : ndarray, shape (Nc, n), or None
+    cable_command : ndarray, shape (Nc, n), or None
+        Command interpolated at ``cable_t``.
+    cable_command_ok : ndarray of bool, shape (Nc,)
+    """
+
+    t: np.ndarray
+    pose: np.ndarray
+    smooth: SmoothedPose
+    encoder: np.ndarray | None
+    encoder_ok: np.ndarray
+    tension: np.ndarray | None
+    command: np.ndarray | None
+    ldot: np.ndarray | None
+    force_ok: np.ndarray
+    cable_t: np.ndarray
+    cable_tension: np.ndarray | None
+    cable_velocity: np.ndarray | None
+    cable_command: np.ndarray | None
+    cable_command_ok: np.ndarray
+
+    @property
+    def has_lengths(self) -> bool:
+        return self.encoder is not None and bool(np.any(self.encoder_ok))
+
+    @property
+    def has_tension(self) -> bool:
+        return self.tension is not None
+
+    @property
+    def has_command(self) -> bool:
+        return self.command is not None
+
+
+def _median_dt(t: np.ndarray) -> float:
+    return float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0
+
+
+def align(run: Run, *, smoother: str = "auto") -> AlignedData:
+    """Align a run's streams on the pose stamps (see module docstring).
+
+    Raises
+    ------
+    IdentificationError
+        If the run has fewer than 8 pose samples or no cable samples.
+    """
+    t = run.pose_t
+    if t.shape[0] < 8:
+        raise IdentificationError(
+            f"the run has {t.shape[0]} pose samples, at least 8 are needed to identify"
+        )
+    if run.cable_t.shape[0] < 2:
+        raise IdentificationError(
+            f"the run has {run.cable_t.shape[0]} cable-state samples, at least 2 are needed"
+        )
+    sm = smooth_pose(t, run.pose, method=smoother)
+    dtp = _median_dt(t)
+    dtc = _median_dt(run.cable_t)
+    gap = max(5 * dtc, 1.5 * dtp)
+    encoder = None
+    enc_ok = np.zeros(t.shape[0], dtype=bool)
+    length = run.length
+    if length is not None and np.all(np.isfinite(length)):
+        encoder, enc_ok = interp_columns(run.cable_t, length, t, gap)
+    half = 0.5 * dtp
+    force_ok = np.ones(t.shape[0], dtype=bool)
+    edge = min(t.shape[0] // 10, 50) if sm.method == "steady" else min(t.shape[0] // 20, 3)
+    if edge:
+        force_ok[:edge] = False
+        force_ok[-edge:] = False
+    tension = command = ldot = None
+    if run.tension is not None:
+        tension, ok = window_mean(run.cable_t, run.tension, t, half)
+        force_ok &= ok & (t >= run.cable_t[0]) & (t <= run.cable_t[-1])
+    if run.velocity is not None:
+        ldot, ok = window_mean(run.cable_t, run.velocity, t, half)
+    cable_cmd = None
+    cable_cmd_ok = np.zeros(run.cable_t.shape[0], dtype=bool)
+    if run.command is not None and run.command_t is not None and run.command_t.shape[0] > 1:
+        command, ok = window_mean(run.command_t, run.command, t, half)
+        cmd_ok = ok & (t >= run.command_t[0]) & (t <= run.command_t[-1])
+        if tension is None:
+            force_ok &= cmd_ok
+        dtk = _median_dt(run.command_t)
+        cable_cmd, cable_cmd_ok = interp_columns(run.command_t, run.command, run.cable_t,
+                                                 max(5 * dtk, 5 * dtc))
+    return AlignedData(
+        t=t, pose=run.pose, smooth=sm, encoder=encoder, encoder_ok=enc_ok, tension=tension,
+        command=command, ldot=ldot, force_ok=force_ok & ~sm.outlier, cable_t=run.cable_t,
+        cable_tension=run.tension, cable_velocity=run.velocity, cable_command=cable_cmd,
+        cable_command_ok=cable_cmd_ok,
+    )
+
+
+__all__ = ["AlignedData", "align", "interp_columns", "window_mean"]

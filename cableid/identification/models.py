@@ -1,0 +1,259 @@
+"""Measurement models of identification: residuals, Jacobians and noise models, vectorised.
+
+Parameters are packed in one vector ``theta`` described by a :class:`Layout`:
+``[anchors (n*d, cable-major), length offsets (n, optional), friction (5*n, optional)]``.
+
+Models (shapes: N samples, n cables, d dimensions):
+
+* **kinematic** ``r_ki = |a_i - p_k| - e_ki - o_i`` [m] with camera position ``p`` and encoder
+  length ``e``. Its noise is ``-u_k . dp + de``, so per sample the covariance is
+  ``sigma_p^2 U U^T + sigma_e^2 I`` (n, n): camera noise along the cable directions, encoder noise
+  in every cable. Whitening with it is the first-order errors-in-variables maximum likelihood:
+  the part of the residual the camera cannot explain (orthogonal to the columns of ``U``) is
+  weighted by the encoder noise and carries most of the information when ``n > d``.
+* **force** ``r_k = sum_i tau_ki u_ki - m (p_ddot_k - g)`` [N] (contract dynamics), with
+  ``u_i = (a_i - p)/|a_i - p|`` exact, for any n and d, with gravity and during motion. The
+  tension is measured, or ``command + friction(l_dot)`` when the run has no load cells (friction
+  from the dynamics, stacked over time - unbiased, unlike the thesis' ``A^+`` projection).
+* **friction** ``measured - command = phi(l_dot) theta_f`` [N] per cable (thesis eq. 5.20-5.23),
+  linear.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+from cableid.friction import stribeck_regressor
+from cableid.robot import FRICTION_IDENTIFIED, Robot
+
+AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Which parameters are estimated and where they sit in ``theta``.
+
+    Attributes
+    ----------
+    cable_names : tuple of str
+    dimension : int
+    offsets : bool
+        Length offsets estimated (the run has encoder lengths).
+    friction : bool
+        Friction parameters estimated inside the nonlinear fit (from the dynamics).
+    """
+
+    cable_names: tuple[str, ...]
+    dimension: int
+    offsets: bool = True
+    friction: bool = False
+
+    @property
+    def n(self) -> int:
+        """Number of cables."""
+        return len(self.cable_names)
+
+    @property
+    def n_anchor(self) -> int:
+        """Number of anchor coordinates ``n*d``."""
+        return self.n * self.dimension
+
+    @property
+    def size(self) -> int:
+        """Length of ``theta``."""
+        extra = (self.n if self.offsets else 0) + (5 * self.n if self.friction else 0)
+        return self.n_anchor + extra
+
+    @property
+    def offset_slice(self) -> slice:
+        """Slice of the offsets in ``theta`` (empty when not estimated)."""
+        return slice(self.n_anchor, self.n_anchor + (self.n if self.offsets else 0))
+
+    @property
+    def friction_slice(self) -> slice:
+        """Slice of the friction parameters in ``theta`` (empty when not estimated)."""
+        start = self.offset_slice.stop
+        return slice(start, start + (5 * self.n if self.friction else 0))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Parameter names: ``c1.anchor_x``, ``c1.length_offset``, ``c1.viscous`` ..."""
+        out = [f"{c}.anchor_{AXES[j]}" for c in self.cable_names for j in range(self.dimension)]
+        if self.offsets:
+            out += [f"{c}.length_offset" for c in self.cable_names]
+        if self.friction:
+            out += [f"{c}.{k}" for c in self.cable_names for k in FRICTION_IDENTIFIED]
+        return tuple(out)
+
+    def pack(self, anchors: np.ndarray, offsets: np.ndarray | None = None,
+             friction: np.ndarray | None = None) -> np.ndarray:
+        """``theta`` from anchors (n, d), offsets (n,), friction (n, 5)."""
+        parts = [np.asarray(anchors, dtype=float).reshape(-1)]
+        if self.offsets:
+            parts.append(np.zeros(self.n) if offsets is None else np.asarray(offsets, float))
+        if self.friction:
+            parts.append(np.zeros(5 * self.n) if friction is None
+                         else np.asarray(friction, float).reshape(-1))
+        return np.concatenate(parts)
+
+    def unpack(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Anchors (n, d), offsets (n,) (zeros when not estimated), friction (n, 5) or None."""
+        theta = np.asarray(theta, dtype=float)
+        anchors = theta[: self.n_anchor].reshape(self.n, self.dimension)
+        offsets = theta[self.offset_slice] if self.offsets else np.zeros(self.n)
+        fr = theta[self.friction_slice].reshape(self.n, 5) if self.friction else None
+        return anchors, offsets, fr
+
+
+# -- kinematic -------------------------------------------------------------------------------
+def kinematic_residuals(anchors: np.ndarray, offsets: np.ndarray, p: np.ndarray,
+                        encoder: np.ndarray) -> np.ndarray:
+    """``|a_i - p_k| - e_ki - o_i`` [m], shape (N, n)."""
+    return np.linalg.norm(anchors[None] - p[:, None, :], axis=-1) - encoder - offsets
+
+
+def cable_units(anchors: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors ``u`` (N, n, d) from platform to anchors and lengths ``l`` (N, n) [m]."""
+    v = anchors[None] - p[:, None, :]
+    lengths = np.linalg.norm(v, axis=-1)
+    return v / lengths[..., None], lengths
+
+
+def kinematic_covariance(u: np.ndarray, sigma_p: float, sigma_e: float) -> np.ndarray:
+    """Per-sample residual covariance ``sigma_p^2 U U^T + sigma_e^2 I`` [m^2], (N, n, n)."""
+    n = u.shape[1]
+    return sigma_p**2 * np.einsum("kid,kjd->kij", u, u) + sigma_e**2 * np.eye(n)
+
+
+def whitening(cov: np.ndarray) -> np.ndarray:
+    """Whitening matrices ``W`` with ``W^T W = cov^-1`` (inverse Cholesky factor), (..., m, m)."""
+    L = np.linalg.cholesky(cov)
+    return np.linalg.inv(L)
+
+
+def kinematic_noise(r: np.ndarray, u: np.ndarray) -> tuple[float, float]:
+    """Robust camera and encoder noise [m] from kinematic residuals.
+
+    ``r = -U dp + de``: the least-squares ``dp`` of each sample gives the camera noise
+    (``|dp|^2 ~ sigma_p^2 chi2(d)``) and the part orthogonal to ``U`` the encoder noise
+    (``|r_perp|^2 ~ sigma_e^2 chi2(n - d)``); medians make both insensitive to glitches.
+
+    Parameters
+    ----------
+    r : ndarray, shape (N, n)
+    u : ndarray, shape (N, n, d)
+
+    Returns
+    -------
+    sigma_p, sigma_e : float
+    """
+    _, n, d = u.shape
+    UtU = np.einsum("kid,kie->kde", u, u)
+    Utr = np.einsum("kid,ki->kd", u, r)
+    dp = np.linalg.solve(UtU, Utr[..., None])[..., 0]
+    perp = r - np.einsum("kid,kd->ki", u, dp)
+    sp2 = np.median(np.sum(dp**2, axis=1)) / stats.chi2.median(d)
+    se2 = np.median(np.sum(perp**2, axis=1)) / stats.chi2.median(n - d) if n > d else 1e-12
+    return float(np.sqrt(max(sp2, 1e-18))), float(np.sqrt(max(se2, 1e-18)))
+
+
+def kinematic_jacobian(W: np.ndarray, u: np.ndarray, layout: Layout) -> np.ndarray:
+    """Whitened Jacobian of the kinematic residuals, shape (N, n, layout.size).
+
+    ``d r_i / d a_i = u_i``, ``d r_i / d o_i = -1``; rows are then mixed by ``W`` (N, n, n).
+    """
+    N, n, d = u.shape
+    J = np.zeros((N, n, layout.size))
+    J[:, :, : layout.n_anchor] = (W[:, :, :, None] * u[:, None, :, :]).reshape(N, n, n * d)
+    if layout.offsets:
+        J[:, :, layout.offset_slice] = -W
+    return J
+
+
+# -- force -----------------------------------------------------------------------------------
+def force_residuals(anchors: np.ndarray, p: np.ndarray, p_ddot: np.ndarray, tension: np.ndarray,
+                    mass: float, gravity: np.ndarray) -> np.ndarray:
+    """``sum_i tau_i u_i - m (p_ddot - g)`` [N], shape (N, d)."""
+    u, _ = cable_units(anchors, p)
+    return np.einsum("kid,ki->kd", u, tension) - mass * (p_ddot - gravity)
+
+
+def force_jacobian(anchors: np.ndarray, p: np.ndarray, tension: np.ndarray, Wf: np.ndarray,
+                   layout: Layout, friction_phi: np.ndarray | None = None) -> np.ndarray:
+    """Whitened Jacobian of the force residuals, shape (N, d, layout.size).
+
+    ``d r / d a_i = tau_i (I - u_i u_i^T) / l_i``; with friction from the dynamics
+    ``d r / d theta_fi = u_i phi_i^T`` (``friction_phi`` (N, n, 5)). ``Wf`` (d, d) whitens.
+    """
+    u, lengths = cable_units(anchors, p)
+    N, n, d = u.shape
+    proj = np.eye(d)[None, None] - u[..., :, None] * u[..., None, :]  # (N, n, d, d)
+    Ja = proj * (tension / lengths)[..., None, None]  # (N, n, d(out), d(param))
+    J = np.zeros((N, d, layout.size))
+    J[:, :, : layout.n_anchor] = np.einsum("ef,kifj->keij", Wf, Ja).reshape(N, d, n * d)
+    if layout.friction and friction_phi is not None:
+        Jf = u[..., :, None] * friction_phi[..., None, :]  # (N, n, d, 5)
+        J[:, :, layout.friction_slice] = np.einsum("ef,kifm->keim", Wf, Jf).reshape(N, d, 5 * n)
+    return J
+
+
+# -- friction --------------------------------------------------------------------------------
+def friction_phi(robot: Robot, ldot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Stribeck regressors of every cable: phi (N, n, 5) and valid (N, n) (outside deadband)."""
+    N, n = ldot.shape
+    phi = np.zeros((N, n, 5))
+    valid = np.zeros((N, n), dtype=bool)
+    for i, c in enumerate(robot.cables):
+        f = c.friction
+        if f is None:
+            continue
+        phi[:, i], valid[:, i] = stribeck_regressor(
+            ldot[:, i], f.stribeck_velocity_1, f.stribeck_velocity_2, f.deadband
+        )
+    return phi, valid
+
+
+def autocorrelation_time(x: np.ndarray, max_lag: int = 500) -> float:
+    """Integrated autocorrelation time (>= 1) of residual series ``x`` (N,) or (N, m).
+
+    ``1 + 2 sum_k rho_k`` summed until the autocorrelation first drops below 0.05; the
+    information of correlated samples is this many times smaller than if they were white.
+    """
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 1:
+        x = x[:, None]
+    x = x - x.mean(axis=0)
+    N = x.shape[0]
+    if N < 20:
+        return 1.0
+    var = float(np.sum(x * x))
+    if var <= 0:
+        return 1.0
+    nfft = 1 << int(np.ceil(np.log2(2 * N)))
+    f = np.fft.rfft(x, nfft, axis=0)
+    ac = np.fft.irfft(np.sum(np.abs(f) ** 2, axis=1), nfft)[: min(max_lag, N // 4)] / var
+    tau = 1.0
+    for k in range(1, ac.shape[0]):
+        if ac[k] < 0.05:
+            break
+        tau += 2.0 * ac[k]
+    return float(tau)
+
+
+__all__ = [
+    "AXES",
+    "Layout",
+    "autocorrelation_time",
+    "cable_units",
+    "force_jacobian",
+    "force_residuals",
+    "friction_phi",
+    "kinematic_covariance",
+    "kinematic_jacobian",
+    "kinematic_noise",
+    "kinematic_residuals",
+    "whitening",
+]

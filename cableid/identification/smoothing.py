@@ -1,0 +1,321 @@
+"""Platform velocity and acceleration from the camera pose stream: Kalman filter + RTS smoother.
+
+The motion model is a white-jerk model per axis (state ``[p, p_dot, p_ddot]``) with the camera
+position as measurement. Two paths give the same estimates:
+
+* :func:`kalman_smooth` - filterpy's :class:`~filterpy.kalman.KalmanFilter` with its
+  ``batch_filter`` / ``rts_smoother`` over the true (irregular) sample intervals; exact but
+  about 20-40 us per sample.
+* :func:`steady_state_smooth` - the same filter and smoother at their steady-state gains on a
+  regular grid, run as linear recursive filters (``scipy.signal.lfilter``): vectorised, for long
+  logs. Stamp jitter is handled by moving each sample to the grid with the first-pass velocity.
+
+:func:`smooth_pose` picks one, rejects camera glitches (samples far from the smoothed path) and
+re-smooths without them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+import scipy.linalg
+import scipy.signal
+from filterpy.kalman import KalmanFilter
+
+EXACT_MAX_SAMPLES = 2_000
+"""Above this many pose samples :func:`smooth_pose` uses the steady-state path by default."""
+
+
+def white_jerk_model(dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """Transition ``F`` (3, 3) and process noise ``Q`` (3, 3) of the white-jerk model.
+
+    Parameters
+    ----------
+    dt : float
+        Sample interval [s].
+    q : float
+        Jerk power spectral density [m^2/s^5].
+    """
+    F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    Q = q * np.array(
+        [
+            [dt**5 / 20, dt**4 / 8, dt**3 / 6],
+            [dt**4 / 8, dt**3 / 3, dt**2 / 2],
+            [dt**3 / 6, dt**2 / 2, dt],
+        ]
+    )
+    return F, Q
+
+
+def kalman_smooth(
+    t: np.ndarray, z: np.ndarray, *, q: float, r: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """RTS-smoothed position, velocity and acceleration through filterpy (exact, per sample).
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times [s], increasing (irregular intervals allowed).
+    z : ndarray, shape (N, d)
+        Measured positions [m].
+    q : float
+        Jerk power spectral density [m^2/s^5].
+    r : float
+        Position measurement standard deviation [m].
+
+    Returns
+    -------
+    p, v, a : ndarray, each shape (N, d)
+    """
+    t = np.asarray(t, dtype=float)
+    z = np.asarray(z, dtype=float)
+    N, d = z.shape
+    kf = KalmanFilter(dim_x=3 * d, dim_z=d)
+    idx = np.arange(d)
+    H = np.zeros((d, 3 * d))
+    H[idx, 3 * idx] = 1.0
+    kf.H = H
+    kf.R = np.eye(d) * r * r
+    x0 = np.zeros(3 * d)
+    x0[3 * idx] = z[0]
+    kf.x = x0
+    P0 = np.zeros(3 * d)
+    P0[3 * idx] = r * r
+    P0[3 * idx + 1] = 10.0
+    P0[3 * idx + 2] = 100.0
+    kf.P = np.diag(P0)
+    dts = np.diff(t, prepend=t[0] - (t[1] - t[0] if N > 1 else 1.0))
+    Fs, Qs = [], []
+    eye = np.eye(d)
+    for dt in dts:
+        F, Q = white_jerk_model(float(dt), q)
+        Fs.append(np.kron(eye, F))
+        Qs.append(np.kron(eye, Q))
+    # filterpy 2.0.0 no longer reshapes 1-D measurement rows: pass column vectors
+    zs = [row.reshape(d, 1) for row in z]
+    kf.x = kf.x.reshape(-1, 1)
+    means, covs, _, _ = kf.batch_filter(zs, Fs=Fs, Qs=Qs, update_first=True)
+    xs, _, _, _ = kf.rts_smoother(means, covs, Fs=Fs, Qs=Qs)
+    xs = np.asarray(xs).reshape(N, d, 3)
+    return xs[:, :, 0], xs[:, :, 1], xs[:, :, 2]
+
+
+@dataclass(frozen=True)
+class SteadyStateGains:
+    """Steady-state Kalman gain ``K`` (3,) and RTS gain ``C`` (3, 3) for one axis."""
+
+    F: np.ndarray
+    K: np.ndarray
+    C: np.ndarray
+
+
+def steady_state_gains(dt: float, q: float, r: float) -> SteadyStateGains:
+    """Steady-state gains of the white-jerk filter/smoother (discrete Riccati equation)."""
+    F, Q = white_jerk_model(dt, q)
+    H = np.array([[1.0, 0.0, 0.0]])
+    R = np.array([[r * r]])
+    Pp = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
+    S = H @ Pp @ H.T + R
+    K = (Pp @ H.T / S).ravel()
+    P = (np.eye(3) - np.outer(K, H)) @ Pp
+    C = P @ F.T @ np.linalg.inv(Pp)
+    return SteadyStateGains(F=F, K=K, C=C)
+
+
+def _lti(A: np.ndarray, B: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Run ``x_k = A x_{k-1} + B u_k`` from ``x_{-1} = 0``; u (N, m, ...) -> x (N, 3, ...)."""
+    out = np.zeros((u.shape[0], A.shape[0], *u.shape[2:]))
+    for j in range(B.shape[1]):
+        num, den = scipy.signal.ss2tf(A, B[:, j : j + 1], np.eye(A.shape[0]), np.zeros((3, 1)))
+        for i in range(A.shape[0]):
+            out[:, i] += scipy.signal.lfilter(num[i], den, u[:, j], axis=0)
+    return out
+
+
+def steady_state_smooth(
+    t: np.ndarray, z: np.ndarray, *, q: float, r: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Steady-state Kalman + RTS smoother, vectorised (same inputs/outputs as kalman_smooth).
+
+    The samples are moved to a regular grid of the median interval, the steady-state filter runs
+    forward and the smoother backward as linear recursive filters, and the result is moved back
+    to the sample times. Edges are padded by odd reflection so the start-up transients fall
+    outside the data. A second pass corrects the grid move with the first-pass velocity.
+    """
+    t = np.asarray(t, dtype=float)
+    z = np.asarray(z, dtype=float)
+    N = z.shape[0]
+    dt = float(np.median(np.diff(t)))
+    g = steady_state_gains(dt, q, r)
+    grid = t[0] + dt * np.arange(N)
+    Af = (np.eye(3) - np.outer(g.K, [1.0, 0.0, 0.0])) @ g.F
+    Ab = g.C
+    Bb = np.eye(3) - g.C @ g.F
+    # settle length from the slowest pole
+    rho = max(np.max(np.abs(np.linalg.eigvals(Af))), np.max(np.abs(np.linalg.eigvals(Ab))))
+    pad = int(min(N - 1, max(10, np.ceil(np.log(1e-9) / np.log(max(rho, 1e-12))))))
+    v_est = None
+    zg = z
+    for _ in range(2):
+        if v_est is not None:
+            zg = z + v_est * (grid - t)[:, None]
+        ext = np.concatenate(
+            [2 * zg[0] - zg[pad:0:-1], zg, 2 * zg[-1] - zg[-2 : -pad - 2 : -1]], axis=0
+        )
+        xf = _lti(Af, g.K[:, None], ext[:, None, :])  # (M, 3, d)
+        xs = _lti(Ab, Bb, xf[::-1])[::-1]
+        xs = xs[pad : pad + N]
+        v_est = xs[:, 1]
+    p = xs[:, 0] + xs[:, 1] * (t - grid)[:, None] + 0.5 * xs[:, 2] * ((t - grid) ** 2)[:, None]
+    v = xs[:, 1] + xs[:, 2] * (t - grid)[:, None]
+    return p, v, xs[:, 2]
+
+
+def estimate_jerk_psd(t: np.ndarray, z: np.ndarray, r: float) -> float:
+    """Maximum-likelihood jerk spectral density [m^2/s^5] of the white-jerk model.
+
+    A grid search (half-decade steps, 1e-6 to 1e4) of the innovation likelihood of the
+    steady-state filter on the regularly resampled positions; innovations are clipped at
+    5 sigma so camera glitches do not drive the choice.
+    """
+    t = np.asarray(t, dtype=float)
+    z = np.asarray(z, dtype=float)
+    dt = float(np.median(np.diff(t)))
+    grid = np.logspace(-6, 4, 21)
+    best, best_ll = grid[0], -np.inf
+    H = np.array([1.0, 0.0, 0.0])
+    for q in grid:
+        g = steady_state_gains(dt, q, r)
+        Af = (np.eye(3) - np.outer(g.K, H)) @ g.F
+        xf = _lti(Af, g.K[:, None], (z - z[0])[:, None, :])  # (N, 3, d)
+        pred = np.einsum("i,ij,njd->nd", H, g.F, xf[:-1])
+        e = (z[1:] - z[0]) - pred
+        F, Q = white_jerk_model(dt, q)
+        Pp = scipy.linalg.solve_discrete_are(F.T, H[:, None], Q, np.array([[r * r]]))
+        S = float(Pp[0, 0] + r * r)
+        e = e[50:]
+        if e.shape[0] < 10:
+            e = (z[1:] - z[0]) - pred
+        ll = -0.5 * float(np.sum(np.minimum(e * e / S, 25.0) + np.log(S)))
+        if ll > best_ll:
+            best, best_ll = q, ll
+    return float(best)
+
+
+@dataclass(frozen=True)
+class SmoothedPose:
+    """Result of :func:`smooth_pose`.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Sample times [s] (those of the input).
+    p, v, a : ndarray, shape (N, d)
+        Smoothed position [m], velocity [m/s], acceleration [m/s^2].
+    outlier : ndarray of bool, shape (N,)
+        Camera samples rejected as glitches.
+    noise : float
+        Robust estimate of the camera noise per axis [m].
+    q : float
+        Jerk spectral density used [m^2/s^5].
+    method : str
+        ``"kalman"`` (filterpy, exact) or ``"steady"``.
+    """
+
+    t: np.ndarray
+    p: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    outlier: np.ndarray
+    noise: float
+    q: float
+    method: str
+
+    def to_frame(self) -> pd.DataFrame:
+        """Columns ``p0.., v0.., a0.., outlier`` indexed by ``t``."""
+        d = self.p.shape[1]
+        data = {}
+        for name, arr in (("p", self.p), ("v", self.v), ("a", self.a)):
+            for j in range(d):
+                data[f"{name}{j}"] = arr[:, j]
+        data["outlier"] = self.outlier
+        return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
+
+
+def smooth_pose(
+    t: np.ndarray,
+    pose: np.ndarray,
+    *,
+    noise: float | None = None,
+    q: float | None = None,
+    method: str = "auto",
+    reject: float = 5.0,
+) -> SmoothedPose:
+    """Smoothed platform position, velocity and acceleration from the camera stream.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Pose sample times [s], increasing, N >= 8.
+    pose : ndarray, shape (N, d)
+        Camera positions [m] (may contain glitches).
+    noise : float, optional
+        Camera noise per axis [m]; default: estimated robustly from second differences.
+    q : float, optional
+        Jerk spectral density [m^2/s^5]; default: from the jerk of a first smoothed pass.
+    method : {"auto", "kalman", "steady"}
+        ``auto`` uses filterpy up to :data:`EXACT_MAX_SAMPLES` samples.
+    reject : float
+        Samples further than ``reject`` noise-sigmas (per axis, robust) from the smoothed path
+        are treated as glitches and replaced before the final pass.
+
+    Returns
+    -------
+    SmoothedPose
+    """
+    t = np.asarray(t, dtype=float)
+    z = np.asarray(pose, dtype=float)
+    N = z.shape[0]
+    if N < 8:
+        raise ValueError(f"need at least 8 pose samples to smooth, got {N}")
+    if method == "auto":
+        method = "kalman" if N <= EXACT_MAX_SAMPLES else "steady"
+    if method not in ("kalman", "steady"):
+        raise ValueError(f"method must be 'auto', 'kalman' or 'steady', got {method!r}")
+    if noise is None:
+        # third differences of a smooth signal are pure noise: var = 20 r^2
+        d3 = np.diff(z, 3, axis=0)
+        mad = np.median(np.abs(d3 - np.median(d3, axis=0)), axis=0) * 1.4826
+        noise = float(max(np.median(mad) / np.sqrt(20.0), 1e-9))
+    first = steady_state_smooth if N > 200 else kalman_smooth
+    q0 = 1.0 if q is None else q
+    p1, _, _ = first(t, z, q=q0, r=noise)
+    dev = np.abs(z - p1)
+    outlier = np.any(dev > reject * max(noise, 1e-12) * 2.0, axis=1)
+    zc = z.copy()
+    if np.any(outlier) and not np.all(outlier):
+        good = ~outlier
+        for j in range(z.shape[1]):
+            zc[outlier, j] = np.interp(t[outlier], t[good], p1[good, j])
+    if q is None:
+        q = estimate_jerk_psd(t, zc, noise)
+    fn = kalman_smooth if method == "kalman" else steady_state_smooth
+    p, v, a = fn(t, zc, q=q, r=noise)
+    dev = np.abs(z - p)
+    outlier = np.any(dev > reject * noise, axis=1)
+    return SmoothedPose(t=t, p=p, v=v, a=a, outlier=outlier, noise=noise, q=q, method=method)
+
+
+__all__ = [
+    "EXACT_MAX_SAMPLES",
+    "SmoothedPose",
+    "SteadyStateGains",
+    "estimate_jerk_psd",
+    "kalman_smooth",
+    "smooth_pose",
+    "steady_state_gains",
+    "steady_state_smooth",
+    "white_jerk_model",
+]
