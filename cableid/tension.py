@@ -257,16 +257,23 @@ def _tolerance(w: np.ndarray, lo: np.ndarray, hi: np.ndarray, rtol: float) -> np
 
 
 def _solve_sym(H: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve ``H x = rhs`` for stacks of small symmetric matrices (N, d, d), (N, d)."""
-    return np.linalg.solve(H, rhs[..., None])[..., 0]
+    """Solve ``H x = rhs`` for stacks of small symmetric matrices (N, d, d), (N, d).
+
+    Exact where ``H`` is regular; if any matrix of the stack is singular (a degenerate pose),
+    a tiny ridge is added to the whole stack so that the solve still returns.
+    """
+    try:
+        return np.linalg.solve(H, rhs[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        d = H.shape[-1]
+        scale = np.maximum(np.trace(H, axis1=-2, axis2=-1), 1.0)[..., None, None]
+        return np.linalg.solve(H + _RIDGE * scale * np.eye(d), rhs[..., None])[..., 0]
 
 
 def _closed_form(A: np.ndarray, w: np.ndarray, ref: np.ndarray, free: np.ndarray | None):
     """``ref + A_F^+ (w - A ref)`` restricted to the free cables (mask (N, n) or None)."""
     AF = A if free is None else A * free[:, None, :]
     H = AF @ np.swapaxes(AF, -1, -2)
-    d = A.shape[-2]
-    H = H + _RIDGE * np.eye(d)
     lam = _solve_sym(H, w - np.einsum("kdn,kn->kd", A, ref))
     return ref + np.einsum("kdn,kd->kn", AF, lam)
 
@@ -320,7 +327,8 @@ def _qp(A, w, lo, hi, ref, tol, max_iter):
     N, d, n = A.shape
     At = np.swapaxes(A, -1, -2)
     # start from the unconstrained solution (the closed form)
-    lam = _solve_sym(A @ At + _RIDGE * np.eye(d), w - np.einsum("kdn,kn->kd", A, ref))
+    lam = _solve_sym(A @ At, w - np.einsum("kdn,kn->kd", A, ref))
+    tol = tol * 1e-3  # iterate to round-off; feasibility is judged on ``tol`` by the caller
     status = np.zeros(N, dtype=np.int8)  # 0 running, 1 converged, 2 infeasible certificate
     eye = np.eye(d)
     iterations = 0
