@@ -251,6 +251,21 @@ def walk(
     return result
 
 
+_RELEASE = 1 << 24
+
+
+def _release(mm: mmap.mmap, start: int, end: int) -> int:
+    """Drop the pages of ``mm[start:end]`` already read from the resident set; new start."""
+    page = mmap.PAGESIZE
+    end = end // page * page
+    if end > start and hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            mm.madvise(mmap.MADV_DONTNEED, start, end - start)
+        except OSError:
+            return start
+    return max(start, end)
+
+
 def _truncate(result: WalkResult, at: int, reason: str) -> None:
     result.truncated = True
     result.truncated_at = at
@@ -261,8 +276,11 @@ def _walk_file(mm, size: int, result: WalkResult, on_batch) -> None:
     whole = np.frombuffer(mm, dtype=np.uint8)
     dec = _Decompressor()
     pos = len(MAGIC)
+    released = 0
     try:
         while True:
+            if pos - released > _RELEASE:  # keep the mapped file out of the resident set
+                released = _release(mm, released, pos)
             positions, stop, reason = walk_records(mm, pos, size, result, in_chunk=False)
             if positions:
                 on_batch(make_batch(whole, positions))

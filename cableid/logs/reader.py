@@ -120,8 +120,8 @@ class _Collector:
         if dec is not None:
             return dec
         ch = self.walk.channels.get(cid)
-        if ch is None:
-            dec = (None, None)
+        if ch is None:  # a channel not (yet) defined: skip its messages, look again later
+            return (None, None)
         else:
             st = self.stats.setdefault(ch.topic, TopicStats(ch.topic))
             st.encodings.add(ch.message_encoding)
