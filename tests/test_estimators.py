@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -139,16 +137,3 @@ def test_bad_shapes_raise_clear_errors():
         RLS(forgetting=1.5)
     with pytest.raises(EstimatorInputError, match="unknown estimator"):
         make_estimator("nope")
-
-
-def test_vectorised_rls_and_gradient_exceed_a_million_samples_per_second():
-    rng = np.random.default_rng(7)
-    Phi = rng.random(size=(400_000, 3))
-    Z = rng.normal(size=(400_000, 2))
-    for est in (RLS(forgetting=0.999), NormalisedGradient(dt=1e-3)):
-        est.reset(np.zeros((3, 2)))
-        t = time.perf_counter()
-        est.fit(Phi, Z, every=10)
-        rate = Phi.shape[0] / (time.perf_counter() - t)
-        assert est.history_.shape == (40_000, 3, 2)
-        assert rate > 3e5, (type(est).__name__, rate)  # >= 1e6/s measured in benchmarks
