@@ -115,8 +115,17 @@ def identify_step(ctx: RunContext, method: str = "auto", plot: bool = True,
     truth = ctx.truth()
 
     m = ctx.metrics
-    m["n_samples"] = float(getattr(res, "n_samples", len(run.pose_t)))
-    m["residual_rms"] = float(np.max(np.atleast_1d(np.asarray(res.residual_rms, float))))
+    n_samples = getattr(res, "n_samples", len(run.pose_t))
+    rms = getattr(res, "residual_rms", {})
+    if isinstance(n_samples, dict):
+        m["n_samples"] = float(sum(n_samples.values()))
+    else:
+        m["n_samples"] = float(n_samples)
+    if isinstance(rms, dict):   # one RMS per model: kinematic [m], force [N], friction [N]
+        for k, v in rms.items():
+            m[f"residual_rms.{k}"] = float(v)
+    else:
+        m["residual_rms"] = float(np.max(np.atleast_1d(np.asarray(rms, dtype=float))))
     m["identification_success"] = 1.0 if getattr(res, "success", True) else 0.0
     stds = [c.anchor_std for c in cal.cables if c.anchor_std is not None]
     if stds:
@@ -136,7 +145,8 @@ def identify_step(ctx: RunContext, method: str = "auto", plot: bool = True,
         "length_offsets_calibrated": cal.length_offsets,
         "length_offset_std": [c.length_offset_std for c in cal.cables],
         "message": str(getattr(res, "message", "")),
-        "method": str((cal.identification or {}).get("estimator", method)),
+        "method": str(getattr(res, "method", method)),
+        "success": bool(getattr(res, "success", True)),
     }
     if cal.has_friction:
         info["friction_calibrated"] = {
@@ -180,26 +190,33 @@ def _friction_std(f: Any) -> list[float | None]:
 def _identification_plots(ctx: RunContext, res: Any, truth: Any) -> None:
     from cableid.pipeline import plots
 
-    names = [str(n) for n in getattr(res, "names", [])]
-    history = getattr(res, "history", None)
-    if isinstance(history, np.ndarray) and history.ndim == 2 and history.shape[0] > 1:
+    hist = getattr(res, "history", None)
+    if hist is not None and np.asarray(hist.theta).ndim == 2 and len(hist.t) > 1:
         ref = None
-        theta = np.asarray(getattr(res, "theta", []), dtype=float).ravel()
-        if truth is not None and theta.size == history.shape[1]:
-            ref = _truth_vector(names, truth)
-        step = max(1, history.shape[0] // 4000)
-        path = plots.convergence_plot(ctx.out_dir / "convergence.png", history[::step],
-                                      names, ref, title=f"{ctx.task.name}: convergence")
+        if truth is not None:
+            from cableid.identification.result import nominal_theta
+
+            ref = nominal_theta(truth, tuple(hist.names))
+            if not np.all(np.isfinite(ref)):
+                ref = None
+        path = plots.convergence_plot(ctx.out_dir / "convergence.png", np.asarray(hist.theta),
+                                      list(hist.names), ref, t=np.asarray(hist.t),
+                                      title=f"{ctx.task.name}: convergence")
         ctx.add_artifact("convergence", path)
     resid = getattr(res, "residuals", None)
-    if resid is not None:
-        r = np.asarray(resid, dtype=float)
-        r = r.reshape(r.shape[0], -1) if r.ndim else r.reshape(1, 1)
-        if r.shape[0] > 1:
-            labels = _residual_labels(r.shape[1], ctx.data["calibrated"])
-            path = plots.residuals_plot(ctx.out_dir / "residuals.png", np.arange(r.shape[0]),
-                                        r, labels, title=f"{ctx.task.name}: residuals")
-            ctx.add_artifact("residuals", path)
+    times = getattr(res, "residual_t", {})
+    if isinstance(resid, dict) and resid:
+        cal = ctx.data["calibrated"]
+        series = {}
+        for model, r in resid.items():
+            r = np.asarray(r, dtype=float)
+            r = r.reshape(r.shape[0], -1)
+            t = np.asarray(times.get(model, np.arange(r.shape[0])), dtype=float)
+            unit = "m" if model == "kinematic" else "N"
+            series[f"{model} [{unit}]"] = (t, r, _residual_labels(r.shape[1], cal))
+        path = plots.residuals_plot(ctx.out_dir / "residuals.png", series,
+                                    title=f"{ctx.task.name}: residuals")
+        ctx.add_artifact("residuals", path)
 
 
 def _residual_labels(m: int, robot: Any) -> list[str]:
@@ -208,34 +225,6 @@ def _residual_labels(m: int, robot: Any) -> list[str]:
     if m == robot.dimension:
         return ["x", "y", "z"][:m]
     return [f"r{j}" for j in range(m)]
-
-
-def _truth_vector(names: list[str], truth: Any) -> np.ndarray | None:
-    """Truth values in the order of the identification's parameter names, when they parse.
-
-    Understands names like ``c1.anchor.x`` / ``c1.anchor[0]`` / ``c1.length_offset`` /
-    ``c1.friction.viscous``; returns ``None`` otherwise (the plot then uses final values).
-    """
-    out = []
-    axes = {"x": 0, "y": 1, "z": 2}
-    for name in names:
-        parts = name.replace("[", ".").replace("]", "").split(".")
-        try:
-            cable = truth.cables[truth.cable_index(parts[0])]
-        except (KeyError, IndexError):
-            return None
-        if len(parts) >= 3 and parts[1] == "anchor":
-            k = axes.get(parts[2], int(parts[2]) if parts[2].isdigit() else None)
-            if k is None:
-                return None
-            out.append(cable.anchor[k])
-        elif len(parts) == 2 and parts[1] == "length_offset":
-            out.append(cable.length_offset)
-        elif len(parts) >= 3 and parts[1] == "friction" and cable.friction is not None:
-            out.append(getattr(cable.friction, parts[2]))
-        else:
-            return None
-    return np.asarray(out, dtype=float)
 
 
 # -- validate -------------------------------------------------------------------------------

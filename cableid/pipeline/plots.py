@@ -32,59 +32,63 @@ def _save(plt, fig, path: Path) -> Path:  # type: ignore[no-untyped-def]
 
 
 def convergence_plot(path: Path, history: np.ndarray, names: Sequence[str],
-                     reference: np.ndarray | None = None, *, title: str = "") -> Path:
-    """Estimate history of a recursive identification.
+                     reference: np.ndarray | None = None, *, t: np.ndarray | None = None,
+                     title: str = "") -> Path:
+    """Estimate history of an identification, as error against a reference.
 
     Parameters
     ----------
-    history : ndarray, shape (N, p)
-        Estimates after each update.
-    names : sequence of str, length p
-    reference : ndarray, shape (p,), optional
+    history : ndarray, shape (K, P)
+        Estimates using the data up to each time.
+    names : sequence of str, length P
+    reference : ndarray, shape (P,), optional
         Values to subtract (truth when known, otherwise the final estimate).
+    t : ndarray, shape (K,), optional
+        Times of the estimates [s] (default: update index).
     """
     h = np.asarray(history, dtype=float)
     ref = h[-1] if reference is None else np.asarray(reference, dtype=float)
-    plt, fig, ax = _figure()
+    plt, fig, ax = _figure(size=(7.5, 4.2))
     ax = ax[0, 0]
-    k = np.arange(h.shape[0])
+    x = np.arange(h.shape[0]) if t is None else np.asarray(t, dtype=float)
+    err = np.abs(h - ref)
     for j in range(h.shape[1]):
-        ax.plot(k, h[:, j] - ref[j], lw=1, label=names[j] if j < len(names) else f"p{j}")
-    ax.set_xlabel("update")
-    ax.set_ylabel("estimate - " + ("final" if reference is None else "truth"))
-    ax.set_yscale("symlog", linthresh=1e-3)
-    ax.grid(True, alpha=0.3)
-    if h.shape[1] <= 12:
-        ax.legend(fontsize=7, ncols=2)
+        ax.semilogy(x, np.maximum(err[:, j], 1e-7), lw=1,
+                    label=names[j] if j < len(names) else f"p{j}")
+    ax.set_xlabel("update" if t is None else "data used up to t [s]")
+    ax.set_ylabel("|estimate - " + ("final|" if reference is None else "truth|"))
+    ax.grid(True, which="both", alpha=0.3)
+    if h.shape[1] <= 16:
+        ax.legend(fontsize=6, ncols=2)
     ax.set_title(title or "convergence")
     return _save(plt, fig, path)
 
 
-def residuals_plot(path: Path, x: np.ndarray, residuals: np.ndarray, labels: Sequence[str],
-                   *, title: str = "", xlabel: str = "sample") -> Path:
-    """Residual traces and their histogram.
+def residuals_plot(path: Path, series: Mapping[str, tuple[np.ndarray, np.ndarray, Sequence[str]]],
+                   *, title: str = "", xlabel: str = "t [s]") -> Path:
+    """Residual traces and their histograms, one row per model.
 
     Parameters
     ----------
-    x : ndarray, shape (N,)
-    residuals : ndarray, shape (N, m)
-    labels : sequence of str, length m
+    series : mapping of model label to (x (N,), residuals (N, m), labels (m,))
     """
-    r = np.asarray(residuals, dtype=float).reshape(len(x), -1)
-    plt, fig, ax = _figure(1, 2, (9.0, 3.6))
-    for j in range(r.shape[1]):
-        lab = labels[j] if j < len(labels) else f"r{j}"
-        ax[0, 0].plot(x, r[:, j], lw=0.6, label=lab)
-        finite = r[:, j][np.isfinite(r[:, j])]
-        ax[0, 1].hist(finite, bins=50, histtype="step", label=lab)
-    ax[0, 0].set_xlabel(xlabel)
-    ax[0, 0].set_ylabel("residual")
-    ax[0, 1].set_xlabel("residual")
-    ax[0, 1].set_ylabel("count")
-    for a in ax[0]:
-        a.grid(True, alpha=0.3)
-    if r.shape[1] <= 8:
-        ax[0, 1].legend(fontsize=7)
+    rows = max(len(series), 1)
+    plt, fig, ax = _figure(rows, 2, (9.0, 2.8 * rows))
+    for row, (model, (x, r, labels)) in enumerate(series.items()):
+        r = np.asarray(r, dtype=float).reshape(len(x), -1)
+        step = max(1, len(x) // 5000)
+        for j in range(r.shape[1]):
+            lab = labels[j] if j < len(labels) else f"r{j}"
+            ax[row, 0].plot(x[::step], r[::step, j], lw=0.5, label=lab)
+            finite = r[:, j][np.isfinite(r[:, j])]
+            ax[row, 1].hist(finite, bins=60, histtype="step", label=lab)
+        ax[row, 0].set_ylabel(model)
+        ax[row, 1].set_xlabel(model)
+        for a in ax[row]:
+            a.grid(True, alpha=0.3)
+        if r.shape[1] <= 8:
+            ax[row, 1].legend(fontsize=6)
+    ax[rows - 1, 0].set_xlabel(xlabel)
     fig.suptitle(title or "residuals")
     return _save(plt, fig, path)
 

@@ -35,6 +35,8 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("anchor err calibrated [m]", "anchor_error_calibrated", ".3g"),
     ("anchor std max [m]", "anchor_std_max", ".2g"),
     ("offset err [m]", "length_offset_error", ".2g"),
+    ("kinematic RMS [m]", "residual_rms.kinematic", ".3g"),
+    ("force RMS [N]", "residual_rms.force", ".3g"),
     ("residual RMS", "residual_rms", ".3g"),
     ("friction err max", "friction_error_max", ".3g"),
     ("e_l nominal [m]", "nominal.max_error_last_5s", ".3g"),

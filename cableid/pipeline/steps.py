@@ -250,7 +250,8 @@ def toy_fit(ctx: RunContext, plot: bool = False) -> None:
         from cableid.pipeline import plots
 
         path = ctx.out_dir / "residuals.png"
-        plots.residuals_plot(path, x, r[:, None], ["y"], title=ctx.task.name)
+        plots.residuals_plot(path, {"y": (x, r[:, None], ["y"])}, title=ctx.task.name,
+                             xlabel="x")
         ctx.add_artifact("residuals", path)
 
 
