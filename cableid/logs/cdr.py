@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cableid.errors import LogError
+from cableid.logs.mcapfile import rows_at
 
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -242,11 +243,14 @@ def _decode_batch(buf, offset, size, layout_of, decode_rows) -> list[Decoded]:
     out: list[Decoded] = []
     offset = np.asarray(offset, dtype=np.int64)
     size = np.asarray(size, dtype=np.int64)
-    sizes, inverse = np.unique(size, return_inverse=True)
+    if size.size and size.min() == size.max():  # the usual case: one message length
+        sizes, inverse = size[:1], np.zeros(size.size, dtype=np.intp)
+    else:
+        sizes, inverse = np.unique(size, return_inverse=True)
     for g, length in enumerate(sizes):
         idx = np.flatnonzero(inverse == g)
         length = int(length)
-        rows = buf[offset[idx][:, None] + np.arange(length)]
+        rows = rows_at(buf, offset[idx], length)
         remaining = np.arange(idx.size)
         templates = 0
         while remaining.size:

@@ -103,10 +103,17 @@ class WalkResult:
     size: int = 0
 
 
+def rows_at(buf: np.ndarray, pos: np.ndarray, width: int) -> np.ndarray:
+    """Copy of ``buf[pos[k]:pos[k] + width]`` for every k, shape (k, width) uint8."""
+    if width == 0:
+        return np.empty((pos.size, 0), dtype=np.uint8)
+    view = np.lib.stride_tricks.sliding_window_view(buf, width)
+    return view[pos]
+
+
 def _gather(buf: np.ndarray, pos: np.ndarray, width: int, dtype: str) -> np.ndarray:
     """Little-endian integers of ``width`` bytes read at byte positions ``pos`` of ``buf``."""
-    idx = pos[:, None] + np.arange(width)
-    return np.ascontiguousarray(buf[idx]).view(dtype).reshape(-1)
+    return np.ascontiguousarray(rows_at(buf, pos, width)).view(dtype).reshape(-1)
 
 
 def make_batch(buf: np.ndarray, positions: list[int] | np.ndarray) -> MessageBatch:
@@ -301,7 +308,7 @@ def _walk_file(mm, size: int, result: WalkResult, on_batch) -> None:
                 return
             if op == OP_CHUNK:
                 try:
-                    _chunk(mm, body, stop, result, dec, on_batch)
+                    _chunk(mm, body, stop, result, dec, on_batch, _message_indexes(mm, nxt, size))
                 except _ChunkBroken as err:
                     _truncate(result, err.at, err.reason)
                     return
@@ -328,14 +335,76 @@ def _chunk_head(mm, body: int):
     return usize, compression, p + 8, n
 
 
-def _inner(data: bytes, result: WalkResult, on_batch) -> tuple[int, str]:
-    positions, _stop, reason = walk_records(data, 0, len(data), result, in_chunk=True)
-    if positions:
-        on_batch(make_batch(np.frombuffer(data, dtype=np.uint8), positions))
-    return len(positions), reason
+def _message_indexes(mm, pos: int, size: int) -> np.ndarray | None:
+    """Offsets listed by the message-index records that follow a chunk (None if there are none).
+
+    Writers put one message index per channel right after each chunk; it lists every message
+    record's offset in the chunk, which spares walking the chunk record by record.
+    """
+    found = []
+    while pos + 15 <= size:
+        op, length = _REC.unpack_from(mm, pos)
+        if op != 0x07 or pos + 9 + length > size:
+            break
+        (n,) = _U32.unpack_from(mm, pos + 11)
+        if 6 + n > length or n % 16:
+            return None
+        pairs = np.frombuffer(mm, dtype="<u8", count=n // 8, offset=pos + 15)
+        found.append(pairs[1::2].astype(np.int64))
+        pos += 9 + length
+    if not found:
+        return None
+    return np.concatenate(found)
 
 
-def _chunk(mm, body: int, at: int, result: WalkResult, dec, on_batch) -> None:
+def _indexed_positions(arr: np.ndarray, indexed: np.ndarray, result: WalkResult):
+    """Message record positions from a chunk's message indexes, checked; None if they lie.
+
+    The stretches between indexed messages (schema and channel records, or messages the index
+    left out) are walked record by record.
+    """
+    size = arr.size
+    pos = np.sort(indexed)
+    if pos.size > 1 and np.any(pos[1:] == pos[:-1]):
+        pos = np.unique(pos)
+    if pos.size == 0 or pos[0] < 0 or pos[-1] + MESSAGE_HEADER_SIZE > size:
+        return None
+    if np.any(arr[pos] != OP_MESSAGE):
+        return None
+    ends = pos + 9 + _gather(arr, pos + 1, 8, "<u8").astype(np.int64)
+    if ends[-1] > size or np.any(ends[:-1] > pos[1:]):
+        return None
+    starts = np.r_[0, ends]
+    stops = np.r_[pos, size]
+    extra: list[int] = []
+    for a, b in zip(starts[stops > starts].tolist(), stops[stops > starts].tolist(),
+                    strict=True):
+        more, stop, reason = walk_records(arr, a, b, result, in_chunk=True)
+        if reason or stop != b:
+            return None
+        extra.extend(more)
+    if extra:
+        pos = np.union1d(pos, np.asarray(extra, dtype=np.int64))
+    return pos
+
+
+def _inner(data: bytes, result: WalkResult, on_batch,
+           indexed: np.ndarray | None = None) -> tuple[int, str]:
+    arr = np.frombuffer(data, dtype=np.uint8)
+    if indexed is not None:
+        positions = _indexed_positions(arr, indexed, result)
+        if positions is not None:
+            if positions.size:
+                on_batch(make_batch(arr, positions))
+            return int(positions.size), ""
+    found, _stop, reason = walk_records(data, 0, len(data), result, in_chunk=True)
+    if found:
+        on_batch(make_batch(arr, found))
+    return len(found), reason
+
+
+def _chunk(mm, body: int, at: int, result: WalkResult, dec, on_batch,
+           indexed: np.ndarray | None = None) -> None:
     usize, compression, data_start, n = _chunk_head(mm, body)
     try:
         data = dec.full(compression, mm[data_start:data_start + n], usize)
@@ -344,7 +413,7 @@ def _chunk(mm, body: int, at: int, result: WalkResult, dec, on_batch) -> None:
     except Exception as err:  # noqa: BLE001 - a corrupt chunk is damage, read up to it
         raise _ChunkBroken(at, f"chunk cannot be decompressed ({type(err).__name__})") from err
     result.chunks += 1
-    _count, reason = _inner(data, result, on_batch)
+    _count, reason = _inner(data, result, on_batch, indexed)
     if reason:
         raise _ChunkBroken(at, f"chunk holds a broken record: {reason}")
 

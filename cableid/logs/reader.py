@@ -157,7 +157,7 @@ class _Collector:
                         batch.offset[sl], batch.size[sl])
 
     def _batch(self, buf, channel, log_time, offset, size) -> None:
-        ids = np.unique(channel)
+        ids = np.flatnonzero(np.bincount(channel))
         for cid in ids.tolist():
             if ids.size == 1:
                 lt, off, sz = log_time, offset, size
