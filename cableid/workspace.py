@@ -261,6 +261,45 @@ def wrench_feasible_grid(
     )
 
 
+def homogeneous_grid(
+    robot: Robot,
+    xs: np.ndarray,
+    ys: np.ndarray,
+    alpha: float,
+    alpha2: float | None = None,
+    *,
+    anchors: np.ndarray | None = None,
+    label: str = "homogeneous",
+) -> WorkspaceGrid:
+    """Where the thesis' internal tensions with fixed constants stay within the bounds.
+
+    The thesis' controllers add the homogeneous solution of eq. 3.5 (3 cables, ``alpha``) or
+    eq. 3.9 (4 cables, ``alpha1 = alpha``, ``alpha2``, default ``alpha``) to the control input;
+    ``alpha`` is chosen "such that the bounded cable tensions are" respected (thesis Ch. 4). This
+    grid marks the positions where that internal tension alone lies in ``[tmin, tmax]``.
+    Planar 3- or 4-cable robots only.
+    """
+    from cableid.tension import homogeneous_3cable, homogeneous_4cable
+
+    if robot.dimension != 2 or robot.n_cables not in (3, 4):
+        raise WorkspaceError(
+            "the homogeneous-solution region is defined for planar 3- and 4-cable robots only, "
+            f"got a {robot.dimension}-D robot with {robot.n_cables} cables"
+        )
+    if not math.isfinite(alpha) or (alpha2 is not None and not math.isfinite(alpha2)):
+        raise WorkspaceError(f"alpha must be a finite number, got {alpha}")
+    axes = _check_axes(robot, xs, ys, None)
+    a = robot.anchors if anchors is None else np.asarray(anchors, dtype=float)
+    pts = _grid_points(axes)
+    if robot.n_cables == 3:
+        tau0 = homogeneous_3cable(a, pts, alpha)
+    else:
+        tau0 = homogeneous_4cable(a, pts, alpha, alpha if alpha2 is None else alpha2)
+    ok = np.all((tau0 >= robot.tension_min) & (tau0 <= robot.tension_max), axis=-1)
+    return WorkspaceGrid(axes=axes, mask=ok.reshape([ax.size for ax in axes]),
+                         wrench=static_wrench(robot), anchors=a, label=label)
+
+
 def corner_combinations(
     n: int, d: int, margin: float, *, limit: int = MAX_CORNER_COMBINATIONS, seed: int = 0
 ) -> np.ndarray:
@@ -290,12 +329,15 @@ def workspace_regions(
     margin: float = 0.25,
     wrench: np.ndarray | None = None,
     robust: bool = True,
+    alpha: float | None = None,
 ) -> WorkspaceSet:
     """Workspaces for the actual anchors and the anchor uncertainty bounds (Figs. 4.7, 4.12).
 
     Regions: ``"actual"``; for ``margin > 0`` also ``"lower"`` (every anchor coordinate
     ``-margin``), ``"upper"`` (``+margin``) and, with ``robust``, ``"robust"`` (feasible for
     every corner combination of the anchors' ``+-margin`` boxes; a subset of ``"actual"``).
+    With ``alpha`` (planar 3-/4-cable robots) also ``"homogeneous"``: where the thesis'
+    internal tensions with that constant lie in the bounds (:func:`homogeneous_grid`).
     """
     if not math.isfinite(margin) or margin < 0:
         raise WorkspaceError(f"margin must be a non-negative number of metres, got {margin}")
@@ -322,6 +364,10 @@ def workspace_regions(
                 axes=actual.axes, mask=alive.reshape(actual.mask.shape),
                 wrench=actual.wrench, anchors=a, label="robust",
             )
+    if alpha is not None:
+        if zs is not None:
+            raise WorkspaceError("the homogeneous-solution region is defined for planar robots")
+        regions["homogeneous"] = homogeneous_grid(robot, xs, ys, alpha)
     return WorkspaceSet(robot=robot, regions=regions, margin=margin, n_corner_combinations=n_comb)
 
 
@@ -330,6 +376,7 @@ _STYLES: dict[str, tuple[str, str]] = {
     "lower": ("dotted", "tab:green"),
     "upper": ("dashed", "tab:red"),
     "robust": ("dashdot", "black"),
+    "homogeneous": ((0, (1, 3, 5, 3)), "tab:purple"),  # type: ignore[dict-item]
 }
 
 
@@ -372,7 +419,7 @@ def plot_workspace(
                             alpha=0.6)
             if np.any(m) and not np.all(m):
                 ax.contour(xs, ys, m.T.astype(float), levels=[0.5], linewidths=1.4,
-                           linestyles=linestyle, colors=color)
+                           linestyles=[linestyle], colors=color)
             unit = "m^2" if grid.dimension == 2 else "m^3"
             handles.append(Line2D([], [], color=color, linestyle=linestyle,  # type: ignore[arg-type]
                                   label=f"{label} ({grid.measure:.3g} {unit})"))
@@ -396,7 +443,7 @@ def plot_workspace(
                     max(ys[-1], anchors[:, 1].max()) + 0.05 * span)
         ax.grid(True, alpha=0.3)
         with atomic_output(path) as tmp:
-            fig.savefig(tmp, format="png")
+            fig.savefig(tmp, format="png", bbox_inches="tight")
     finally:
         plt.close(fig)
     return Path(path)
@@ -424,6 +471,7 @@ def workspace_command(
     csv: str | Path | None = None,
     *,
     robust: bool = True,
+    alpha: float | None = None,
 ) -> str:
     """``cableid workspace``: compute the workspaces of a robot file; return a summary text.
 
@@ -441,7 +489,7 @@ def workspace_command(
     if not math.isfinite(margin) or margin < 0:
         raise WorkspaceError(f"margin must be a non-negative number of metres, got {margin}")
     axes = _grid_for(robot, resolution)
-    ws = workspace_regions(robot, *axes, margin=margin, robust=robust)
+    ws = workspace_regions(robot, *axes, margin=margin, robust=robust, alpha=alpha)
     unit = "m^2" if robot.dimension == 2 else "m^3"
     box = float(np.prod([ax.size * resolution for ax in axes]))
     w = static_wrench(robot)
@@ -458,10 +506,12 @@ def workspace_command(
         "upper": f"anchors +{margin:g} m",
         "robust": f"every anchor anywhere in +-{margin:g} m "
                   f"({ws.n_corner_combinations} corner combinations)",
+        "homogeneous": f"internal tension of eq. 3.5/3.9 with alpha = {alpha:g} in bounds"
+        if alpha is not None else "",
     }
     for label, grid in ws.regions.items():
         lines.append(
-            f"  {label:<7} {grid.measure:10.4g} {unit}  ({100 * grid.fraction:5.1f} % of grid)"
+            f"  {label:<11} {grid.measure:10.4g} {unit}  ({100 * grid.fraction:5.1f} % of grid)"
             f"  {describe.get(label, '')}"
         )
     if csv is not None:
@@ -484,6 +534,7 @@ __all__ = [
     "WorkspaceSet",
     "corner_combinations",
     "feasible_points",
+    "homogeneous_grid",
     "plot_workspace",
     "static_wrench",
     "workspace_command",

@@ -15,6 +15,7 @@ from cableid.workspace import (
     WorkspaceError,
     corner_combinations,
     feasible_points,
+    homogeneous_grid,
     plot_workspace,
     workspace_command,
     workspace_regions,
@@ -173,3 +174,21 @@ def test_cli_workspace_bad_robot(tmp_path):
     assert_clean_error(run_cli("workspace", bad, "--plot", png), "bad.toml", "mass", "-1")
     assert not png.exists()
     assert_clean_error(run_cli("workspace", tmp_path / "none.toml"), "not found")
+
+
+def test_homogeneous_region_with_thesis_alpha(robot3, robot4):
+    """Where the thesis' internal tension (alpha = 0.1, 0.006) alone is in bounds."""
+    xs, ys = np.arange(-15.0, 17.01, 1.0), np.arange(-14.0, 16.01, 1.0)
+    for robot, alpha in ((robot3, 0.1), (robot4, 0.006)):
+        ws = workspace_regions(robot, xs, ys, margin=0.0, alpha=alpha)
+        h, act = ws.regions["homogeneous"].mask, ws.regions["actual"].mask
+        assert 0 < h.sum() < act.sum()
+        assert np.all(act[h])  # an internal tension in bounds makes the pose feasible
+    g = homogeneous_grid(robot3, xs, ys, 0.1)
+    pts = g.points()
+    tau0 = homogeneous_3cable(robot3.anchors, pts, 0.1)
+    expected = np.all((tau0 >= 200.0) & (tau0 <= 2000.0), axis=1)
+    np.testing.assert_array_equal(g.mask.ravel(), expected)
+    assert g.contains(np.zeros(2))[0]  # the thesis' start position
+    with pytest.raises(WorkspaceError, match="planar 3- and 4-cable"):
+        homogeneous_grid(load_robot(ROBOTS / "spatial8_actual.toml"), xs, ys, 0.1)

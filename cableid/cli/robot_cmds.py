@@ -37,11 +37,20 @@ def workspace(
     ),
     resolution: float = typer.Option(0.25, "--resolution", help="Grid spacing [m]."),
     csv: Optional[Path] = typer.Option(None, "--csv", help="Write the grid as CSV."),  # noqa: UP045
+    alpha: Optional[float] = typer.Option(  # noqa: UP045
+        None, "--alpha",
+        help="Also mark where the thesis' internal tensions (eq. 3.5/3.9) with this constant "
+        "stay within the bounds (planar 3-/4-cable robots; thesis: 0.1 and 0.006).",
+    ),
+    no_robust: bool = typer.Option(
+        False, "--no-robust", help="Skip the robust (worst case over the anchor boxes) region."
+    ),
 ) -> None:
     """Compute the wrench-feasible workspace (thesis eq. 2.31, Figs. 4.7 and 4.12)."""
     from cableid.workspace import workspace_command
 
-    typer.echo(workspace_command(robot, plot=plot, margin=margin, resolution=resolution, csv=csv))
+    typer.echo(workspace_command(robot, plot=plot, margin=margin, resolution=resolution, csv=csv,
+                                 robust=not no_robust, alpha=alpha))
 
 
 def register(app: typer.Typer) -> None:
