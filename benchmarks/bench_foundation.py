@@ -102,6 +102,8 @@ def main() -> int:
         rows.append((name, "workspace 0.25 m grid, +-0.25 m", f"{dt:.1f} s; {areas}"))
 
     cpu = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    cpu += f", load average {load:.1f} at the end (other work on the box inflates the times)"
     lines = [
         f"Measured by `benchmarks/bench_foundation.py` ({N:,} poses per case; {cpu}; "
         f"Python {platform.python_version()}, numpy {np.__version__}).",

@@ -46,6 +46,7 @@ from cableid.kinematics import cable_vectors
 Method = Literal["closed_form", "improved", "qp", "min_norm"]
 _METHODS = ("closed_form", "improved", "qp", "min_norm")
 _RIDGE = 1e-12
+_CHUNK = 1 << 15  # poses per block of the stacked solvers (keeps temporaries in cache)
 
 
 # -- homogeneous solutions (thesis eq. 3.5 and 3.9) --------------------------------------------
@@ -553,7 +554,9 @@ def distribute(
     A3, w2, lo, hi, single = _prepare(A, wrench, tmin, tmax)
     N, d, n = A3.shape
     if method == "min_norm":
-        method, reference = "qp", "zero"
+        method, reference, label = "qp", "zero", "min_norm"
+    else:
+        label = method
     if isinstance(reference, str):
         if reference == "mid":
             ref = _mid(lo, hi)
@@ -563,6 +566,18 @@ def distribute(
             raise ValueError(f"reference must be 'mid', 'zero' or an array, got {reference!r}")
     else:
         ref = np.array(np.broadcast_to(np.asarray(reference, dtype=float), (N, n)))
+    if N > _CHUNK:
+        parts = [
+            distribute(A3[k:k + _CHUNK], w2[k:k + _CHUNK], lo[k:k + _CHUNK], hi[k:k + _CHUNK],
+                       method, reference=ref[k:k + _CHUNK], rtol=rtol, max_iter=max_iter)
+            for k in range(0, N, _CHUNK)
+        ]
+        return TensionResult(
+            np.concatenate([p.tension for p in parts]),
+            np.concatenate([p.feasible for p in parts]),
+            np.concatenate([p.residual for p in parts]),
+            label, max(p.iterations for p in parts),
+        )
     tol = _tolerance(w2, lo, hi, rtol)
     iterations = 0
     if method == "closed_form":
@@ -576,8 +591,8 @@ def distribute(
     res = _residual(A3, t, w2)
     ok = in_bounds & (res <= tol * 10)
     if single:
-        return TensionResult(t[0], np.asarray(ok[0]), np.asarray(res[0]), method, iterations)
-    return TensionResult(t, ok, res, method, iterations)
+        return TensionResult(t[0], np.asarray(ok[0]), np.asarray(res[0]), label, iterations)
+    return TensionResult(t, ok, res, label, iterations)
 
 
 def feasible(

@@ -294,3 +294,17 @@ def test_property_infeasible_wrench(seed, d, extra):
         r = distribute(A, w, 0.0, hi, method=method)
         assert not r.feasible
         assert float(r.residual) > 0.001 * hi.sum()
+
+
+def test_long_runs_are_processed_in_blocks_with_the_same_answer():
+    rng = np.random.default_rng(9)
+    N = 70_000  # more than one block of the stacked solvers
+    A = structure_matrix(A4, rng.uniform(-12, 12, (N, 2)))
+    W = rng.normal(0, 300, (N, 2))
+    for method in ("improved", "min_norm"):
+        full = distribute(A, W, 50.0, 2000.0, method=method)
+        assert full.method == method and full.tension.shape == (N, 4)
+        idx = np.r_[0:50, N - 50:N]
+        part = distribute(A[idx], W[idx], 50.0, 2000.0, method=method)
+        np.testing.assert_allclose(full.tension[idx], part.tension, rtol=1e-12, atol=1e-9)
+        np.testing.assert_array_equal(full.feasible[idx], part.feasible)
