@@ -148,28 +148,44 @@ def steady_state_smooth(
     z = np.asarray(z, dtype=float)
     N = z.shape[0]
     dt = float(np.median(np.diff(t)))
+    # each sample to its slot of the regular grid (strictly increasing; missing messages leave
+    # empty slots, filled by interpolation), so the offsets t - grid stay within the jitter
+    ar = np.arange(N)
+    t0 = t[0]
+    for _ in range(3):  # the median interval drifts over long runs: refine it on the slots
+        k = np.rint((t - t0) / dt).astype(np.int64)
+        k = np.maximum.accumulate(k - ar) + ar
+        if N > 2:
+            dt, t0 = (float(c) for c in np.polyfit(k.astype(float), t, 1))
+    M = int(k[-1]) + 1
+    grid = t0 + dt * np.arange(M)
+    off = t - grid[k]
+    filled = np.zeros(M, dtype=bool)
+    filled[k] = True
     g = steady_state_gains(dt, q, r)
-    grid = t[0] + dt * np.arange(N)
     Af = (np.eye(3) - np.outer(g.K, [1.0, 0.0, 0.0])) @ g.F
     Ab = g.C
     Bb = np.eye(3) - g.C @ g.F
     # settle length from the slowest pole
     rho = max(np.max(np.abs(np.linalg.eigvals(Af))), np.max(np.abs(np.linalg.eigvals(Ab))))
-    pad = int(min(N - 1, max(10, np.ceil(np.log(1e-9) / np.log(max(rho, 1e-12))))))
-    v_est = None
-    zg = z
+    pad = int(min(M - 1, max(10, np.ceil(np.log(1e-9) / np.log(max(rho, 1e-12))))))
+    v_est = np.zeros_like(z)
     for _ in range(2):
-        if v_est is not None:
-            zg = z + v_est * (grid - t)[:, None]
+        zs = z - v_est * off[:, None]
+        zg = np.empty((M, z.shape[1]))
+        zg[k] = zs
+        if not filled.all():
+            for j in range(z.shape[1]):
+                zg[~filled, j] = np.interp(grid[~filled], grid[k], zs[:, j])
         ext = np.concatenate(
             [2 * zg[0] - zg[pad:0:-1], zg, 2 * zg[-1] - zg[-2 : -pad - 2 : -1]], axis=0
         )
-        xf = _lti(Af, g.K[:, None], ext[:, None, :])  # (M, 3, d)
+        xf = _lti(Af, g.K[:, None], ext[:, None, :])  # (M + 2 pad, 3, d)
         xs = _lti(Ab, Bb, xf[::-1])[::-1]
-        xs = xs[pad : pad + N]
+        xs = xs[pad : pad + M][k]
         v_est = xs[:, 1]
-    p = xs[:, 0] + xs[:, 1] * (t - grid)[:, None] + 0.5 * xs[:, 2] * ((t - grid) ** 2)[:, None]
-    v = xs[:, 1] + xs[:, 2] * (t - grid)[:, None]
+    p = xs[:, 0] + xs[:, 1] * off[:, None] + 0.5 * xs[:, 2] * (off**2)[:, None]
+    v = xs[:, 1] + xs[:, 2] * off[:, None]
     return p, v, xs[:, 2]
 
 
