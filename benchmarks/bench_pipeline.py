@@ -2,7 +2,7 @@
 
 Prints the wall time of the same batch with the process pool at 1 worker and at all cores,
 and with a Dask ``LocalCluster`` of the same size, the speed-ups, and whether the results are
-identical; writes the figures to ``benchmarks/results/bench_pipeline.json``. Targets (issue 6):
+identical (``--json FILE`` also writes the figures). Targets (issue 6):
 process pool >= 1.7x one worker on 2 cores; Dask within 20 % of the process pool.
 
 Usage: ``python benchmarks/bench_pipeline.py [--logs 20] [--duration 60] [--keep DIR]``
@@ -91,6 +91,7 @@ def main() -> int:
     parser.add_argument("--validate-duration", type=float, default=40.0)
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--keep", type=Path, default=None, help="keep the logs/outputs here")
+    parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
 
     from cableid.pipeline import run_pipeline
@@ -132,9 +133,9 @@ def main() -> int:
     print(f"process pool speed-up vs one worker: {one / pool:.2f}x (target >= 1.7x on 2 cores)")
     print(f"dask / process pool wall time: {dask / pool:.2f} (target <= 1.2)")
     print(f"identical metrics on every executor: {identical}")
-    out = REPO / "benchmarks" / "results"
-    out.mkdir(exist_ok=True)
-    (out / "bench_pipeline.json").write_text(json.dumps(result, indent=2))
+    print(json.dumps(result, indent=2))
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2))
     ok = identical and (cores < 2 or one / pool >= 1.7) and dask / pool <= 1.2
     return 0 if ok else 1
 

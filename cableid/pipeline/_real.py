@@ -366,9 +366,20 @@ def workspace_figure(ctx: RunContext) -> None:
         pose = np.asarray(run.pose)
         paths["logged run"] = pose[:: max(1, len(pose) // 3000)]
     paths.update(ctx.data.get("validation_paths", {}))
+    robot = truth if truth is not None else ctx.data["calibrated"]
+    feasible = _feasible_points(robot) if robot.dimension == 2 else None
     path = plots.workspace_plot(ctx.out_dir / "workspace.png", anchors, paths,
-                                title=f"{ctx.task.name}: anchors and paths")
+                                title=f"{ctx.task.name}: anchors and paths", feasible=feasible)
     ctx.add_artifact("workspace", path)
+
+
+def _feasible_points(robot: Any, n: int = 90) -> np.ndarray | None:
+    """Grid points (M, 2) [m] of the static wrench-feasible workspace (thesis eq. 2.31)."""
+    from cableid.workspace import wrench_feasible_grid
+
+    lo, hi = robot.anchors.min(axis=0), robot.anchors.max(axis=0)
+    grid = wrench_feasible_grid(robot, np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n))
+    return grid.points()[grid.mask.ravel()]
 
 
 __all__ = ["identify_step", "simulate_step", "validate_step", "workspace_figure"]

@@ -109,7 +109,7 @@ def workspace_plot(path: Path, anchors: Mapping[str, np.ndarray],
     plt, fig, ax = _figure(size=(6.0, 5.5))
     ax = ax[0, 0]
     if feasible is not None and len(feasible):
-        ax.scatter(feasible[:, 0], feasible[:, 1], s=2, c="tab:blue", alpha=0.08,
+        ax.scatter(feasible[:, 0], feasible[:, 1], s=2, c="tab:blue", alpha=0.15,
                    label="feasible workspace")
     markers = {"nominal": "x", "calibrated": "+", "truth": "o"}
     for label, a in anchors.items():
