@@ -358,30 +358,30 @@ def _qp(A, w, lo, hi, ref, tol, max_iter):
             bp = np.concatenate([(loi - s) / q, (hii - s) / q], axis=-1)
         bp = np.where(np.isfinite(bp) & (bp > 0), bp, np.inf)
         bp = np.sort(bp, axis=-1)
-        K = bp.shape[-1]
-        cand = np.concatenate([np.zeros((len(idx), 1)), bp], axis=-1)  # (M, K+1)
+        M = len(idx)
+        # candidates: 0, the sorted breakpoints, and a final +inf (open-ended last segment)
+        cand = np.concatenate([np.zeros((M, 1)), bp, np.full((M, 1), np.inf)], axis=-1)
+        K = cand.shape[-1] - 1
         cand_f = np.where(np.isfinite(cand), cand, 0.0)
         sw = np.einsum("kd,kd->k", step, wi)
         tt = np.clip(s[:, None, :] + cand_f[..., None] * q[:, None, :], loi[:, None], hii[:, None])
         g = np.einsum("kcn,kn->kc", tt, q) - sw[:, None]
         g = np.where(np.isfinite(cand), g, np.inf)
-        # g beyond the last finite breakpoint is constant; if still < 0 the dual is unbounded
-        last = np.sum(np.isfinite(cand), axis=-1) - 1
-        g_last = g[np.arange(len(idx)), last]
-        unbounded = g_last < -1e-12 * (1.0 + np.abs(sw))
-        first = np.argmax(g >= 0, axis=-1)
-        first = np.clip(first, 1, K)
-        r = np.arange(len(idx))
+        first = np.clip(np.argmax(g >= 0, axis=-1), 1, K)  # first candidate with g >= 0
+        r = np.arange(M)
         t0, t1 = cand_f[r, first - 1], cand[r, first]
         g0, g1 = g[r, first - 1], g[r, first]
         with np.errstate(divide="ignore", invalid="ignore"):
-            # g is linear on [t0, t1]; if t1 is infinite the slope is that of the free set at t0
-            slope_inf = np.einsum(
-                "kn,kn->k", q**2, ((s + t0[:, None] * q > loi) & (s + t0[:, None] * q < hii))
-            )
+            # g is linear on [t0, t1]; on the open-ended last segment its slope is sum q_k^2
+            # over the cables still free there (those with an infinite bound)
+            beyond = s + (t0[:, None] + 1.0) * q
+            slope_inf = np.einsum("kn,kn->k", q**2, (beyond > loi) & (beyond < hii))
             slope = np.where(np.isfinite(t1), (g1 - g0) / (t1 - t0), slope_inf)
             tau = np.where(slope > 0, t0 - g0 / slope, t0)
         tau = np.where(np.isfinite(tau) & (tau >= 0), tau, 0.0)
+        # g < 0 and constant beyond the last breakpoint: the dual decreases without bound,
+        # a certificate that no tension in bounds gives the wrench
+        unbounded = ~np.isfinite(t1) & (slope_inf <= 0) & (g0 < -1e-12 * (1.0 + np.abs(sw)))
         status[idx[unbounded]] = 2
         lam[idx] = lam[idx] + tau[:, None] * step
         keep = ~unbounded
@@ -429,12 +429,12 @@ def _as_list(value: float | np.ndarray, n: int) -> list[float] | None:
     return arr.tolist()
 
 
-def _single_pose(A, wrench, tmin, tmax, method, rtol) -> TensionResult | None:
-    """Cheap path for one pose (a controller step): closed form and improved closed form.
+def _single_pose(A, wrench, tmin, tmax, method, rtol, zero_ref=False, max_iter=50):
+    """Cheap path for one pose (a controller step), all four methods.
 
-    Plain Python on floats (n and d are small): a few microseconds instead of the overhead of
-    the stacked path. Returns None when the generic path must be taken (a ``"qp"`` whose
-    closed form is out of bounds, a singular pose, or input the generic path reports).
+    Plain Python on floats (n and d are small): tens of microseconds instead of the overhead of
+    the stacked path. Returns None when the generic path must be taken (a singular pose, or
+    input the generic path reports).
     """
     A = np.asarray(A, dtype=float)
     w = np.asarray(wrench, dtype=float)
@@ -455,12 +455,16 @@ def _single_pose(A, wrench, tmin, tmax, method, rtol) -> TensionResult | None:
         if not (-inf < a <= b) or a != a:
             return None
         ref.append(0.5 * (a + b) if b < inf else a)
+    qp = method in ("qp", "min_norm")
+    if qp and zero_ref:
+        ref = [0.0] * n
     scale = math.sqrt(sum(x * x for x in wl)) + max(abs(x) for x in lo)
     scale += max((abs(x) for x in hi if x < inf), default=0.0)
     tol = rtol * (1.0 + scale)
     free = [True] * n
     t = list(ref)
     iterations = 0
+    lam0: list[float] = []
     for sweep in range(n - d + 1):
         # closed form over the free cables, the others fixed at t
         rhs = [wl[r] - sum(rows[r][k] * t[k] for k in range(n)) for r in range(d)]
@@ -469,10 +473,12 @@ def _single_pose(A, wrench, tmin, tmax, method, rtol) -> TensionResult | None:
         lam = _solve_small(H, rhs)
         if lam is None:
             return None
+        if sweep == 0:
+            lam0 = lam
         for k in range(n):
             if free[k]:
                 t[k] += sum(rows[r][k] * lam[r] for r in range(d))
-        if method == "closed_form" or sweep == n - d:
+        if method != "improved" or sweep == n - d:
             break
         worst, kw = tol, -1
         for k in range(n):
@@ -488,13 +494,73 @@ def _single_pose(A, wrench, tmin, tmax, method, rtol) -> TensionResult | None:
         t[kw] = bound
         free[kw] = False
     ok = all(lo[k] - tol <= t[k] <= hi[k] + tol for k in range(n))
-    if method == "qp" and not ok:
-        return None
+    if qp and not ok:
+        found = _ssn_single(rows, wl, lo, hi, ref, lam0, tol * 1e-3, max_iter)
+        if found is None:
+            return None
+        t, iterations = found
+        ok = True
     tc = [min(max(t[k], lo[k]), hi[k]) for k in range(n)]
     res = math.sqrt(sum(
         (sum(rows[r][k] * tc[k] for k in range(n)) - wl[r]) ** 2 for r in range(d)))
     ok = ok and res <= 10 * tol
     return TensionResult(np.array(tc), np.asarray(ok), np.asarray(res), method, iterations)
+
+
+def _ssn_single(rows, w, lo, hi, ref, lam, tol, max_iter):
+    """One-pose version of :func:`_qp` in plain Python; returns (tension, iterations) or None."""
+    d, n = len(rows), len(ref)
+    lam = list(lam)
+    iterations = 0
+    for _ in range(max_iter + 1):
+        s = [ref[k] + sum(rows[r][k] * lam[r] for r in range(d)) for k in range(n)]
+        t = [min(max(s[k], lo[k]), hi[k]) for k in range(n)]
+        F = [sum(rows[r][k] * t[k] for k in range(n)) - w[r] for r in range(d)]
+        if math.sqrt(sum(f * f for f in F)) <= tol:
+            return t, iterations
+        if iterations == max_iter:
+            return t, iterations
+        iterations += 1
+        free = [lo[k] < s[k] < hi[k] for k in range(n)]
+        H = [[sum(rows[r][k] * rows[c][k] for k in range(n) if free[k]) for c in range(d)]
+             for r in range(d)]
+        step = _solve_small(H, [-f for f in F])
+        if step is None:
+            tr = max(sum(H[r][r] for r in range(d)), 1.0) * _RIDGE
+            for r in range(d):
+                H[r][r] += tr
+            step = _solve_small(H, [-f for f in F])
+            if step is None:
+                return None
+        q = [sum(rows[r][k] * step[r] for r in range(d)) for k in range(n)]
+        sw = sum(step[r] * w[r] for r in range(d))
+
+        def g(tau: float, s=s, q=q, sw=sw) -> float:
+            return sum(q[k] * min(max(s[k] + tau * q[k], lo[k]), hi[k]) for k in range(n)) - sw
+
+        bps = sorted(
+            b for k in range(n) if q[k] != 0.0
+            for b in ((lo[k] - s[k]) / q[k], (hi[k] - s[k]) / q[k])
+            if 0.0 < b < math.inf
+        )
+        prev, gprev = 0.0, g(0.0)
+        tau = None
+        for b in bps:
+            gb = g(b)
+            if gb >= 0.0:
+                tau = prev - gprev * (b - prev) / (gb - gprev) if gb != gprev else prev
+                break
+            prev, gprev = b, gb
+        if tau is None:
+            # beyond the last breakpoint g is linear; its slope is sum q_k^2 over the cables
+            # still free there (unbounded ones); zero slope with g < 0: the dual is unbounded
+            beyond = prev + 1.0
+            slope = sum(q[k] * q[k] for k in range(n) if lo[k] < s[k] + beyond * q[k] < hi[k])
+            if slope <= 0.0:
+                return t, iterations
+            tau = prev - gprev / slope
+        lam = [lam[r] + tau * step[r] for r in range(d)]
+    return None
 
 
 def distribute(
@@ -542,13 +608,14 @@ def distribute(
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
     if (
-        method in ("closed_form", "improved", "qp")
-        and isinstance(reference, str)
-        and reference == "mid"
+        isinstance(reference, str)
+        and reference in ("mid", "zero")
         and np.ndim(A) == 2
         and np.ndim(wrench) == 1
     ):
-        fast = _single_pose(A, wrench, tmin, tmax, method, rtol)
+        fast = _single_pose(A, wrench, tmin, tmax, method, rtol,
+                            zero_ref=reference == "zero" or method == "min_norm",
+                            max_iter=max_iter)
         if fast is not None:
             return fast
     A3, w2, lo, hi, single = _prepare(A, wrench, tmin, tmax)

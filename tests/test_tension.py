@@ -308,3 +308,26 @@ def test_long_runs_are_processed_in_blocks_with_the_same_answer():
         part = distribute(A[idx], W[idx], 50.0, 2000.0, method=method)
         np.testing.assert_allclose(full.tension[idx], part.tension, rtol=1e-12, atol=1e-9)
         np.testing.assert_array_equal(full.feasible[idx], part.feasible)
+
+
+def test_qp_with_unbounded_cables_single_and_batch_against_lp():
+    rng = np.random.default_rng(11)
+    checked = 0
+    for _ in range(40):
+        d = int(rng.choice([2, 3]))
+        n = int(rng.integers(d + 1, 7))
+        A = structure_matrix(rng.uniform(-5, 5, (n, d)), rng.uniform(-1, 1, d))
+        lo = rng.uniform(0, 20, n)
+        hi = np.where(rng.random(n) < 0.5, np.inf, lo + rng.uniform(5, 50, n))
+        w = rng.normal(0, 60, d)
+        bounds = [(a, None if np.isinf(b) else b) for a, b in zip(lo, hi, strict=True)]
+        lp = linprog(np.zeros(n), A_eq=A, b_eq=w, bounds=bounds)
+        for ref in ("mid", "zero"):
+            one = distribute(A, w, lo, hi, method="qp", reference=ref)
+            many = distribute(A[None], w[None], lo, hi, method="qp", reference=ref)
+            assert bool(one.feasible) == bool(many.feasible[0]) == (lp.status == 0)
+            if lp.status == 0:
+                np.testing.assert_allclose(one.tension, many.tension[0], rtol=1e-7, atol=1e-7)
+                np.testing.assert_allclose(A @ one.tension, w, atol=1e-7)
+                checked += 1
+    assert checked > 10
