@@ -19,6 +19,30 @@ REPO = Path(__file__).resolve().parents[1]
 DEFAULT_PIPELINE = REPO / "pipelines" / "default.toml"
 
 
+SUMMARY = (
+    ("anchor err nominal [m]", "anchor_error_nominal"),
+    ("calibrated [m]", "anchor_error_calibrated"),
+    ("anchor std [m]", "anchor_std_max"),
+    ("e_l nominal [m]", "nominal.max_error_last_5s"),
+    ("e_l calibrated [m]", "calibrated.max_error_last_5s"),
+)
+"""Columns of the console summary: (title, metric)."""
+
+
+def summary_table(batch: object) -> str:
+    """A short aligned text table of the batch (one line per run) for the console."""
+    runs = batch.runs  # type: ignore[attr-defined]
+    failed = {g.run for g in batch.failures}  # type: ignore[attr-defined]
+    header = ["run", *[t for t, _ in SUMMARY], "gates"]
+    rows = [[r.name, *[f"{r.metrics[m]:.3g}" if m in r.metrics else "-" for _, m in SUMMARY],
+             ("FAIL" if r.name in failed else "pass") if r.ok else "ERROR"] for r in runs]
+    widths = [max(len(str(x)) for x in col) for col in zip(header, *rows, strict=True)]
+    lines = ["  ".join(str(c).rjust(w) if k else str(c).ljust(w)
+                       for k, (c, w) in enumerate(zip(row, widths, strict=True)))
+             for row in [header, *rows]]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the demo pipeline; returns the exit status."""
     parser = argparse.ArgumentParser(prog="python -m cableid.demo",
@@ -42,8 +66,8 @@ def main(argv: list[str] | None = None) -> int:
     except CableidError as err:
         sys.stderr.write(f"cableid.demo: error: {err}\n")
         return 2
-    print(batch.to_frame().drop(columns=["error"]).to_string(float_format=lambda v: f"{v:.4g}")
-          if not args.quiet else "", end="\n" if not args.quiet else "")
+    if not args.quiet:
+        print(summary_table(batch))
     n_ok = sum(1 for r in batch.runs if r.ok)
     print(f"{len(batch.runs)} runs ({n_ok} completed), "
           f"{'all gates passed' if batch.passed else f'{len(batch.failures)} gate failures'}, "
