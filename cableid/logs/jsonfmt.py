@@ -170,7 +170,7 @@ def joint_state_columns(
 
 
 def _array(values: list, n: int, topic: str, name: str) -> np.ndarray | None:
-    lengths = {len(v) for v in values}
+    lengths = set(map(len, values))
     if lengths == {0}:
         return None
     if lengths == {n}:
