@@ -67,7 +67,8 @@ def simulate_step(ctx: RunContext, encoding: str | None = None) -> None:
         except (TypeError, ValueError) as err:
             raise PipelineError(f"input {inp.name!r}: simulate.noise: {err}") from None
     truth = ctx.truth()
-    run = synthetic_run(truth, trajectory=sim.trajectory, duration=sim.duration,
+    run = synthetic_run(truth, trajectory=sim.trajectory,  # type: ignore[arg-type]
+                        duration=sim.duration,
                         seed=ctx.task.seed, **kwargs)
     path = ctx.out_dir / "log.mcap"
     write_run(path, run, truth, encoding=encoding or sim.encoding)
@@ -163,7 +164,8 @@ def identify_step(ctx: RunContext, method: str = "auto", plot: bool = True,
                                                        - truth.length_offsets)))
         if cal.has_friction and truth.has_friction:
             err = [np.abs(c.friction.theta - t.friction.theta)
-                   for c, t in zip(cal.cables, truth.cables, strict=True)]
+                   for c, t in zip(cal.cables, truth.cables, strict=True)
+                   if c.friction is not None and t.friction is not None]
             m["friction_error_max"] = float(np.max(err))
             info["friction_truth"] = {c.name: _friction_values(c.friction)
                                       for c in truth.cables}

@@ -519,17 +519,12 @@ def expand_runs(spec: PipelineSpec, out: str | Path) -> list[RunTask]:
     out = Path(out)
     tasks: list[RunTask] = []
     for inp in spec.inputs:
+        names: list[tuple[str, Path | None]] = []
         if inp.kind == "logs":
-            names = []
-            for log in inp.logs:
-                stem = log.name.removesuffix(".mcap")
-                names.append((f"{inp.name}/{stem}", log))
+            stems = [f"{inp.name}/{p.name.removesuffix('.mcap')}" for p in inp.logs]
             # two logs with the same stem in different directories: make names unique
-            stems = [n for n, _ in names]
-            names = [
-                (n if stems.count(n) == 1 else f"{n}-{k}", log)
-                for k, (n, log) in enumerate(names)
-            ]
+            names = [(n if stems.count(n) == 1 else f"{n}-{k}", p)
+                     for k, (n, p) in enumerate(zip(stems, inp.logs, strict=True))]
         else:
             width = len(str(inp.count))
             names = [(f"{inp.name}/{k:0{max(width, 2)}d}", None) for k in range(inp.count)]
