@@ -64,7 +64,7 @@ JOINT_STATE_SCHEMA: dict[str, Any] = {
 
 def loads_batch(buf: np.ndarray, offset: np.ndarray, size: np.ndarray, topic: str) -> list:
     """Parse the JSON messages ``buf[offset[k]:offset[k] + size[k]]`` into a list."""
-    mv = memoryview(buf)
+    mv = buf.data  # a memoryview of the bytes
     parts = [mv[o:o + s] for o, s in zip(offset.tolist(), size.tolist(), strict=True)]
     joined = b"[" + b",".join(parts) + b"]"
     try:

@@ -15,6 +15,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -153,7 +154,7 @@ class _Decompressor:
     """Chunk decompression (zstd, lz4 or none), including the readable prefix of a cut chunk."""
 
     def __init__(self) -> None:
-        self._zstd = None
+        self._zstd: Any = None
 
     def full(self, compression: str, data, size: int) -> bytes:
         if compression == "":

@@ -91,6 +91,13 @@ class _Accumulator:
         self.stamps.append(stamp)
         self.parts.append(arrays)
 
+    def full_column(self, j: int, width: int) -> np.ndarray:
+        """Like :meth:`column`, NaN where no part has the array."""
+        col = self.column(j, width)
+        if col is None:
+            return np.full((sum(s.size for s in self.stamps), width), np.nan)
+        return col
+
     def column(self, j: int, width: int) -> np.ndarray | None:
         parts = [p[j] for p in self.parts]
         if all(p is None for p in parts):
@@ -271,9 +278,11 @@ class Scan:
 
 def _clean(acc: _Accumulator, dimension: int, n: int) -> StreamData:
     stamp = np.concatenate(acc.stamps) if acc.stamps else np.empty(0, dtype=np.int64)
-    velocity = effort = None
+    velocity: np.ndarray | None = None
+    effort: np.ndarray | None = None
+    values: np.ndarray
     if acc.role == "pose":
-        values = acc.column(0, 3)
+        values = acc.full_column(0, 3)
         used = values[:, :dimension]
         finite = np.isfinite(used).all(axis=1)
     else:

@@ -15,7 +15,7 @@ import json
 import os
 import time
 import zlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -30,6 +30,7 @@ from mcap.records import (
     DataEnd,
     Footer,
     Header,
+    McapRecord,
     Metadata,
     MetadataIndex,
     Schema,
@@ -202,8 +203,8 @@ def write_mcap(
                               data=s.schema_data))
         channels.append(Channel(id=i, topic=s.topic, message_encoding=s.message_encoding,
                                 schema_id=i, metadata={}))
-    for rec in (*schemas, *channels):
-        rec.write(b)
+    for record in (*schemas, *channels):
+        record.write(b)
     fh.write(b.end())
     pos = fh.tell()
 
@@ -238,7 +239,7 @@ def write_mcap(
         pos += len(rec)
         index_start = pos
         offsets: dict[int, int] = {}
-        parts = []
+        parts: list[bytes] = []
         for c in np.unique(chan[a:z]).tolist():
             sel = chan[a:z] == c
             offsets[c] = index_start + sum(len(p) for p in parts)
@@ -283,8 +284,9 @@ def write_mcap(
         message_start_time=int(times.min()) if times.size else 0,
         message_end_time=int(times.max()) if times.size else 0,
         channel_message_counts=counts)
-    groups = [(0x03, schemas), (0x04, channels), (0x0B, [stats]), (0x08, chunk_indexes),
-              (0x0A, attachment_indexes), (0x0D, [metadata_index])]
+    groups: list[tuple[int, Sequence[McapRecord]]] = [
+        (0x03, schemas), (0x04, channels), (0x0B, [stats]), (0x08, chunk_indexes),
+        (0x0A, attachment_indexes), (0x0D, [metadata_index])]
     sb = RecordBuilder()
     offsets_list = []
     for opcode, records in groups:
