@@ -352,6 +352,8 @@ def _qp(A, w, lo, hi, ref, tol, max_iter):
         AF = Ai * free[:, None, :]
         H = AF @ Ati + _RIDGE * eye
         step = -_solve_sym(H, F)
+        # the exact line search is scale-free: a unit direction avoids cancellation in g
+        step = step / np.maximum(np.linalg.norm(step, axis=-1, keepdims=True), 1e-300)
         q = np.einsum("knd,kd->kn", Ati, step)  # ds/dstep
         # exact line search on g(tau) = q . clip(s + tau q) - step . w, monotone in tau
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -392,22 +394,27 @@ def _qp(A, w, lo, hi, ref, tol, max_iter):
     return t, iterations
 
 
-def _solve_small(H: list[list[float]], b: list[float]) -> list[float] | None:
-    """Solve a 1x1, 2x2 or 3x3 system by Cramer's rule (pure Python, for one pose)."""
+def _solve_small(
+    H: list[list[float]], b: list[float], rcond: float = 1e-12
+) -> list[float] | None:
+    """Solve a 1x1, 2x2 or 3x3 system by Cramer's rule (pure Python, for one pose).
+
+    Returns None when the determinant is below ``rcond`` times its terms (singular).
+    """
     d = len(b)
     if d == 1:
         return None if H[0][0] == 0.0 else [b[0] / H[0][0]]
     if d == 2:
         (a, c), (e, f) = H
         det = a * f - c * e
-        if abs(det) <= 1e-14 * (abs(a * f) + abs(c * e) + 1e-300):
+        if abs(det) <= rcond * (abs(a * f) + abs(c * e)) or det == 0.0:
             return None
         return [(b[0] * f - c * b[1]) / det, (a * b[1] - e * b[0]) / det]
     if d == 3:
         (a, bb, c), (dd, e, f), (g, h, k) = H
         co0, co1, co2 = e * k - f * h, f * g - dd * k, dd * h - e * g
         det = a * co0 + bb * co1 + c * co2
-        if abs(det) <= 1e-14 * (abs(a * co0) + abs(bb * co1) + abs(c * co2) + 1e-300):
+        if abs(det) <= rcond * (abs(a * co0) + abs(bb * co1) + abs(c * co2)) or det == 0.0:
             return None
         x0, x1, x2 = b
         return [
@@ -524,14 +531,16 @@ def _ssn_single(rows, w, lo, hi, ref, lam, tol, max_iter):
         free = [lo[k] < s[k] < hi[k] for k in range(n)]
         H = [[sum(rows[r][k] * rows[c][k] for k in range(n) if free[k]) for c in range(d)]
              for r in range(d)]
-        step = _solve_small(H, [-f for f in F])
-        if step is None:
-            tr = max(sum(H[r][r] for r in range(d)), 1.0) * _RIDGE
-            for r in range(d):
-                H[r][r] += tr
-            step = _solve_small(H, [-f for f in F])
-            if step is None:
-                return None
+        # ridge as in the stacked solver: with fewer than d free cables H is singular and the
+        # step is dominated by its nullspace direction, whose length the line search fixes;
+        # LU with pivoting (numpy) is stable there, Cramer's rule is not
+        Hn = np.array(H) + _RIDGE * np.eye(d)
+        step = (-np.linalg.solve(Hn, np.array(F))).tolist()
+        # the exact line search is scale-free: a unit direction avoids cancellation in g
+        norm = math.sqrt(sum(x * x for x in step))
+        if not 0.0 < norm < math.inf:
+            return t, iterations
+        step = [x / norm for x in step]
         q = [sum(rows[r][k] * step[r] for r in range(d)) for k in range(n)]
         sw = sum(step[r] * w[r] for r in range(d))
 
@@ -544,6 +553,8 @@ def _ssn_single(rows, w, lo, hi, ref, lam, tol, max_iter):
             if 0.0 < b < math.inf
         )
         prev, gprev = 0.0, g(0.0)
+        if not gprev < 0.0:  # not a descent direction (round-off): stalled
+            return t, iterations
         tau = None
         for b in bps:
             gb = g(b)
