@@ -331,3 +331,21 @@ def test_qp_with_unbounded_cables_single_and_batch_against_lp():
                 np.testing.assert_allclose(A @ one.tension, w, atol=1e-7)
                 checked += 1
     assert checked > 10
+
+
+def test_single_pose_qp_finds_every_feasible_point():
+    """Regression: the one-pose QP once stalled when fewer than d cables were free."""
+    misses = 0
+    for seed in range(300):
+        rng = np.random.default_rng(seed)
+        d = int(rng.choice([2, 3]))
+        n = d + int(rng.integers(1, 6))
+        A = structure_matrix(rng.uniform(-10, 10, (n, d)), rng.uniform(-2, 2, d))
+        lo = rng.uniform(1, 50, n)
+        hi = lo + rng.uniform(10, 500, n)
+        w = A @ rng.uniform(lo, hi)
+        for ref in ("mid", "zero"):
+            r = distribute(A, w, lo, hi, method="qp", reference=ref)
+            misses += not bool(r.feasible)
+            assert np.all((r.tension >= lo) & (r.tension <= hi))
+    assert misses == 0
