@@ -344,3 +344,17 @@ def test_dumps_is_toml_with_contract_key_order():
     assert keys == ["name", "dimension", "mass", "gravity"]
     assert tomllib.loads(text) == base_dict()
     assert copy.deepcopy(base_dict()) == base_dict()
+
+
+def test_robot_check_calibrated_file_in_process(tmp_path):
+    """typer's CliRunner: a calibrated file (with _std keys) checks fine."""
+    from typer.testing import CliRunner
+
+    from cableid.cli import app
+
+    path = save_robot(calibrated_robot(), tmp_path / "cal.toml")
+    result = CliRunner().invoke(app, ["robot", "check", str(path)])
+    assert result.exit_code == 0, result.output
+    assert result.output.splitlines()[0] == (
+        "calibrated: planar robot, 3 cables, mass 50 kg, gravity [0.0, 0.0]")
+    assert "left: anchor [-14.99, -13.99]" in result.output

@@ -192,3 +192,19 @@ def test_homogeneous_region_with_thesis_alpha(robot3, robot4):
     assert g.contains(np.zeros(2))[0]  # the thesis' start position
     with pytest.raises(WorkspaceError, match="planar 3- and 4-cable"):
         homogeneous_grid(load_robot(ROBOTS / "spatial8_actual.toml"), xs, ys, 0.1)
+
+
+def test_cli_workspace_in_process_csv(tmp_path):
+    from typer.testing import CliRunner
+
+    from cableid.cli import app
+
+    csv = tmp_path / "grid.csv"
+    result = CliRunner().invoke(app, ["workspace", str(ROBOTS / "lab4_vertical_actual.toml"),
+                                      "--resolution", "0.5", "--margin", "0.1", "--csv", str(csv),
+                                      "--no-robust"])
+    assert result.exit_code == 0, result.output
+    frame = pd.read_csv(csv)
+    assert list(frame.columns) == ["x", "y", "actual", "lower", "upper"]
+    assert len(frame) == 9 * 7
+    assert "robust" not in result.output
