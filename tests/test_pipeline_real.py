@@ -148,6 +148,7 @@ def test_real_steps_are_identical_in_a_worker_and_in_this_process(small_batch, t
     task = expand_runs(load_pipeline(path), tmp_path / "serial")[0]
     here = run_task(task)
     assert here.metrics == batch.runs[0].metrics
+    assert here.info == batch.runs[0].info   # details too (no timings in them)
 
 
 def test_bundled_logs_are_what_the_generator_writes(tmp_path):

@@ -285,7 +285,7 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
     paths: dict[str, np.ndarray] = {}
     for label, model in models.items():
         res = simulate(truth, model, controller, estimator, duration=duration, **kwargs)
-        summary = dict(res.summary())
+        summary = {k: v for k, v in res.summary().items() if k != "wall_time_s"}
         summaries[label] = summary
         for k, v in summary.items():
             if k in _NOT_RESULTS:

@@ -184,9 +184,12 @@ class DaskExecutor:
 
         if not tasks:
             return
+        import uuid
+
+        batch = uuid.uuid4().hex[:12]   # unique keys: batches may share a scheduler
         with self._client(len(tasks)) as client:
             futures = client.map(fn, list(tasks), pure=False,
-                                 key=[f"cableid-run-{i}" for i in range(len(tasks))])
+                                 key=[f"cableid-{batch}-run-{i}" for i in range(len(tasks))])
             index = {f.key: i for i, f in enumerate(futures)}
             for fut in as_completed(futures):
                 i = index[fut.key]

@@ -140,7 +140,8 @@ def _run_details(r: RunResult) -> list[tuple[str, list[str], list[list[str]]]]:
     if val:
         sums = val["summaries"]
         keys = [k for k, v in sums.get("nominal", {}).items()
-                if isinstance(v, int | float) and not isinstance(v, bool)]
+                if isinstance(v, int | float) and not isinstance(v, bool)
+                and k not in ("duration", "dt")]
         rows = [[k, _fmt(sums["nominal"].get(k)), _fmt(sums["calibrated"].get(k)),
                  _fmt(r.metrics.get(f"ratio.{k}"), ".3g")] for k in keys]
         out.append((f"Validation: {val['controller']} controller, estimator "
