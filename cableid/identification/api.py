@@ -109,6 +109,34 @@ def _squared_start(data: AlignedData, robot: Robot) -> tuple[np.ndarray, np.ndar
     return anchors, offsets
 
 
+def _force_start(data: AlignedData, robot: Robot) -> np.ndarray | None:
+    """Anchors from the linear force-balance model (lengths from the current anchors, three
+    fixed-point iterations), or None if ill-posed."""
+    from cableid.parametric import force_balance_regressor
+
+    ok = data.force_ok
+    if data.tension is None or ok.sum() < 3 * robot.n_cables:
+        return None
+    p, acc, tau = data.smooth.p[ok], data.smooth.a[ok], data.tension[ok]
+    anchors = robot.anchors.copy()
+    for _ in range(3):
+        _, lengths = cable_units(anchors, p)
+        W, Z = force_balance_regressor(tau, lengths, p, acc, robot.mass, robot.gravity)
+        s = np.linalg.svd(W, compute_uv=False)
+        if s[-1] < 1e-9 * s[0]:
+            return None
+        anchors, *_ = np.linalg.lstsq(W, Z, rcond=None)
+    return np.asarray(anchors)
+
+
+def _force_cost(blocks: list[Any], theta: np.ndarray) -> float:
+    """Robust size of the raw force residuals at ``theta`` (to pick a starting point)."""
+    for b in blocks:
+        if isinstance(b, ForceBlock):
+            return float(np.median(np.linalg.norm(b.raw(theta), axis=1)))
+    return 0.0
+
+
 def _ldot_at(anchors: np.ndarray, t_src: np.ndarray, v: np.ndarray, p: np.ndarray,
              t_dst: np.ndarray) -> np.ndarray:
     """Cable rates ``-u . p_dot`` [m/s] at ``t_dst`` from the smoothed platform state."""
@@ -220,6 +248,12 @@ def identify(
                                      robot.mass, robot.gravity, layout, phi=phi))
             blocks[-1].name = "dynamics"
             blocks[-1].t = data.t[fo]
+        if use_force and not use_kin:
+            start_a = _force_start(data, robot)
+            if start_a is not None:
+                alt = layout.pack(start_a, None, fr0)
+                if _force_cost(blocks, alt) < _force_cost(blocks, theta0):
+                    theta0 = alt
         if use_kin:
             start = _squared_start(data, robot)
             if start is not None:

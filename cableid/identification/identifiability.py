@@ -104,7 +104,7 @@ def analyse(info: np.ndarray, cov: np.ndarray, names: tuple[str, ...], n_cables:
     diag = np.diag(info)
     scale = np.sqrt(np.where(diag > 0, diag, 1.0))
     S = info / np.outer(scale, scale)
-    ev = np.linalg.eigvalsh(S)
+    ev, vecs = np.linalg.eigh(S)
     top = max(float(ev[-1]), 1e-300)
     rank = int(np.sum(ev > 1e-12 * top)) - int(np.sum(diag <= 0))
     rank = max(rank, 0)
@@ -122,6 +122,13 @@ def analyse(info: np.ndarray, cov: np.ndarray, names: tuple[str, ...], n_cables:
                 if den > 0:
                     corr[i] = max(corr[i], abs(cov[a, o]) / den)
     geometric = nad + (n_cables if offsets else 0)
+    # parameters in the null space of a singular information matrix are not determined, however
+    # small the pseudo-inverse makes their std
+    null = np.zeros(P, dtype=bool)
+    for k in np.flatnonzero(ev <= 1e-12 * top):
+        null |= np.abs(vecs[:, k]) > 0.1
+    null |= diag <= 0
+    std = np.where(null, np.inf, std)
     bad = [names[k] for k in range(min(geometric, P)) if not std[k] <= max_std]
     bad += [names[k] for k in range(geometric, P) if not np.isfinite(std[k])]
     return Identifiability(names=names, std=std, rank=rank, condition=condition,

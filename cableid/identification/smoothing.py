@@ -20,7 +20,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
-import scipy.linalg
 import scipy.signal
 from filterpy.kalman import KalmanFilter
 
@@ -104,31 +103,55 @@ def kalman_smooth(
 
 @dataclass(frozen=True)
 class SteadyStateGains:
-    """Steady-state Kalman gain ``K`` (3,) and RTS gain ``C`` (3, 3) for one axis."""
+    """Steady-state Kalman gain ``K`` (3,), RTS gain ``C`` (3, 3) and innovation variance ``S``
+    of one axis."""
 
     F: np.ndarray
     K: np.ndarray
     C: np.ndarray
+    S: float
+
+
+def prediction_covariance(F: np.ndarray, Q: np.ndarray, r: float) -> np.ndarray:
+    """Steady-state a-priori covariance (3, 3) of the filter measuring the first state.
+
+    Solves the discrete Riccati equation by the structure-preserving doubling algorithm
+    (quadratic convergence, a few dozen 3x3 operations; much cheaper than a general solver).
+    """
+    A = F.T.copy()
+    G = np.zeros((3, 3))
+    G[0, 0] = 1.0 / (r * r)
+    H = Q.copy()
+    eye = np.eye(3)
+    for _ in range(100):
+        Winv = np.linalg.inv(eye + G @ H)
+        A1 = A @ Winv @ A
+        G1 = G + A @ Winv @ G @ A.T
+        H1 = H + A.T @ H @ Winv @ A
+        done = np.max(np.abs(H1 - H)) <= 1e-13 * max(np.max(np.abs(H1)), 1e-300)
+        A, G, H = A1, 0.5 * (G1 + G1.T), 0.5 * (H1 + H1.T)
+        if done:
+            break
+    return H
 
 
 def steady_state_gains(dt: float, q: float, r: float) -> SteadyStateGains:
     """Steady-state gains of the white-jerk filter/smoother (discrete Riccati equation)."""
     F, Q = white_jerk_model(dt, q)
-    H = np.array([[1.0, 0.0, 0.0]])
-    R = np.array([[r * r]])
-    Pp = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
-    S = H @ Pp @ H.T + R
-    K = (Pp @ H.T / S).ravel()
-    P = (np.eye(3) - np.outer(K, H)) @ Pp
+    Pp = prediction_covariance(F, Q, r)
+    S = Pp[0, 0] + r * r
+    K = Pp[:, 0] / S
+    P = Pp - np.outer(K, Pp[0, :])
     C = P @ F.T @ np.linalg.inv(Pp)
-    return SteadyStateGains(F=F, K=K, C=C)
+    return SteadyStateGains(F=F, K=K, C=C, S=float(S))
 
 
 def _lti(A: np.ndarray, B: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Run ``x_k = A x_{k-1} + B u_k`` from ``x_{-1} = 0``; u (N, m, ...) -> x (N, 3, ...)."""
     out = np.zeros((u.shape[0], A.shape[0], *u.shape[2:]))
     for j in range(B.shape[1]):
-        num, den = scipy.signal.ss2tf(A, B[:, j : j + 1], np.eye(A.shape[0]), np.zeros((3, 1)))
+        # output x_k (after input u_k): C = A, D = B of the shifted state x_{k-1}
+        num, den = scipy.signal.ss2tf(A, B[:, j : j + 1], A, B[:, j : j + 1])
         for i in range(A.shape[0]):
             out[:, i] += scipy.signal.lfilter(num[i], den, u[:, j], axis=0)
     return out
@@ -202,18 +225,19 @@ def estimate_jerk_psd(t: np.ndarray, z: np.ndarray, r: float) -> float:
     grid = np.logspace(-6, 4, 21)
     best, best_ll = grid[0], -np.inf
     H = np.array([1.0, 0.0, 0.0])
+    N = z.shape[0]
     for q in grid:
         g = steady_state_gains(dt, q, r)
         Af = (np.eye(3) - np.outer(g.K, H)) @ g.F
-        xf = _lti(Af, g.K[:, None], (z - z[0])[:, None, :])  # (N, 3, d)
-        pred = np.einsum("i,ij,njd->nd", H, g.F, xf[:-1])
-        e = (z[1:] - z[0]) - pred
-        F, Q = white_jerk_model(dt, q)
-        Pp = scipy.linalg.solve_discrete_are(F.T, H[:, None], Q, np.array([[r * r]]))
-        S = float(Pp[0, 0] + r * r)
-        e = e[50:]
-        if e.shape[0] < 10:
-            e = (z[1:] - z[0]) - pred
+        # settle the filter on an odd reflection of the start so no transient is scored
+        rho = float(np.max(np.abs(np.linalg.eigvals(Af))))
+        pad = int(min(N - 2, max(10, np.ceil(np.log(1e-6) / np.log(max(rho, 1e-12))))))
+        zz = z - z[0]
+        ext = np.concatenate([-zz[pad:0:-1], zz], axis=0)
+        xf = _lti(Af, g.K[:, None], ext[:, None, :])  # (pad + N, 3, d)
+        pred = np.einsum("i,ij,njd->nd", H, g.F, xf[pad - 1 : -1])
+        e = zz - pred
+        S = g.S
         ll = -0.5 * float(np.sum(np.minimum(e * e / S, 25.0) + np.log(S)))
         if ll > best_ll:
             best, best_ll = q, ll
@@ -280,7 +304,7 @@ def smooth_pose(
     noise : float, optional
         Camera noise per axis [m]; default: estimated robustly from second differences.
     q : float, optional
-        Jerk spectral density [m^2/s^5]; default: from the jerk of a first smoothed pass.
+        Jerk spectral density [m^2/s^5]; default: the maximum-likelihood value over 30.
     method : {"auto", "kalman", "steady"}
         ``auto`` uses filterpy up to :data:`EXACT_MAX_SAMPLES` samples.
     reject : float
@@ -316,7 +340,9 @@ def smooth_pose(
         for j in range(z.shape[1]):
             zc[outlier, j] = np.interp(t[outlier], t[good], p1[good, j])
     if q is None:
-        q = estimate_jerk_psd(t, zc, noise)
+        # the likelihood optimum tracks position; acceleration is more accurate about 1.5
+        # decades lower (measured on smooth and stop-go trajectories, docs/identification.md)
+        q = estimate_jerk_psd(t, zc, noise) / 30.0
     fn = kalman_smooth if method == "kalman" else steady_state_smooth
     p, v, a = fn(t, zc, q=q, r=noise)
     dev = np.abs(z - p)
