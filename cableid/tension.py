@@ -67,7 +67,7 @@ def _planar_vectors(anchors: np.ndarray, p: np.ndarray, n: int) -> tuple[np.ndar
 
 
 def homogeneous_3cable(
-    anchors: np.ndarray, p: np.ndarray, alpha: float | np.ndarray
+    anchors: np.ndarray, p: np.ndarray, alpha: float | np.ndarray, *, oriented: bool = True
 ) -> np.ndarray:
     """Internal tensions of the planar 3-cable robot (thesis eq. 3.5, corrected).
 
@@ -90,11 +90,15 @@ def homogeneous_3cable(
         Platform positions [m].
     alpha : float or ndarray, shape (N,)
         Scaling constant [N/m^3] (thesis Ch. 4: 0.1).
+    oriented : bool
+        Multiply by the sign of the anchor triangle's area ``(a_2 - a_1) x (a_3 - a_1)`` so that
+        the tensions are positive inside the triangle whatever the cable order (no change for
+        the thesis' counter-clockwise anchors, eq. 3.1). False gives the bare formula.
 
     Returns
     -------
     ndarray, shape (N, 3)
-        Internal tensions [N]; ``A @ tau_0 = 0`` at every pose.
+        Internal tensions [N]; ``A @ tau_0 = 0`` at every pose. A single pose gives (1, 3).
     """
     b, lengths = _planar_vectors(anchors, p, 3)
     cof = np.stack(
@@ -103,6 +107,10 @@ def homogeneous_3cable(
         axis=-1,
     )
     alpha = np.asarray(alpha, dtype=float)
+    if oriented:
+        a = np.asarray(anchors, dtype=float)
+        area = _cross2(a[..., 1, :] - a[..., 0, :], a[..., 2, :] - a[..., 0, :])
+        alpha = alpha * np.where(area < 0, -1.0, 1.0)
     return alpha[..., None] * lengths * cof
 
 
@@ -132,7 +140,7 @@ def homogeneous_4cable(
     Returns
     -------
     ndarray, shape (N, 4)
-        Internal tensions [N].
+        Internal tensions [N]. A single pose gives (1, 4).
     """
     b, ln = _planar_vectors(anchors, p, 4)
     c = {

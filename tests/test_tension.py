@@ -349,3 +349,13 @@ def test_single_pose_qp_finds_every_feasible_point():
             misses += not bool(r.feasible)
             assert np.all((r.tension >= lo) & (r.tension <= hi))
     assert misses == 0
+
+
+def test_homogeneous_3cable_orientation_independent_of_cable_order():
+    rng = np.random.default_rng(12)
+    P = rng.dirichlet(np.ones(3), size=50) @ A3
+    order = [0, 2, 1]  # clockwise
+    t = homogeneous_3cable(A3[order], P, 0.1)
+    np.testing.assert_allclose(t, homogeneous_3cable(A3, P, 0.1)[:, order], rtol=1e-12)
+    assert np.all(t > 0)
+    assert np.all(homogeneous_3cable(A3[order], P, 0.1, oriented=False) < 0)
