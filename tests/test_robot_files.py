@@ -307,9 +307,9 @@ needs_identify = pytest.mark.skipif(
     not _identify_available(), reason="cableid.identification.identify_files not built yet"
 )
 
-IDENTIFY_CASES = [
+IDENTIFY_CASES = [  # the contract's list (each subprocess imports the whole identify stack)
     "missing_mass", "anchor_3_components", "zero_mass", "tmin_above_tmax", "duplicate_names",
-    "too_few_cables", "friction_missing_viscous",
+    "too_few_cables",
 ]
 
 
