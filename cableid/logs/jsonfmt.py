@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator
+from itertools import chain
+from operator import itemgetter
 from typing import Any
 
 import numpy as np
@@ -95,7 +97,21 @@ def _field_error(msgs: list, topic: str, paths: list[tuple[str, ...]]) -> LogErr
     return LogError(f"topic {topic}: JSON message has a field of the wrong type")
 
 
-def _floats(values: list, topic: str, name: str) -> np.ndarray:
+_SEC = itemgetter("sec")
+_NANOSEC = itemgetter("nanosec")
+_NAME = itemgetter("name")
+_POSITION = itemgetter("position")
+_GETTERS = {"velocity": itemgetter("velocity"), "effort": itemgetter("effort")}
+
+
+def _floats(values: list, topic: str, name: str, width: int | None = None) -> np.ndarray:
+    if width is not None:  # rows known to have ``width`` values: the fast path
+        try:
+            flat = np.fromiter(chain.from_iterable(values), dtype=np.float64,
+                               count=len(values) * width)
+            return flat.reshape(len(values), width)
+        except (TypeError, ValueError):
+            pass  # nulls or strings: let numpy say
     try:
         return np.array(values, dtype=np.float64)
     except (TypeError, ValueError):
@@ -141,10 +157,13 @@ def joint_state_columns(
     """
     try:
         stamps = [m["header"]["stamp"] for m in msgs]
-        sec = [s["sec"] for s in stamps]
-        nsec = [s["nanosec"] if "nanosec" in s else s["nsec"] for s in stamps]
-        names = [tuple(m["name"]) for m in msgs]
-        position = [m["position"] for m in msgs]
+        sec = list(map(_SEC, stamps))
+        try:
+            nsec = list(map(_NANOSEC, stamps))
+        except KeyError:
+            nsec = [s["nanosec"] if "nanosec" in s else s["nsec"] for s in stamps]
+        names = list(map(tuple, map(_NAME, msgs)))
+        position = list(map(_POSITION, msgs))
     except (KeyError, TypeError):
         raise _field_error(msgs, topic, [("header", "stamp", "sec"),
                                          ("header", "stamp", "nanosec"), ("name",),
@@ -164,7 +183,12 @@ def joint_state_columns(
         pos = [position[k] for k in rows_list] if len(groups) > 1 else position
         arrays: list[np.ndarray | None] = [_array(pos, n, topic, "position")]
         for fname in ("velocity", "effort"):
-            arrays.append(_array([m.get(fname) or () for m in sub], n, topic, fname))
+            try:
+                values = list(map(_GETTERS[fname], sub))
+                set(map(len, values))
+            except (KeyError, TypeError):  # absent or null in some message
+                values = [m.get(fname) or () for m in sub]
+            arrays.append(_array(values, n, topic, fname))
         out.append((rows, key, stamp[rows], tuple(arrays)))
     return out
 
@@ -174,7 +198,7 @@ def _array(values: list, n: int, topic: str, name: str) -> np.ndarray | None:
     if lengths == {0}:
         return None
     if lengths == {n}:
-        return _floats(values, topic, name)
+        return _floats(values, topic, name, n)
     if lengths <= {0, n}:
         out = np.full((len(values), n), np.nan)
         full = [k for k, v in enumerate(values) if len(v) == n]
