@@ -125,6 +125,16 @@ def main() -> int:
         return 0
     from cableid.logs import write_run
 
+    robot, sim = make_run(40 / 60)  # a simulated run: 40 s at 1 kHz
+    with tempfile.TemporaryDirectory() as tmp:
+        for enc in ("ros2", "json"):
+            best = np.inf
+            for _ in range(3):
+                t = time.perf_counter()
+                write_run(Path(tmp) / "sim.mcap", sim, robot, encoding=enc)
+                best = min(best, time.perf_counter() - t)
+            n_sim = sim.pose_t.size + 2 * sim.cable_t.size
+            print(f"write 40 s run ({n_sim:,} messages), {enc}: {best:.3f} s (best of 3)")
     robot, run = make_run(args.minutes)
     total = run.pose_t.size + run.cable_t.size + run.command_t.size
     print(f"log: {args.minutes:g} min, {total:,} messages (cables+command 1 kHz, pose 100 Hz)")
