@@ -212,7 +212,7 @@ def test_spatial_robot_with_gravity():
     rng = np.random.default_rng(0)
     nominal = truth.with_anchors(truth.anchors + rng.uniform(-0.1, 0.1, cube.shape))
     nominal = nominal.with_length_offsets(np.zeros(8))
-    run = synthetic_run(truth, duration=20.0, seed=3, cable_rate=200.0, command=False)
+    run = synthetic_run(truth, duration=12.0, seed=3, cable_rate=100.0, command=False)
     res = identify(run, nominal)
     assert res.method == "joint"
     tr = nominal_theta(truth, res.names)
@@ -222,7 +222,7 @@ def test_spatial_robot_with_gravity():
 
 def test_friction_from_dynamics_without_load_cells(robot4):
     truth = truth4(robot4)
-    run = synthetic_run(truth, duration=30.0, seed=4, tension=False, cable_rate=500.0)
+    run = synthetic_run(truth, duration=20.0, seed=4, tension=False, cable_rate=250.0)
     res = identify(run, nominal4(robot4))
     assert "friction from the dynamics" in res.robot.identification["estimator"]
     for c in res.robot.cables:

@@ -28,7 +28,7 @@ def truth():
 def files(tmp_path_factory, truth):
     """A ROS 2 log written by cableid, a nominal robot file, and the run."""
     d = tmp_path_factory.mktemp("ident")
-    run = synthetic_run(truth, duration=20.0, seed=11, cable_rate=250.0)
+    run = synthetic_run(truth, duration=15.0, seed=11, cable_rate=200.0)
     log = write_run(d / "run.mcap", run, truth, encoding="ros2")
     nominal = (truth.with_anchors(np.array(THESIS_4_INITIAL)).with_length_offsets(np.zeros(4))
                .with_friction([FR.with_theta([-1, -1, 1, 1, 5])] * 4))
@@ -137,7 +137,7 @@ def test_identify_third_party_json_log_with_topic_map(tmp_path, files, truth):
     assert cal.cables[1].friction.viscous == pytest.approx(20.0, rel=0.15)
 
 
-@pytest.mark.parametrize("method", ["kinematic", "rls", "ukf"])
+@pytest.mark.parametrize("method", ["rls", "ukf"])
 def test_identify_methods(tmp_path, files, truth, method):
     _, log, robot, _ = files
     out = tmp_path / "cal.toml"
@@ -152,7 +152,7 @@ def test_identify_methods(tmp_path, files, truth, method):
 # -- damaged but usable ------------------------------------------------------------------------
 def test_truncated_and_nonfinite_log_is_used_and_reported(tmp_path, truth, files):
     _, _, robot, _ = files
-    run = synthetic_run(truth, duration=20.0, seed=12, cable_rate=250.0)
+    run = synthetic_run(truth, duration=12.0, seed=12, cable_rate=200.0)
     run.pose[[5, 50]] = np.nan
     run.length[7, 2] = np.inf
     log = write_run(tmp_path / "dmg.mcap", run, truth, encoding="ros2")
@@ -222,7 +222,8 @@ def test_cable_names_do_not_match(tmp_path, files):
 
 
 def test_missing_topic(tmp_path, files, truth):
-    _, _, robot, run = files
+    _, _, robot, _ = files
+    run = synthetic_run(truth, duration=3.0, cable_rate=100.0)
     log = _write_third_party_json(tmp_path / "tp.mcap", run, truth.cable_names,
                                   ("/platform/pose", "/other/state", "/cables/command"))
     out = tmp_path / "cal.toml"

@@ -15,7 +15,8 @@ vector is ``[anchors (n*d), offsets (n)]`` and the measurement model ``|a_i - p|
 * with tensions only, the normalised force balance
   (:func:`cableid.parametric.force_balance_regressor`), one estimator sharing ``phi`` across the
   d coordinates (the thesis' arrangement), cable lengths from the current anchor estimate;
-* ``ukf``: :class:`KinematicUKF` on decimated camera samples.
+* ``ukf``: :class:`KinematicUKF` on decimated camera samples, two passes (the second from the
+  first's estimate).
 
 Camera glitches flagged by the smoother are left out (these estimators have no robust loss).
 """
@@ -34,7 +35,7 @@ from cableid.identification.models import Layout, cable_units, kinematic_covaria
 from cableid.identification.result import History
 from cableid.robot import Robot
 
-UKF_MAX_STEPS = 1500
+UKF_MAX_STEPS = 1000
 """The UKF runs on at most this many (evenly decimated) camera samples."""
 
 HISTORY_POINTS = 200
@@ -205,6 +206,10 @@ def run_recursive(method: str, data: AlignedData, robot: Robot) -> RecursiveFit:
             ukf = KinematicUKF(n, d, sigma_p=sp, sigma_e=sp / 20,
                                p0=0.25)
             ukf.reset(layout.pack(robot.anchors, robot.length_offsets))
+            ukf.fit(p, e)
+            # a second pass from the first pass's estimate: with encoders this precise, the
+            # first updates linearise far from the truth and leave the filter overconfident
+            ukf.reset(ukf.theta_, 0.01)
             ukf.fit(p, e)
             assert ukf.history_ is not None
             return RecursiveFit(theta=ukf.theta_, cov=ukf.cov_, layout=layout,
