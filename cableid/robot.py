@@ -46,8 +46,18 @@ def _frozen_array(values: Any, *, name: str, size: int | None = None) -> np.ndar
     return arr
 
 
+def _upper_bound(value: Any, *, name: str) -> float:
+    """A finite number or +inf (an unbounded cable)."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+        raise RobotFileError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if math.isnan(v) or v == -math.inf:
+        raise RobotFileError(f"{name} must be a number or inf, got {value!r}")
+    return v
+
+
 def _finite(value: Any, *, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
         raise RobotFileError(f"{name} must be a number, got {value!r}")
     v = float(value)
     if not math.isfinite(v):
@@ -152,9 +162,7 @@ class Cable:
                 raise RobotFileError(f"{label} length_offset_std must be >= 0, got {s}")
             object.__setattr__(self, "length_offset_std", s)
         tmin = _finite(self.tension_min, name=f"{label} tension_min")
-        tmax = float(self.tension_max)
-        if math.isnan(tmax) or isinstance(self.tension_max, bool):
-            raise RobotFileError(f"{label} tension_max must be a number, got {self.tension_max!r}")
+        tmax = _upper_bound(self.tension_max, name=f"{label} tension_max")
         if tmin < 0:
             raise RobotFileError(f"{label} tension_min must be >= 0, got {tmin}")
         if tmax <= 0:
@@ -368,9 +376,10 @@ def robot_from_dict(data: Mapping[str, Any]) -> Robot:
         friction = None
         if "friction" in raw:
             friction = _friction_from_dict(raw["friction"], label)
-        for key in ("length_offset", "tension_min", "tension_max", "length_offset_std"):
+        for key in ("length_offset", "tension_min", "length_offset_std"):
             if key in raw:
                 _finite(raw[key], name=f"{label}.{key}")
+        _upper_bound(raw["tension_max"], name=f"{label}.tension_max")
         cables.append(
             Cable(
                 name=raw["name"],
