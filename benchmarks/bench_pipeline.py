@@ -84,6 +84,28 @@ def write_pipeline(folder: Path, logs: Path, vdur: float, plots: bool) -> Path:
     return path
 
 
+def _spin(n: int) -> float:
+    t = time.perf_counter()
+    s = 0
+    for i in range(n):
+        s += i * i
+    return time.perf_counter() - t
+
+
+def machine_parallelism(workers: int) -> float:
+    """Speed-up of ``workers`` pure-Python busy loops over one (the cores really free now)."""
+    import multiprocessing
+
+    n = 5_000_000
+    one = _spin(n)
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        pool.map(_spin, [1000] * workers)   # start the workers first
+        t = time.perf_counter()
+        pool.map(_spin, [n] * workers)
+        many = time.perf_counter() - t
+    return workers * one / many
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--logs", type=int, default=20)
@@ -108,6 +130,9 @@ def main() -> int:
               f"{time.perf_counter() - t:.1f} s "
               f"({sum(p.stat().st_size for p in logs.glob('*.mcap')) / 1e6:.1f} MB)")
         pipe = write_pipeline(root, logs, args.validate_duration, not args.no_plots)
+        free = machine_parallelism(cores)
+        print(f"machine: {cores} cores, busy-loop speed-up with {cores} processes "
+              f"{free:.2f}x (other load on the machine lowers it)", flush=True)
         configs = [("process", 1), ("process", cores), ("dask", cores)]
         times: dict[str, float] = {}
         metrics: dict[str, list] = {}
@@ -124,10 +149,15 @@ def main() -> int:
                   flush=True)
     one, pool, dask = times["process-1"], times[f"process-{cores}"], times[f"dask-{cores}"]
     identical = all(m == metrics["process-1"] for m in metrics.values())
+    for key, runs in metrics.items():
+        for k, (a, b) in enumerate(zip(metrics["process-1"], runs, strict=True)):
+            diff = {m: (a[m], b.get(m)) for m in a if a[m] != b.get(m)}
+            if diff:
+                print(f"  {key} run {k} differs from process-1: {list(diff.items())[:3]}")
     result = {
         "cores": cores, "logs": args.logs, "log_duration_s": args.duration,
         "validate_duration_s": args.validate_duration, "plots": not args.no_plots,
-        "wall_s": times, "speedup_pool_vs_one_worker": one / pool,
+        "busy_loop_speedup": free, "wall_s": times, "speedup_pool_vs_one_worker": one / pool,
         "dask_vs_pool": dask / pool, "identical_results": identical,
     }
     print(f"process pool speed-up vs one worker: {one / pool:.2f}x (target >= 1.7x on 2 cores)")
