@@ -78,6 +78,7 @@ def test_batch_reports_a_crashed_run_and_finishes_the_others(tmp_path):
         ("toy", ["--scheduler", "tcp://127.0.0.1:1"], ["--scheduler needs --executor dask"]),
         ("toy", ["--workers", "0"], ["--workers must be at least 1"]),
         ("unknown_step", [], ["unknown step 'calibrate'"]),
+        ("out_is_file", [], ["is not a directory"]),
     ],
 )
 def test_bad_input_is_one_clean_line_and_writes_nothing(tmp_path, robot3, setup, args, needles):
@@ -106,10 +107,16 @@ def test_bad_input_is_one_clean_line_and_writes_nothing(tmp_path, robot3, setup,
     elif setup == "unknown_step":
         path.write_text("[[inputs]]\nname='a'\n[[steps]]\nstep='calibrate'\n")
     out = tmp_path / "out"
+    if setup == "out_is_file":
+        path = toy(tmp_path)
+        out.write_text("keep me")
     proc = run_cli("batch", path, "--out", out, "--quiet", *args)
     assert_clean_error(proc, *needles)
     assert proc.returncode == 2
-    assert not out.exists()
+    if setup == "out_is_file":
+        assert out.read_text() == "keep me"   # left as it was
+    else:
+        assert not out.exists()
 
 
 def test_unreachable_dask_scheduler_is_a_clean_error(tmp_path):

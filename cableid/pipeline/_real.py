@@ -240,6 +240,8 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
                   plot: bool = True, **options: Any) -> None:
     """Closed-loop validation: the truth plant with the nominal and the calibrated model.
 
+    Runs :func:`cableid.simulation.validate_calibration` and records its results as metrics.
+
     The controller (PID by default, which cannot adapt, so a model error shows as an offset)
     believes first the nominal robot, then the calibrated one; both runs use the same plant,
     set point, duration and seed. Summary metrics are recorded as ``nominal.*``,
@@ -258,7 +260,7 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
         ``compensation``, ``friction_estimation``, ``start`` ...); a ``gains`` table becomes
         :class:`cableid.controllers.Gains`.
     """
-    from cableid.simulation import simulate
+    from cableid.simulation import simulate, validate_calibration
 
     truth = ctx.truth()
     if truth is None:
@@ -283,8 +285,9 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
     summaries: dict[str, dict[str, Any]] = {}
     traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     paths: dict[str, np.ndarray] = {}
-    for label, model in models.items():
-        res = simulate(truth, model, controller, estimator, duration=duration, **kwargs)
+    val = validate_calibration(truth, models["nominal"], models["calibrated"], controller,
+                               estimator, duration=duration, **kwargs)
+    for label, res in (("nominal", val.nominal), ("calibrated", val.calibrated)):
         summary = {k: v for k, v in res.summary().items() if k != "wall_time_s"}
         summaries[label] = summary
         for k, v in summary.items():

@@ -12,6 +12,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from cableid.errors import PipelineError
 from cableid.pipeline.executors import make_executor
 from cableid.pipeline.gates import evaluate_gates
 from cableid.pipeline.report import write_reports
@@ -73,6 +74,8 @@ def run_pipeline(
     spec = load_pipeline(path)
     ex = make_executor(executor, workers=workers, scheduler=scheduler)
     out = Path(out).resolve()
+    if out.exists() and not out.is_dir():
+        raise PipelineError(f"output directory {out} exists and is not a directory")
     tasks = expand_runs(spec, out)
     t0 = time.perf_counter()
     results: list[RunResult | None] = [None] * len(tasks)
