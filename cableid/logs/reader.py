@@ -70,6 +70,24 @@ class StreamData:
     report: StreamReport
 
 
+def _load_trim():
+    try:
+        import ctypes
+
+        return ctypes.CDLL("libc.so.6").malloc_trim
+    except (OSError, AttributeError):  # not glibc
+        return None
+
+
+_MALLOC_TRIM = _load_trim() if sys.platform.startswith("linux") else None
+
+
+def _trim() -> None:
+    """Give freed heap memory back to the OS (glibc keeps the many small per-chunk parts)."""
+    if _MALLOC_TRIM is not None:
+        _MALLOC_TRIM(0)
+
+
 class _Accumulator:
     """Numeric parts of one stream, in file order, before cleaning."""
 
@@ -99,13 +117,20 @@ class _Accumulator:
         return col
 
     def column(self, j: int, width: int) -> np.ndarray | None:
+        """Array ``j`` of all parts, concatenated; the parts are released (call once per j)."""
         parts = [p[j] for p in self.parts]
+        for p in self.parts:
+            p[j] = None  # memory: the parts go as soon as the column is built
         if all(p is None for p in parts):
             return None
-        return np.concatenate([
-            np.full((s.size, width), np.nan) if p is None else p
-            for s, p in zip(self.stamps, parts, strict=True)
-        ])
+        out = np.empty((sum(s.size for s in self.stamps), width))
+        at = 0
+        for k, (s, p) in enumerate(zip(self.stamps, parts, strict=True)):
+            out[at:at + s.size] = np.nan if p is None else p
+            parts[k] = None
+            at += s.size
+        _trim()
+        return out
 
 
 class _Collector:
