@@ -264,3 +264,21 @@ def test_json_message_not_json(tmp_path):
         w.finish()
     with pytest.raises(LogError, match="/platform/pose.*not valid JSON"):
         read_run(tmp_path / "b.mcap", ROBOT4)
+
+
+def test_damage_report_goes_into_a_toml_table(tmp_path):
+    import tomllib
+
+    import tomli_w
+
+    run = make_run(n_cable=20000, n_pose=2000)
+    run.length[7, 2] = np.nan
+    data = write_run(tmp_path / "f.mcap", run).read_bytes()
+    (tmp_path / "c.mcap").write_bytes(data[: len(data) // 2])
+    rep = read_run(tmp_path / "c.mcap", ROBOT4).report
+    table = tomllib.loads(tomli_w.dumps({"identification": {"damage": rep.to_dict()}}))
+    d = table["identification"]["damage"]
+    assert d["truncated"] is True and d["truncated_at"] == rep.truncated_at > 0
+    assert d["cable_state"]["nonfinite_dropped"] == 1
+    assert d["cable_state"]["kept"] == rep.streams["cable_state"].kept
+    assert d["pose"]["topic"] == "/platform/pose"

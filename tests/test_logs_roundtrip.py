@@ -282,3 +282,21 @@ def test_third_party_validator_finds_nothing(tmp_path, encoding):
     assert proc.returncode == 0, proc.stdout
     assert (summary["errors"], summary["warnings"], summary["info"]) == (0, 0, 0)
     assert summary["messages"] == 300 + 30 + 300
+
+
+def test_run_checks_shapes():
+    run = make_run()
+    with pytest.raises(ValueError, match=r"Run.length must have shape \(500, 4\)"):
+        Run(t0_ns=0, cable_names=run.cable_names, dimension=2, pose_t=run.pose_t,
+            pose=run.pose, cable_t=run.cable_t, length=run.length[:, :3])
+    with pytest.raises(ValueError, match="both"):
+        Run(t0_ns=0, cable_names=run.cable_names, dimension=2, pose_t=run.pose_t,
+            pose=run.pose, cable_t=run.cable_t, length=run.length, command_t=run.cable_t)
+    with pytest.raises(ValueError, match="dimension"):
+        Run(t0_ns=0, cable_names=run.cable_names, dimension=4, pose_t=run.pose_t,
+            pose=run.pose, cable_t=run.cable_t, length=run.length)
+
+
+def test_progress_flag_off_a_terminal(tmp_path):
+    run = make_run()
+    assert_same_run(run, read_run(write_run(tmp_path / "p.mcap", run), ROBOT4, progress=True))
