@@ -326,6 +326,8 @@ def test_reports_json_markdown_html_png(tmp_path):
     assert "![Identification residuals](runs/a__00/residuals.png)" in md
     run_md = (out / "runs" / "a__00" / "report.md").read_text()
     assert "![Identification residuals](residuals.png)" in run_md
+    run_html = (out / "runs" / "a__00" / "report.html").read_text()
+    assert "src='residuals.png'" in run_html and "slope known" in run_html
     frame = batch.to_frame()
     assert list(frame.index) == [r.name for r in batch.runs]
     assert frame.loc["b/01", "status"] == "error"

@@ -5,7 +5,7 @@ Layout of a batch output directory::
     out/
       report.md  report.html  batch.json      # the batch: table of every run, gates, plots
       plots/anchor_error.png  plots/validation.png
-      runs/<run>/report.md                    # one run: anchors before/after, std, friction,
+      runs/<run>/report.md  report.html       # one run: anchors before/after, std, friction,
       runs/<run>/{convergence,residuals,workspace,validation}.png, calibrated.toml, log.mcap
 """
 
@@ -249,18 +249,38 @@ def batch_html(batch: BatchResult, plots: dict[str, Path]) -> str:
     for kind, path in plots.items():
         parts.append(f"<img alt='{e(kind)}' src='{e(path.relative_to(batch.out).as_posix())}'>")
     for r in batch.runs:
-        parts.append(f"<h2 id='{e(r.name)}'>{e(r.name)}</h2>")
-        if not r.ok:
-            parts.append(f"<p class='fail'>Failed in step {e(str(r.failed_step))}: "
-                         f"{e(str(r.error))}</p>")
-        for title, h, rws in _run_details(r):
-            parts += [f"<h3>{e(title)}</h3>", _html_table(h, rws)]
-        for kind, title in PLOT_TITLES.items():
-            if kind in r.artifacts:
-                parts.append(f"<figure><img alt='{e(title)}' src='{e(r.artifacts[kind])}'>"
-                             f"<figcaption>{e(title)}</figcaption></figure>")
+        parts += _run_html(r, batch, batch.out)
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+def _run_html(r: RunResult, batch: BatchResult, base: Path) -> list[str]:
+    e = html.escape
+    parts = [f"<h2 id='{e(r.name)}'>{e(r.name)}</h2>"]
+    if not r.ok:
+        parts.append(f"<p class='fail'>Failed in step {e(str(r.failed_step))}: "
+                     f"{e(str(r.error))}</p>")
+    gates = [g for g in batch.gates if g.run == r.name and g.gate != "completed"]
+    if gates:
+        parts.append(_html_table(["gate", "condition", "value", "status"],
+                                 [[g.gate, g.condition, _fmt(g.value, ".4g"),
+                                   "pass" if g.status == "pass" else
+                                   ("n/a" if g.status == "n/a" else "FAIL")] for g in gates]))
+    for title, h, rws in _run_details(r):
+        parts += [f"<h3>{e(title)}</h3>", _html_table(h, rws)]
+    for kind, title in PLOT_TITLES.items():
+        if kind in r.artifacts:
+            src = _rel(r.artifacts[kind], base, batch.out)
+            parts.append(f"<figure><img alt='{e(title)}' src='{e(src)}'>"
+                         f"<figcaption>{e(title)}</figcaption></figure>")
+    return parts
+
+
+def run_html(r: RunResult, batch: BatchResult, base: Path) -> str:
+    """The report of one run (HTML page; images relative to the directory ``base``)."""
+    return "\n".join([f"<!doctype html><html><head><meta charset='utf-8'><title>cableid run "
+                      f"{html.escape(r.name)}</title><style>{_CSS}</style></head><body>",
+                      *_run_html(r, batch, base), "</body></html>"])
 
 
 def batch_plots(batch: BatchResult) -> dict[str, Path]:
@@ -309,6 +329,8 @@ def write_reports(batch: BatchResult, *, html_report: bool = True,
         run_dir = out / "runs" / _slug(r.name)
         if run_dir.is_dir():
             _write_text(run_dir / "report.md", run_markdown(r, batch, run_dir))
+            if html_report:
+                _write_text(run_dir / "report.html", run_html(r, batch, run_dir))
     written["markdown"] = _write_text(out / "report.md", batch_markdown(batch, pngs))
     if html_report:
         written["html"] = _write_text(out / "report.html", batch_html(batch, pngs))
@@ -327,4 +349,5 @@ def _slug(name: str) -> str:
     return slugify(name)
 
 
-__all__ = ["batch_html", "batch_markdown", "batch_table", "run_markdown", "write_reports"]
+__all__ = ["batch_html", "batch_markdown", "batch_table", "run_html", "run_markdown",
+           "write_reports"]
