@@ -134,11 +134,12 @@ def test_missing_footer_only(tmp_path):
     assert_same_run(run, back)  # nothing lost
 
 
-def test_chunk_cut_in_uncompressed_file(tmp_path):
+@pytest.mark.parametrize("compression", ["NONE", "LZ4"])
+def test_chunk_cut_in_uncompressed_and_lz4_files(tmp_path, compression):
     from mcap.writer import CompressionType
 
     run = make_run(command=False)
-    full = write_mcap_ros2(tmp_path / "u.mcap", run, compression=CompressionType.NONE,
+    full = write_mcap_ros2(tmp_path / "u.mcap", run, compression=CompressionType[compression],
                            chunk_size=10**7).read_bytes()
     cut = tmp_path / "ucut.mcap"
     cut.write_bytes(full[: int(len(full) * 0.6)])
