@@ -154,8 +154,8 @@ def test_smoother_recovers_acceleration_and_flags_glitches(robot4):
 def test_joint_identification_recovers_truth_and_friction(robot4):
     truth = truth4(robot4)
     run = synthetic_run(truth, duration=30.0, seed=1, cable_rate=500.0)
-    res = identify(run, nominal4(robot4))
-    assert res.method == "joint"
+    res = identify(run, nominal4(robot4), method="joint")
+    assert res.method == "joint" and res.info["force_birge_ratio"] >= 1.0
     tr = nominal_theta(truth, res.names)
     z = (res.theta - tr) / res.std
     assert np.all(np.abs(z) < 4.5)
@@ -180,6 +180,16 @@ def test_joint_identification_recovers_truth_and_friction(robot4):
     assert np.nanmax(h.std[5]) > np.nanmax(h.std[-1])
     df = res.to_frame()
     assert list(df.columns) == ["estimate", "std", "nominal", "change"]
+
+
+def test_auto_fuses_force_only_where_it_adds_information(robot4):
+    truth = truth4(robot4)
+    run = synthetic_run(truth, duration=20.0, seed=2, cable_rate=200.0)
+    res = identify(run, nominal4(robot4))
+    # with encoders this precise the force balance adds little: lengths alone, and a note
+    assert res.method == "kinematic"
+    assert "force model not fused" in res.robot.identification["note"]
+    assert "friction" in res.residual_rms  # load cells still give the friction
 
 
 def test_kinematic_only_identifies_offsets(robot3):
@@ -213,7 +223,7 @@ def test_spatial_robot_with_gravity():
     nominal = truth.with_anchors(truth.anchors + rng.uniform(-0.1, 0.1, cube.shape))
     nominal = nominal.with_length_offsets(np.zeros(8))
     run = synthetic_run(truth, duration=12.0, seed=3, cable_rate=100.0, command=False)
-    res = identify(run, nominal)
+    res = identify(run, nominal, method="joint")
     assert res.method == "joint"
     tr = nominal_theta(truth, res.names)
     assert np.abs(res.theta - tr).max() < 5e-3

@@ -104,7 +104,7 @@ def test_identify_cableid_ros2_log(files, truth):
     assert proc.returncode == 0, proc.stderr
     assert "wrote" in proc.stdout
     cal, raw = _check_calibrated(out, truth)
-    assert raw["identification"]["method"] == "joint"
+    assert raw["identification"]["method"] in ("joint", "kinematic")
     for c in cal.cables:  # friction from the load cells
         assert c.friction.viscous == pytest.approx(20.0, rel=0.15)
         assert c.friction.coulomb_neg == pytest.approx(-5.0, rel=0.15)

@@ -27,6 +27,7 @@ from cableid.identification.offline import (
     FrictionFit,
     KinematicBlock,
     NLSFit,
+    birge_ratio,
     fit_linear_friction,
     fit_nls,
 )
@@ -38,6 +39,10 @@ METHODS = ("auto", "kinematic", "force", "joint", "rls", "gradient", "kalman", "
 """Estimators of ``--method``: ``auto`` fuses everything the run carries."""
 
 OFFLINE = ("kinematic", "force", "joint")
+
+FORCE_GAIN = 0.5
+"""``auto`` fuses the force model with the lengths only if it shrinks some anchor/offset
+standard deviation by at least this fraction."""
 RECURSIVE = ("rls", "gradient", "kalman", "ukf")
 
 
@@ -203,6 +208,7 @@ def identify(
     fr_mode = None
     if friction_tables and data.has_command:
         fr_mode = "load_cells" if data.has_tension else "dynamics"
+    force_note = ""
     if resolved in RECURSIVE:
         from cableid.identification.recursive import run_recursive
 
@@ -260,8 +266,33 @@ def identify(
                 alt = layout.pack(start[0], start[1], fr0)
                 if _start_cost(blocks, alt) < _start_cost(blocks, theta0):
                     theta0 = alt
+        pre_fitted = use_kin and len(blocks) > 1
+        if pre_fitted:
+            # lengths first; then the force model, weighted by its noise and by how well it
+            # agrees with the lengths (Birge ratio), refines the fit
+            say("fitting (kinematic)")
+            kin_fit = fit_nls([blocks[0]], theta0, callback=say)
+            theta0 = kin_fit.theta
+            for b in blocks[1:]:
+                if b.name == "force":  # (friction from the dynamics is unknown here yet)
+                    b.set_whitening(theta0)
+                    b.refine(theta0)
+                    b.inflation = birge_ratio(b, theta0, kin_fit.cov, layout.n_anchor)
+            force = next((b for b in blocks if b.name == "force"), None)
+            if method == "auto" and force is not None:
+                # the force model rests on smoothed accelerations whose slow errors the noise
+                # model cannot fully see: fuse it only where it adds information
+                Jf = force.jacobian(theta0)
+                geo = layout.n_anchor + layout.n
+                joint_cov = np.linalg.pinv(kin_fit.info + Jf.T @ Jf, hermitian=True)
+                gain = np.sqrt(np.diag(joint_cov)[:geo] / np.diag(kin_fit.cov)[:geo])
+                if np.min(gain) > 1.0 - FORCE_GAIN:
+                    blocks = [b for b in blocks if b is not force]
+                    force_note = (f"force model not fused: it would shrink no anchor/offset std "
+                                  f"by {FORCE_GAIN:.0%} (best {1 - np.min(gain):.1%})")
+                    resolved = "kinematic"
         say(f"fitting ({resolved})")
-        fit = fit_nls(blocks, theta0, callback=say)
+        fit = fit_nls(blocks, theta0, callback=say, robust=not pre_fitted)
         theta, cov = fit.theta, fit.cov
         hist = _history(blocks, fit, layout, history_points)
     ident = analyse(np.linalg.pinv(cov, hermitian=True) if fit is None else fit.info, cov,
@@ -298,6 +329,8 @@ def identify(
         n_samples[b.name] = b.n_used
         info[f"{b.name}_autocorrelation_time"] = float(b.tau)
         info[f"{b.name}_rejected"] = int((~b.keep).sum())
+        if isinstance(b, ForceBlock):
+            info[f"{b.name}_birge_ratio"] = float(b.inflation)
         if isinstance(b, KinematicBlock):
             noise["pose_m"] = float(b.sigma_p)
             noise["encoder_m"] = float(b.sigma_e)
@@ -351,6 +384,8 @@ def identify(
     }
     if fit is not None:
         table["success"] = fit.success
+    if resolved not in RECURSIVE and force_note:
+        table["note"] = force_note
     calibrated = replace(calibrated, identification=table)
     return IdentificationResult(
         robot=calibrated, nominal=robot, theta=theta_all, cov=cov_all, names=names,

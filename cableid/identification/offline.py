@@ -122,7 +122,9 @@ class KinematicBlock:
         n = self.layout.n
         self.keep = chi2 < stats.chi2.isf(REJECT_TAIL, n)
         self.W = W[self.keep]
-        self.tau = autocorrelation_time(w[self.keep])
+        self.tau = 1.0
+        self.tau = max(autocorrelation_time(w[self.keep]),
+                       score_inflation(self.jacobian(theta), self.residual(theta), self.n_used))
 
     @property
     def n_used(self) -> int:
@@ -166,6 +168,7 @@ class ForceBlock:
         self.Wf = np.eye(p.shape[1])
         self.cov = np.eye(p.shape[1])
         self.t = np.arange(p.shape[0], dtype=float)
+        self.inflation = 1.0
 
     def tension(self, theta: np.ndarray, keep: np.ndarray) -> np.ndarray:
         t = self.tension0[keep]
@@ -182,14 +185,14 @@ class ForceBlock:
                                self.gravity)
 
     def residual(self, theta: np.ndarray) -> np.ndarray:
-        return (self.raw(theta) @ self.Wf.T / np.sqrt(self.tau)).ravel()
+        return (self.raw(theta) @ self.Wf.T / np.sqrt(self.tau * self.inflation)).ravel()
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
         a, _, _ = self.layout.unpack(theta)
         phi = None if self.phi is None else self.phi[self.keep]
         J = force_jacobian(a, self.p[self.keep], self.tension(theta, self.keep), self.Wf,
                            self.layout, phi)
-        return (J / np.sqrt(self.tau)).reshape(-1, self.layout.size)
+        return (J / np.sqrt(self.tau * self.inflation)).reshape(-1, self.layout.size)
 
     def set_whitening(self, theta: np.ndarray) -> None:
         self.cov = robust_cov(self.raw(theta))
@@ -203,7 +206,10 @@ class ForceBlock:
         w = r @ self.Wf.T
         chi2 = np.sum(w * w, axis=1)
         self.keep = chi2 < stats.chi2.isf(REJECT_TAIL, self.p.shape[1])
-        self.tau = autocorrelation_time(w[self.keep])
+        self.tau = 1.0
+        self.tau = max(autocorrelation_time(w[self.keep]),
+                       score_inflation(self.jacobian(theta), self.residual(theta), self.n_used)
+                       / self.inflation)
 
     @property
     def n_used(self) -> int:
@@ -215,6 +221,49 @@ class ForceBlock:
 
 
 Block = KinematicBlock | ForceBlock
+
+
+def score_inflation(J: np.ndarray, r: np.ndarray, n_samples: int, batches: int = 20) -> float:
+    """How much more the per-sample scores ``J_k^T r_k`` vary than white residuals would make
+    them (batch means over ``batches`` contiguous stretches of the run).
+
+    With whitened white residuals the covariance of the summed score is the information
+    ``I = J^T J``; slowly varying model errors (smoother lag, tension filtering) add
+    correlated scores that the per-sample residual autocorrelation misses when white noise
+    dominates the residuals. Returns ``max(1, trace(I^-1 S) / rank)`` with ``S`` the
+    batch-means covariance of the score: the factor by which the block's covariance must grow.
+    """
+    if n_samples < 4 * batches:
+        return 1.0
+    rows = J.shape[0] // n_samples
+    g = np.einsum("krp,kr->kp", J.reshape(n_samples, rows, -1), r.reshape(n_samples, rows))
+    edges = np.linspace(0, n_samples, batches + 1).astype(int)
+    G = np.add.reduceat(g, edges[:-1], axis=0)
+    G = G - G.mean(axis=0)
+    S = G.T @ G * batches / (batches - 1)
+    info = J.T @ J
+    Ci = np.linalg.pinv(info, hermitian=True)
+    rank = max(1, int(np.linalg.matrix_rank(info, hermitian=True)))
+    return max(1.0, float(np.trace(Ci @ S)) / rank)
+
+
+def birge_ratio(force: ForceBlock, theta: np.ndarray, cov: np.ndarray, n_anchor: int) -> float:
+    """Consistency of the force model with an estimate from the other models.
+
+    The Gauss-Newton step the force block alone would take from ``theta`` (estimated without
+    it, covariance ``cov``) is compared with its expected size: ``H = d^T (C_f + C_0)^-1 d``
+    over the anchor coordinates is chi-square with ``n*d`` degrees of freedom when both agree.
+    Returns ``max(1, H / (n*d))``, the factor by which the force block's covariance must grow
+    to be consistent (unmodelled acceleration or tension errors show up here).
+    """
+    J = force.jacobian(theta)[:, :n_anchor]
+    r = force.residual(theta)
+    info = J.T @ J
+    Cf = np.linalg.pinv(info, hermitian=True)
+    step = -Cf @ (J.T @ r)
+    C = Cf + cov[:n_anchor, :n_anchor]
+    H = float(step @ np.linalg.pinv(C, hermitian=True) @ step)
+    return max(1.0, H / n_anchor)
 
 
 @dataclass
@@ -434,8 +483,10 @@ __all__ = [
     "FrictionFit",
     "KinematicBlock",
     "NLSFit",
+    "birge_ratio",
     "covariance",
     "fit_linear_friction",
     "fit_nls",
     "robust_cov",
+    "score_inflation",
 ]

@@ -1,0 +1,320 @@
+"""Identification benchmarks: accuracy against the Cramer-Rao bound, friction, thesis
+comparison, speed. Prints the figures quoted in docs/identification.md.
+
+Usage: ``python benchmarks/bench_identification.py [accuracy] [friction] [thesis] [speed]``
+(all sections by default). ``--seeds N`` sets the Monte Carlo size (default 10); ``--json``
+also prints the figures as JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tests"))
+
+from conftest import (  # noqa: E402
+    THESIS_3_ACTUAL,
+    THESIS_3_INITIAL,
+    THESIS_4_ACTUAL,
+    THESIS_4_INITIAL,
+    make_robot,
+)
+
+from cableid.identification import identify  # noqa: E402
+from cableid.identification.data import window_mean  # noqa: E402
+from cableid.identification.models import Layout, cable_units, whitening  # noqa: E402
+from cableid.identification.offline import ForceBlock, KinematicBlock  # noqa: E402
+from cableid.identification.result import nominal_theta  # noqa: E402
+from cableid.robot import StribeckFriction  # noqa: E402
+from cableid.synthetic import Noise, synthetic_run, trajectory_states  # noqa: E402
+
+FR = StribeckFriction(static_neg=-3.0, coulomb_neg=-5.0, static_pos=3.0, coulomb_pos=5.0,
+                      viscous=20.0, stribeck_velocity_1=0.01, stribeck_velocity_2=0.05,
+                      deadband=0.002)
+
+
+def robots():
+    """(label, truth, nominal) for the four robots of the figures."""
+    rng = np.random.default_rng(42)
+    out = []
+    t3 = make_robot(THESIS_3_ACTUAL, offsets=[0.4, -0.3, 0.2]).with_friction([FR] * 3)
+    out.append(("planar 3-cable (thesis Table 3.2)", t3,
+                t3.with_anchors(np.array(THESIS_3_INITIAL)).with_length_offsets(np.zeros(3))))
+    t4 = make_robot(THESIS_4_ACTUAL, tmin=50.0, offsets=[0.3, -0.2, 0.5, 0.1])
+    t4 = t4.with_friction([FR] * 4)
+    out.append(("planar 4-cable (thesis Table 3.3)", t4,
+                t4.with_anchors(np.array(THESIS_4_INITIAL)).with_length_offsets(np.zeros(4))))
+    lab = make_robot([[0, 0], [4, 0], [4, 3], [0, 3]], mass=10.0, gravity=[0, -9.81],
+                     tmin=5.0, tmax=500.0, offsets=[0.1, 0.2, -0.1, 0.05])
+    lab = lab.with_friction([FR] * 4)
+    out.append(("vertical 4-cable lab robot, gravity", lab,
+                lab.with_anchors(lab.anchors + rng.uniform(-0.05, 0.05, (4, 2)))
+                .with_length_offsets(np.zeros(4))))
+    cube = np.array([[x, y, z] for x in (0, 6) for y in (0, 5) for z in (0, 4)], float)
+    sp = make_robot(cube, mass=20.0, gravity=[0, 0, -9.81], tmin=10.0, tmax=1500.0,
+                    offsets=np.linspace(-0.2, 0.2, 8)).with_friction([FR] * 8)
+    out.append(("spatial 8-cable, gravity", sp,
+                sp.with_anchors(sp.anchors + rng.uniform(-0.1, 0.1, (8, 3)))
+                .with_length_offsets(np.zeros(8))))
+    return out
+
+
+def crb(truth, run, noise: Noise, duration: float) -> np.ndarray:
+    """Cramer-Rao bound (covariance) of anchors and offsets for the run's sampling.
+
+    Fisher information of the kinematic model (camera noise along the cables plus encoder
+    noise, per camera sample; the encoder interpolated between two samples has 2/3 of the
+    variance on average) and of the force balance with the load-cell noise averaged over the
+    camera interval, accelerations taken as known (so the bound is optimistic).
+    """
+    lay = Layout(truth.cable_names, truth.dimension, offsets=True)
+    theta = lay.pack(truth.anchors, truth.length_offsets)
+    p, _, a = trajectory_states(truth, run.pose_t, duration=duration, seed=0)
+    enc = np.linalg.norm(truth.anchors[None] - p[:, None], axis=-1) - truth.length_offsets
+    kin = KinematicBlock(p, enc, lay, noise.pose, noise.encoder * np.sqrt(2 / 3))
+    kin.set_whitening(theta)
+    J = [kin.jacobian(theta)]
+    if run.tension is not None:
+        dtp = float(np.median(np.diff(run.pose_t)))
+        pc, _, ac = trajectory_states(truth, run.cable_t, duration=duration, seed=0)
+        from cableid.synthetic import realising_tensions
+
+        tau, _ = window_mean(run.cable_t, realising_tensions(truth, pc, ac), run.pose_t,
+                             dtp / 2)
+        per = max(1.0, dtp * float(1 / np.median(np.diff(run.cable_t))))
+        f = ForceBlock(p, a, tau, truth.mass, truth.gravity, lay)
+        u, _ = cable_units(truth.anchors, p)
+        cov = noise.tension**2 / per * np.mean(np.einsum("kid,kie->kde", u, u), axis=0)
+        f.Wf = whitening(cov)
+        J.append(f.jacobian(theta))
+    Jt = np.concatenate(J)
+    return np.linalg.inv(Jt.T @ Jt)
+
+
+def accuracy(seeds: int) -> dict:
+    print("== accuracy near the physical limit (joint fit, 60 s runs, "
+          f"{seeds} seeds per noise level)")
+    out = {}
+    levels = [Noise(pose=1e-3, tension=1.0), Noise(pose=2e-3, tension=2.0),
+              Noise(pose=0.5e-3, tension=0.5)]
+    for label, truth, nominal in robots():
+        rows = []
+        for noise in levels:
+            z, errs, stds, bounds = [], [], [], []
+            t_fit = 0.0
+            for seed in range(seeds):
+                run = synthetic_run(truth, duration=60.0, seed=seed, noise=noise,
+                                    command=False)
+                t = time.perf_counter()
+                res = identify(run, nominal, history_points=0)
+                t_fit += time.perf_counter() - t
+                P = len(truth.cable_names) * (truth.dimension + 1)
+                tr = nominal_theta(truth, res.names)[:P]
+                bound = np.sqrt(np.diag(crb(truth, run, noise, 60.0)))
+                err = res.theta[:P] - tr
+                z.append(err / bound)
+                errs.append(err)
+                stds.append(res.std[:P])
+                bounds.append(bound)
+            z = np.array(z)
+            spread = np.sqrt(np.mean(np.array(errs) ** 2, axis=0))
+            ratio = np.mean(np.array(stds), axis=0) / spread
+            eff = np.mean(np.array(stds), axis=0) / np.mean(np.array(bounds), axis=0)
+            row = {
+                "pose_mm": noise.pose * 1e3, "tension_N": noise.tension,
+                "max_abs_err_over_crb": float(np.abs(z).max()),
+                "rms_err_over_crb": float(np.sqrt(np.mean(z**2))),
+                "std_over_actual_min": float(ratio.min()),
+                "std_over_actual_max": float(ratio.max()),
+                "std_over_crb_median": float(np.median(eff)),
+                "max_abs_err_mm": float(np.abs(np.array(errs)).max() * 1e3),
+                "crb_anchor_mm_median": float(np.median(np.array(bounds)) * 1e3),
+                "fit_s": t_fit / seeds,
+            }
+            rows.append(row)
+            print(f"  {label:40s} pose {row['pose_mm']:.1f} mm, tension {noise.tension:.1f} N:"
+                  f" max|err|/CRB {row['max_abs_err_over_crb']:.2f}, "
+                  f"RMS {row['rms_err_over_crb']:.2f}"
+                  f"; std/actual {row['std_over_actual_min']:.2f}-{row['std_over_actual_max']:.2f}"
+                  f"; std/CRB {row['std_over_crb_median']:.2f}; max|err| "
+                  f"{row['max_abs_err_mm']:.3f} mm; CRB {row['crb_anchor_mm_median']:.3f} mm; "
+                  f"{row['fit_s']:.1f} s/fit", flush=True)
+        out[label] = rows
+    return out
+
+
+def friction(seeds: int) -> dict:
+    print("== friction (60 s runs): relative error of viscous and Coulomb terms")
+    out = {}
+    for label, truth, nominal in robots():
+        nominal = nominal.with_friction([FR.with_theta([-1, -1, 1, 1, 5])] * truth.n_cables)
+        for mode in ("load cells", "dynamics"):
+            rel = []
+            for seed in range(max(2, seeds // 3)):
+                run = synthetic_run(truth, duration=60.0, seed=100 + seed,
+                                    tension=mode == "load cells")
+                res = identify(run, nominal, history_points=0)
+                for c in res.robot.cables:
+                    f = c.friction
+                    rel.append([abs(f.viscous - 20) / 20, abs(f.coulomb_pos - 5) / 5,
+                                abs(f.coulomb_neg + 5) / 5])
+            rel = np.array(rel)
+            out[f"{label} / {mode}"] = {"viscous_max": float(rel[:, 0].max()),
+                                        "coulomb_max": float(rel[:, 1:].max())}
+            print(f"  {label:40s} {mode:10s}: viscous max {rel[:, 0].max() * 100:.2f} %, "
+                  f"Coulomb max {rel[:, 1:].max() * 100:.2f} %", flush=True)
+    return out
+
+
+def thesis() -> dict:
+    """Thesis Sec. 3.5: excitation eq. 3.38 with Table 3.1, robots of Tables 3.2 / 3.3."""
+    from cableid.estimators import RLS, NormalisedGradient
+    from cableid.kinematics import structure_matrix
+    from cableid.parametric import force_balance_regressor
+
+    print("== thesis comparison (Sec. 3.5): convergence time of RLS vs gradient")
+    out = {}
+    cases = [("3-cable", THESIS_3_ACTUAL, THESIS_3_INITIAL, 9.0, 0.024),
+             ("4-cable", THESIS_4_ACTUAL, THESIS_4_INITIAL, 10.0, 0.03)]
+    dt = 1e-3
+    t = np.arange(0, 45.0, dt)
+    for name, actual, initial, w0, d in cases:
+        truth = make_robot(actual, tmin=50.0)
+
+        def traj(tt, w0=w0, d=d):
+            return np.stack([0.83 + d * w0 * tt * np.cos(np.pi * tt),
+                             -4.33 + d * w0 * tt * np.sin(np.pi * tt)], -1)
+
+        p = traj(t)
+        # quasi-static internal tensions (the thesis' homogeneous solutions): A tau = 0, the
+        # projection of a uniform tension on the null space of A; the spiral of eq. 3.38 leaves
+        # the force-closure region once a tension turns negative: stop there
+        A = structure_matrix(truth.anchors, p)
+        one = np.full(truth.n_cables, 1000.0)
+        AAt = np.einsum("ndk,nek->nde", A, A)
+        tau = one - np.einsum("ndk,nd->nk", A, np.linalg.solve(
+            AAt, np.einsum("ndk,k->nd", A, one)[..., None])[..., 0])
+        bad = np.flatnonzero(np.any(tau <= 1.0, axis=1))
+        stop = bad[0] if bad.size else t.size
+        p, tau, tt = p[:stop], tau[:stop], t[:stop]
+        lengths = np.linalg.norm(truth.anchors[None] - p[:, None], axis=-1)
+        W, Z = force_balance_regressor(tau, lengths, p)
+        theta0 = np.array(initial, dtype=float)
+        res = {}
+        for est_name, est in (("RLS", RLS(forgetting=1.0, p0=1e3)),
+                              ("gradient", NormalisedGradient(gamma=6.0, alpha=0.0, dt=dt))):
+            est.reset(theta0.copy())
+            est.fit(W, Z)
+            err = np.abs(est.history_ - truth.anchors[None]).max(axis=(1, 2))
+            for pct in (5, 1):
+                thr = pct / 100 * np.abs(theta0 - truth.anchors).max()  # of the initial error
+                above = np.flatnonzero(err > thr)
+                tc = float(tt[above[-1] + 1]) if above.size and above[-1] + 1 < tt.size else (
+                    0.0 if not above.size else float("inf"))
+                res[est_name if pct == 1 else f"{est_name}_5pct"] = tc
+            res[f"{est_name}_final_error_mm"] = float(err[-1] * 1e3)
+        res["run_s"] = float(tt[-1])
+        out[name] = res
+        print(f"  {name} (spiral feasible for {tt[-1]:.1f} s): error below 5 % / 1 % of the "
+              f"initial error: RLS at {res['RLS_5pct']:.2f} / {res['RLS']:.2f} s (thesis: "
+              f"< 15 s); gradient at {res['gradient_5pct']:.1f} / {res['gradient']:.1f} s "
+              f"(thesis: > 30 s); final errors "
+              f"{res['RLS_final_error_mm']:.2g} / {res['gradient_final_error_mm']:.3g} mm",
+              flush=True)
+    return out
+
+
+def speed() -> dict:
+    """10-minute, 1 kHz log: identify vs decoding with the mcap library and json.loads."""
+    from mcap.reader import make_reader
+
+    from cableid.logs import write_run
+
+    print("== speed (10-minute log, pose 100 Hz, cables 1 kHz, JSON encoding)")
+    truth = robots()[1][1]
+    nominal = robots()[1][2]
+    d = Path(tempfile.mkdtemp())
+    run = synthetic_run(truth, duration=600.0, seed=1)
+    log = write_run(d / "long.mcap", run, truth, encoding="json")
+    from cableid.robot import save_robot
+
+    robot = save_robot(nominal, d / "nominal.toml")
+    t = time.perf_counter()
+    n = 0
+    with open(log, "rb") as fh:
+        for _, _, msg in make_reader(fh).iter_messages():
+            json.loads(msg.data)
+            n += 1
+    t_decode = time.perf_counter() - t
+    env = dict(os.environ)
+    t = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "cableid", "identify", str(log), "--robot",
+                           str(robot), "--output", str(d / "cal.toml"), "-q"],
+                          capture_output=True, text=True, env=env)
+    t_ident = time.perf_counter() - t
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024  # MiB (Linux: KiB)
+    ok = proc.returncode == 0
+    print(f"  decode {n} messages (mcap + json.loads): {t_decode:.1f} s; cableid identify: "
+          f"{t_ident:.1f} s (ratio {t_ident / t_decode:.2f}, exit {proc.returncode}); "
+          f"peak memory {peak:.0f} MiB", flush=True)
+    if not ok:
+        print(proc.stderr)
+    # recursive estimators' throughput
+    from cableid.estimators import RLS, KalmanRW
+
+    rng = np.random.default_rng(0)
+    N = 1_000_000
+    Phi = rng.standard_normal((N, 5))
+    Z = Phi @ np.arange(5.0) + 0.1 * rng.standard_normal(N)
+    rates = {}
+    for name, est in (("RLS", RLS()), ("KalmanRW(block=1000)", KalmanRW(r=0.01, block=1000))):
+        est.reset(np.zeros(5))
+        t = time.perf_counter()
+        est.fit(Phi, Z)
+        rates[name] = N / (time.perf_counter() - t)
+    from cableid.identification.recursive import KinematicUKF
+
+    ukf = KinematicUKF(4, 2).reset(np.concatenate([truth.anchors.ravel(), np.zeros(4)]))
+    t = time.perf_counter()
+    ukf.fit(run.pose[:500], run.length[:5000:10])
+    rates["UKF (per step)"] = 500 / (time.perf_counter() - t)
+    for k, v in rates.items():
+        print(f"  {k}: {v:,.0f} samples/s")
+    return {"decode_s": t_decode, "identify_s": t_ident, "ratio": t_ident / t_decode,
+            "peak_mib": peak, "rates": rates, "messages": n}
+
+
+def main() -> int:
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    seeds = 10
+    if "--seeds" in sys.argv:
+        seeds = int(sys.argv[sys.argv.index("--seeds") + 1])
+        args = [a for a in args if a != str(seeds)]
+    sections = args or ["accuracy", "friction", "thesis", "speed"]
+    results = {}
+    if "thesis" in sections:
+        results["thesis"] = thesis()
+    if "accuracy" in sections:
+        results["accuracy"] = accuracy(seeds)
+    if "friction" in sections:
+        results["friction"] = friction(seeds)
+    if "speed" in sections:
+        results["speed"] = speed()
+    if "--json" in sys.argv:
+        print(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
