@@ -33,7 +33,7 @@ robot = "{ROBOTS}/thesis3_initial.toml"
 truth = "{ROBOTS}/thesis3_actual.toml"
 [inputs.simulate]
 count = 1
-duration = 20.0
+duration = 15.0
 encoding = "ros2"
 cable_rate = 100.0
 
@@ -43,7 +43,7 @@ robot = "{ROBOTS}/lab4_vertical_nominal.toml"
 truth = "{ROBOTS}/lab4_vertical_actual.toml"
 [inputs.simulate]
 count = 1
-duration = 30.0
+duration = 20.0
 trajectory = "multisine"
 encoding = "json"
 cable_rate = 100.0
@@ -61,7 +61,7 @@ step = "identify"
 step = "validate"
 controller = "pid"
 estimator = "none"
-duration = 40.0
+duration = 30.0
 
 [[gates]]
 name = "anchors found"
@@ -125,7 +125,7 @@ def test_run_files_and_reports(small_batch):
         assert kind in t3.artifacts, kind
         assert (out / t3.artifacts[kind]).is_file()
     run = read_run(out / t3.artifacts["log"], load_robot(ROBOTS / "thesis3_initial.toml"))
-    assert run.pose_t[-1] == pytest.approx(20.0, abs=0.05)
+    assert run.pose_t[-1] == pytest.approx(15.0, abs=0.05)
     cal = load_robot(out / t3.artifacts["calibrated_robot"])
     truth = load_robot(ROBOTS / "thesis3_actual.toml")
     assert np.max(np.abs(cal.anchors - truth.anchors)) < 0.005
