@@ -3,7 +3,7 @@ comparison, speed. Prints the figures quoted in docs/identification.md.
 
 Usage: ``python benchmarks/bench_identification.py [accuracy] [friction] [thesis] [speed]``
 (all sections by default). ``--seeds N`` sets the Monte Carlo size (default 10); ``--json``
-also prints the figures as JSON.
+also prints the figures as JSON; ``BENCH_ROBOTS=0,3`` picks robots for the accuracy section.
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def robots():
     return out
 
 
-def crb(truth, run, noise: Noise, duration: float) -> np.ndarray:
+def crb(truth, run, noise: Noise, duration: float, force: bool = True) -> np.ndarray:
     """Cramer-Rao bound (covariance) of anchors and offsets for the run's sampling.
 
     Fisher information of the kinematic model (camera noise along the cables plus encoder
@@ -85,7 +85,7 @@ def crb(truth, run, noise: Noise, duration: float) -> np.ndarray:
     kin = KinematicBlock(p, enc, lay, noise.pose, noise.encoder * np.sqrt(2 / 3))
     kin.set_whitening(theta)
     J = [kin.jacobian(theta)]
-    if run.tension is not None:
+    if run.tension is not None and force:
         dtp = float(np.median(np.diff(run.pose_t)))
         pc, _, ac = trajectory_states(truth, run.cable_t, duration=duration, seed=0)
         from cableid.synthetic import realising_tensions
@@ -108,10 +108,11 @@ def accuracy(seeds: int) -> dict:
     out = {}
     levels = [Noise(pose=1e-3, tension=1.0), Noise(pose=2e-3, tension=2.0),
               Noise(pose=0.5e-3, tension=0.5)]
-    for label, truth, nominal in robots():
+    pick = [int(a) for a in os.environ.get("BENCH_ROBOTS", "0,1,2,3").split(",")]
+    for label, truth, nominal in [r for k, r in enumerate(robots()) if k in pick]:
         rows = []
         for noise in levels:
-            z, errs, stds, bounds = [], [], [], []
+            z, zk, errs, stds, bounds = [], [], [], [], []
             t_fit = 0.0
             for seed in range(seeds):
                 run = synthetic_run(truth, duration=60.0, seed=seed, noise=noise,
@@ -122,12 +123,15 @@ def accuracy(seeds: int) -> dict:
                 P = len(truth.cable_names) * (truth.dimension + 1)
                 tr = nominal_theta(truth, res.names)[:P]
                 bound = np.sqrt(np.diag(crb(truth, run, noise, 60.0)))
+                bound_k = np.sqrt(np.diag(crb(truth, run, noise, 60.0, force=False)))
                 err = res.theta[:P] - tr
                 z.append(err / bound)
+                zk.append(err / bound_k)
                 errs.append(err)
                 stds.append(res.std[:P])
                 bounds.append(bound)
             z = np.array(z)
+            zk = np.array(zk)
             spread = np.sqrt(np.mean(np.array(errs) ** 2, axis=0))
             ratio = np.mean(np.array(stds), axis=0) / spread
             eff = np.mean(np.array(stds), axis=0) / np.mean(np.array(bounds), axis=0)
@@ -135,6 +139,8 @@ def accuracy(seeds: int) -> dict:
                 "pose_mm": noise.pose * 1e3, "tension_N": noise.tension,
                 "max_abs_err_over_crb": float(np.abs(z).max()),
                 "rms_err_over_crb": float(np.sqrt(np.mean(z**2))),
+                "max_abs_err_over_crb_lengths": float(np.abs(zk).max()),
+                "rms_err_over_crb_lengths": float(np.sqrt(np.mean(zk**2))),
                 "std_over_actual_min": float(ratio.min()),
                 "std_over_actual_max": float(ratio.max()),
                 "std_over_crb_median": float(np.median(eff)),
@@ -145,7 +151,9 @@ def accuracy(seeds: int) -> dict:
             rows.append(row)
             print(f"  {label:40s} pose {row['pose_mm']:.1f} mm, tension {noise.tension:.1f} N:"
                   f" max|err|/CRB {row['max_abs_err_over_crb']:.2f}, "
-                  f"RMS {row['rms_err_over_crb']:.2f}"
+                  f"RMS {row['rms_err_over_crb']:.2f} (lengths-only CRB: max "
+                  f"{row['max_abs_err_over_crb_lengths']:.2f}, RMS "
+                  f"{row['rms_err_over_crb_lengths']:.2f})"
                   f"; std/actual {row['std_over_actual_min']:.2f}-{row['std_over_actual_max']:.2f}"
                   f"; std/CRB {row['std_over_crb_median']:.2f}; max|err| "
                   f"{row['max_abs_err_mm']:.3f} mm; CRB {row['crb_anchor_mm_median']:.3f} mm; "
