@@ -328,6 +328,8 @@ def test_reports_json_markdown_html_png(tmp_path):
     assert "![Identification residuals](residuals.png)" in run_md
     run_html = (out / "runs" / "a__00" / "report.html").read_text()
     assert "src='residuals.png'" in run_html and "slope known" in run_html
+    one = batch.runs[0].to_frame()
+    assert one.loc["slope", "a/00"] == batch.runs[0].metrics["slope"]
     frame = batch.to_frame()
     assert list(frame.index) == [r.name for r in batch.runs]
     assert frame.loc["b/01", "status"] == "error"

@@ -124,3 +124,21 @@ def test_unreachable_dask_scheduler_is_a_clean_error(tmp_path):
     proc = run_cli("batch", toy(tmp_path), "--out", out, "--quiet", "--executor", "dask",
                    "--scheduler", "tcp://127.0.0.1:9")
     assert_clean_error(proc, "cannot connect to the Dask scheduler")
+
+
+def test_batch_through_typer_cli_runner(tmp_path):
+    """The thin command in-process: the exit code is the pipeline's, the report is written."""
+    from typer.testing import CliRunner
+
+    from cableid.cli import app
+
+    runner = CliRunner()
+    out = tmp_path / "out"
+    res = runner.invoke(app, ["batch", str(toy(tmp_path, std_max=0.001)), "--out", str(out),
+                              "--executor", "serial", "--quiet"])
+    assert res.exit_code == 1
+    assert "report:" in res.stdout
+    assert json.loads((out / "batch.json").read_text())["passed"] is False
+    res = runner.invoke(app, ["batch", str(toy(tmp_path)), "--out", str(out),
+                              "--executor", "serial", "--quiet"])
+    assert res.exit_code == 0, res.output

@@ -65,6 +65,11 @@ class RunResult:
         """True when every step completed."""
         return self.status == "ok"
 
+    def to_frame(self) -> pd.DataFrame:
+        """The metrics as a one-column DataFrame indexed by metric name."""
+        return pd.DataFrame({self.name: pd.Series(dict(self.metrics), dtype=float)}).rename_axis(
+            "metric")
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (non-finite metrics become ``None``)."""
         return {
