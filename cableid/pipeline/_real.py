@@ -260,7 +260,7 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
         ``compensation``, ``friction_estimation``, ``start`` ...); a ``gains`` table becomes
         :class:`cableid.controllers.Gains`.
     """
-    from cableid.simulation import simulate, validate_calibration
+    from cableid.simulation import simulate
 
     truth = ctx.truth()
     if truth is None:
@@ -285,6 +285,15 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
     summaries: dict[str, dict[str, Any]] = {}
     traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     paths: dict[str, np.ndarray] = {}
+    try:
+        from cableid.simulation import validate_calibration
+    except ImportError:  # older simulator without it: the same two runs, done here
+        def validate_calibration(plant, nominal, calibrated, controller, estimator, **kw):  # type: ignore[no-untyped-def]
+            from types import SimpleNamespace
+
+            return SimpleNamespace(
+                nominal=simulate(plant, nominal, controller, estimator, **kw),
+                calibrated=simulate(plant, calibrated, controller, estimator, **kw))
     val = validate_calibration(truth, models["nominal"], models["calibrated"], controller,
                                estimator, duration=duration, **kwargs)
     for label, res in (("nominal", val.nominal), ("calibrated", val.calibrated)):
