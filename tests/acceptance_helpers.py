@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
-from mcap_ros2.writer import Writer as Ros2Writer
+from mcap_ros2._dynamic import serialize_dynamic
 
 T0_NS = 1_765_432_100_123_456_789
 """A UNIX-epoch start time [ns] (December 2025), large as real stamps are."""
@@ -404,48 +404,44 @@ def unrelated_msgs(t0: float, t1: float, rate: float = 10.0) -> list[Msg]:
 
 
 def write_mcap(path: Path, msgs: list[Msg], *, topics: dict[str, str] | None = None,
-               sort: bool = True, finish: bool = True) -> Path:
-    """Write ``msgs`` with the ``mcap`` library (JSON channels) and ``mcap_ros2``'s writer (CDR
-    channels) into one file, interleaved in log-time order unless ``sort`` is False."""
+               sort: bool = True, compression: CompressionType = CompressionType.ZSTD,
+               chunked: bool = True, chunk_size: int = 64 * 1024) -> Path:
+    """Write ``msgs`` with the ``mcap`` library into one file: JSON channels with ``jsonschema``
+    schemas, CDR channels encoded by ``mcap_ros2`` (its dynamic CDR serialiser from the message
+    definition text, as its ``Writer`` does); interleaved in log-time order unless ``sort`` is
+    False."""
     topics = {**DEFAULT_TOPICS, **(topics or {})}
     topics.update({m.stream: m.stream[6:] for m in msgs if m.stream.startswith("other:")})
     if sort:
         msgs = sorted(msgs, key=lambda m: m.log_time)
-    fh = open(path, "wb")  # noqa: SIM115 - closed below, or left open to emulate a crash
-    ros = Ros2Writer(fh, chunk_size=64 * 1024, compression=CompressionType.ZSTD)
-    raw: McapWriter = ros._writer  # the same file: JSON channels next to CDR channels
-    cdr_schema = {}
-    json_chan: dict[str, int] = {}
-    for m in msgs:
-        key = (m.stream, m.encoding)
-        if m.encoding == "cdr":
-            if key not in cdr_schema:
-                if m.stream == POSE:
-                    cdr_schema[key] = ros.register_msgdef("geometry_msgs/msg/PoseStamped",
-                                                          POSE_STAMPED_MSGDEF)
-                elif m.stream.startswith("other:"):
-                    cdr_schema[key] = ros.register_msgdef("std_msgs/msg/String", STRING_MSGDEF)
+    with open(path, "wb") as fh:
+        w = McapWriter(fh, chunk_size=chunk_size, compression=compression,
+                       use_chunking=chunked)
+        w.start(profile="ros2", library="acceptance-test third-party writer")
+        chan: dict[tuple[str, str], tuple[int, object]] = {}
+        for m in msgs:
+            key = (m.stream, m.encoding)
+            if key not in chan:
+                if m.encoding == "cdr":
+                    if m.stream == POSE:
+                        name, text = "geometry_msgs/msg/PoseStamped", POSE_STAMPED_MSGDEF
+                    elif m.stream.startswith("other:"):
+                        name, text = "std_msgs/msg/String", STRING_MSGDEF
+                    else:
+                        name, text = "sensor_msgs/msg/JointState", JOINT_STATE_MSGDEF
+                    sid = w.register_schema(name, "ros2msg", text.encode())
+                    enc = serialize_dynamic(name, text)[name]
+                    chan[key] = (w.register_channel(topics[m.stream], "cdr", sid), enc)
                 else:
-                    cdr_schema[key] = ros.register_msgdef("sensor_msgs/msg/JointState",
-                                                          JOINT_STATE_MSGDEF)
-            ros.write_message(topics[m.stream], cdr_schema[key], m.payload,
-                              log_time=m.log_time, publish_time=m.log_time)
-        else:
-            if m.stream not in json_chan:
-                pose = m.stream == POSE
-                sch = POSE_IN_FRAME_JSONSCHEMA if pose else JOINT_STATE_JSONSCHEMA
-                if m.stream.startswith("other:"):
-                    sch = {"title": "foxglove.Log", "type": "object"}
-                sid = raw.register_schema(sch["title"], "jsonschema", json.dumps(sch).encode())
-                json_chan[m.stream] = raw.register_channel(topics[m.stream], "json", sid)
-            raw.add_message(json_chan[m.stream], log_time=m.log_time,
-                            publish_time=m.log_time, data=json.dumps(m.payload).encode())
-    if finish:
-        ros.finish()
-        fh.close()
-    else:  # power loss: flush what is buffered, no footer / summary
-        fh.flush()
-        fh.close()
+                    sch = POSE_IN_FRAME_JSONSCHEMA if m.stream == POSE else JOINT_STATE_JSONSCHEMA
+                    if m.stream.startswith("other:"):
+                        sch = {"title": "foxglove.Log", "type": "object"}
+                    sid = w.register_schema(sch["title"], "jsonschema", json.dumps(sch).encode())
+                    chan[key] = (w.register_channel(topics[m.stream], "json", sid),
+                                 lambda pl: json.dumps(pl).encode())
+            cid, enc = chan[key]
+            w.add_message(cid, log_time=m.log_time, publish_time=m.log_time, data=enc(m.payload))
+        w.finish()
     return path
 
 

@@ -281,6 +281,19 @@ def test_friction_not_identified_without_load_cells(identified):
 PLANT_OFFSETS = np.array([0.1, -0.05, 0.2])
 
 
+THESIS_ROBOTS = {
+    "thesis3": (THESIS_3, THESIS_3_INITIAL, 200.0),
+    "thesis4": (np.array([[-15.0, -14.0], [17.0, -13.0], [12.0, 14.0], [-13.0, 16.0]]),
+                np.array([[-15.25, -13.25], [16.5, -13.75], [12.5, 14.25], [-13.5, 15.75]]),
+                50.0),
+}
+# L2(e) of thesis Tables 4.2 (3 cables) and 4.4 (4 cables), initial anchors of Tables 4.1 / 4.3
+THESIS_L2 = {
+    "thesis3": {"pda": 16.284, "pid": 16.250, "smsata": 16.2532, "ba": 16.3084},
+    "thesis4": {"pda": 16.51069, "pid": 16.44889, "smsata": 16.4399, "ba": 16.5278},
+}
+
+
 @pytest.fixture(scope="module")
 def simulated(work, identified):
     plant = work / "plant.toml"
@@ -307,6 +320,16 @@ def simulated(work, identified):
                        "--estimator", "none", "--duration", "6",
                        "--summary", work / "sim_cal.json"],
     }
+    for name, (actual, initial, tmin) in THESIS_ROBOTS.items():
+        (work / f"{name}_actual.toml").write_text(robot_toml(RobotSpec(
+            name, actual, 50.0, [0.0, 0.0], np.zeros(len(actual)), tension_min=tmin)))
+        (work / f"{name}_initial.toml").write_text(robot_toml(RobotSpec(
+            name, initial, 50.0, [0.0, 0.0], np.zeros(len(actual)), tension_min=tmin)))
+        for c in THESIS_L2[name]:
+            runs[f"{name}_{c}"] = ["simulate", "--plant", work / f"{name}_actual.toml",
+                                   "--robot", work / f"{name}_initial.toml", "--controller", c,
+                                   "--estimator", "rls", "--summary",
+                                   work / f"sim_{name}_{c}.json"]
     (work / "planar_truth.toml").write_text(robot_toml(TRUTH_2D))
     (work / "spatial_truth.toml").write_text(robot_toml(TRUTH_3D))
     (work / "spatial_model.toml").write_text(robot_toml(SPATIAL_MODEL))
@@ -344,6 +367,39 @@ def test_simulate_spatial_target(simulated):
     assert s["max_error_first_5s"] == pytest.approx(math.sqrt(1.5), abs=0.01)
     err = np.linalg.norm(SPATIAL_MODEL.anchors - TRUTH_3D.anchors, axis=1).max()
     assert s["final_anchor_error"] == pytest.approx(err, abs=1e-6)
+
+
+_L2_MEASURED = {  # what cableid gave at the time of writing (docs/acceptance.md D2)
+    ("thesis3", "pid"): 23.55, ("thesis3", "pda"): 22.65, ("thesis3", "smsata"): 20.24,
+    ("thesis4", "pid"): 38.5, ("thesis4", "pda"): 22.96, ("thesis4", "smsata"): 20.32,
+}
+THESIS_CASES = [
+    pytest.param(r, c, marks=[pytest.mark.xfail(strict=True, reason=(
+        f"D2: simulate --controller {c} --estimator rls on {r} (plant actual, model initial "
+        f"anchors, defaults) gives l2_error ~{_L2_MEASURED[(r, c)]}, thesis Table "
+        f"{'4.2' if r == 'thesis3' else '4.4'} reports {THESIS_L2[r][c]}"))]
+        if (r, c) in _L2_MEASURED else [])
+    for r in THESIS_L2 for c in THESIS_L2[r]
+]
+
+
+@pytest.mark.parametrize(("robot", "controller"), THESIS_CASES)
+def test_simulate_thesis_tables(simulated, robot, controller):
+    """Defaults = thesis chapter 4 set-up: l2_error as Tables 4.2 / 4.4 report it (5 %)."""
+    s = simulated["summaries"][f"{robot}_{controller}"]
+    assert s["max_error_first_5s"] == pytest.approx(11.6619, abs=1e-3)
+    assert s["l2_error"] == pytest.approx(THESIS_L2[robot][controller], rel=0.05)
+
+
+@pytest.mark.parametrize("robot", ["thesis3", "thesis4"])
+def test_adaptive_controllers_refine_anchors(simulated, robot):
+    """Adaptive controllers refine MODEL's anchors online (RLS); PID keeps them."""
+    actual, initial, _ = THESIS_ROBOTS[robot]
+    err0 = float(np.linalg.norm(initial - actual, axis=1).max())
+    s = simulated["summaries"]
+    assert s[f"{robot}_pid"]["final_anchor_error"] == pytest.approx(err0, abs=1e-9)
+    for c in ("pda", "smsata", "ba"):
+        assert s[f"{robot}_{c}"]["final_anchor_error"] < err0 - 0.05, c
 
 
 def test_simulate_defaults_thesis_setup(simulated):
