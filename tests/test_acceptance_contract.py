@@ -485,6 +485,20 @@ def test_simulate_calibrated_model_anchor_error(simulated, identified):
     assert s["final_anchor_error"] == pytest.approx(err, abs=1e-6)
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "D3: every file cableid writes (identify --output, simulate --output / --summary) has mode "
+    "0600 whatever the umask (atomic write through tempfile.mkstemp in cableid/_files.py "
+    "without chmod); expected 0666 & ~umask (0644 under umask 022), as any program creates "
+    "files, so other users' programs can read the calibrated robot file"))
+def test_written_files_respect_umask(simulated, identified):
+    umask = os.umask(0)
+    os.umask(umask)
+    expected = 0o666 & ~umask
+    for path in (identified["planar"]["output"], simulated["work"] / "sim_default.mcap",
+                 simulated["work"] / "sim_default.json"):
+        assert path.stat().st_mode & 0o777 == expected, (path.name, oct(path.stat().st_mode))
+
+
 def test_simulated_run_usable_by_identify(simulated):
     proc = simulated["ident"]
     assert proc.returncode == 0, proc.stderr
