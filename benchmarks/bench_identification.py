@@ -2,7 +2,7 @@
 comparison, speed. Prints the figures quoted in docs/identification.md.
 
 Usage: ``python benchmarks/bench_identification.py [accuracy] [friction] [thesis] [speed]``
-(all sections by default). ``--seeds N`` sets the Monte Carlo size (default 10); ``--json``
+(all sections by default). ``--seeds N`` sets the Monte Carlo size (default 6); ``--json``
 also prints the figures as JSON; ``BENCH_ROBOTS=0,3`` picks robots for the accuracy section.
 """
 
@@ -266,12 +266,19 @@ def speed() -> dict:
             n += 1
     t_decode = time.perf_counter() - t
     env = dict(os.environ)
+    cmd = [sys.executable, "-m", "cableid", "identify", str(log), "--robot", str(robot),
+           "--output", str(d / "cal.toml"), "-q"]
+    timer = Path("/usr/bin/time")
+    if timer.exists():  # the child's own peak resident set (GNU time, KiB)
+        cmd = [str(timer), "-f", "PEAK_KIB %M", *cmd]
     t = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "cableid", "identify", str(log), "--robot",
-                           str(robot), "--output", str(d / "cal.toml"), "-q"],
-                          capture_output=True, text=True, env=env)
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
     t_ident = time.perf_counter() - t
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024  # MiB (Linux: KiB)
+    peak_lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("PEAK_KIB")]
+    if peak_lines:
+        peak = int(peak_lines[-1].split()[1]) / 1024
+    else:
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     ok = proc.returncode == 0
     print(f"  decode {n} messages (mcap + json.loads): {t_decode:.1f} s; cableid identify: "
           f"{t_ident:.1f} s (ratio {t_ident / t_decode:.2f}, exit {proc.returncode}); "
@@ -305,7 +312,7 @@ def speed() -> dict:
 
 def main() -> int:
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
-    seeds = 10
+    seeds = 6
     if "--seeds" in sys.argv:
         seeds = int(sys.argv[sys.argv.index("--seeds") + 1])
         args = [a for a in args if a != str(seeds)]
