@@ -298,10 +298,10 @@ THESIS_L2 = {
 def simulated(work, identified):
     plant = work / "plant.toml"
     plant.write_text(robot_toml(RobotSpec("thesis-3cable", THESIS_3, 50.0, [0.0, 0.0],
-                                          PLANT_OFFSETS)))
+                                          PLANT_OFFSETS, friction=TRUE_FRICTION)))
     model = work / "model.toml"
     model.write_text(robot_toml(RobotSpec("thesis-3cable", THESIS_3_INITIAL, 50.0, [0.0, 0.0],
-                                          np.zeros(3))))
+                                          np.zeros(3), friction=(Friction(),) * 3)))
     runs = {
         "default": ["simulate", "--plant", plant, "--robot", model, "--controller", "pid",
                     "--estimator", "none", "--output", work / "sim_default.mcap",
@@ -352,7 +352,10 @@ def test_simulate_summary_keys(simulated, run):
         assert isinstance(summary[key], (int, float)) and math.isfinite(summary[key]), key
     assert summary["l2_error"] > 0 and summary["energy"] > 0
     lo, hi = (20.0, 3000.0) if run == "spatial" else (200.0, 2000.0)
-    assert lo - 1e-6 <= summary["tension_min"] <= summary["tension_max"] <= hi + 1e-6
+    # the plants of 'default', 'adaptive' and 'calibrated' have winch friction: the measured
+    # tension is the (bounded) command plus friction, a few N to some 10 N beyond the bounds
+    tol = 1e-6 if run == "spatial" else 30.0
+    assert lo - tol <= summary["tension_min"] <= summary["tension_max"] <= hi + tol
 
 
 # a MODEL of the spatial robot with anchors 1-4 cm off (larger errors make the thesis PID gains
@@ -485,12 +488,8 @@ def test_simulate_calibrated_model_anchor_error(simulated, identified):
     assert s["final_anchor_error"] == pytest.approx(err, abs=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "D3: every file cableid writes (identify --output, simulate --output / --summary) has mode "
-    "0600 whatever the umask (atomic write through tempfile.mkstemp in cableid/_files.py "
-    "without chmod); expected 0666 & ~umask (0644 under umask 022), as any program creates "
-    "files, so other users' programs can read the calibrated robot file"))
 def test_written_files_respect_umask(simulated, identified):
+    """Files are created as any program creates them (D3, fixed in 1457ee3)."""
     umask = os.umask(0)
     os.umask(umask)
     expected = 0o666 & ~umask
@@ -506,6 +505,46 @@ def test_simulated_run_usable_by_identify(simulated):
     for i, name in enumerate(["c1", "c2", "c3"]):
         assert np.linalg.norm(np.subtract(cal[name]["anchor"], THESIS_3[i])) < 0.01
         assert cal[name]["length_offset"] == pytest.approx(PLANT_OFFSETS[i], abs=0.01)
+
+
+def _cable_rates(path: Path) -> dict[str, np.ndarray]:
+    """Cable rates [m/s] of the simulated run, from the logged encoder lengths."""
+    from mcap_ros2.reader import read_ros2_messages
+
+    t, pos = [], []
+    for m in read_ros2_messages(str(path), topics=["/cables/state"]):
+        st = m.ros_msg.header.stamp
+        t.append(st.sec + st.nanosec * 1e-9)
+        pos.append(dict(zip(m.ros_msg.name, m.ros_msg.position, strict=True)))
+    tt = np.array(t) - t[0]
+    return {n: np.gradient(np.array([p[n] for p in pos]), tt) for n in pos[0]}
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "D4: identify on the simulated default run (plant with friction, every cable's state and "
+    "command logged) leaves c2 (reels in only) and c3 (pays out only) friction at the nominal "
+    "values without _std - not even viscous and the one-side static/coulomb terms the data "
+    "determine - while printing 'identified 24 parameters' (it identified 14)"))
+def test_simulated_run_friction_identified(simulated):
+    """Friction the run determines is identified: viscous for every moving cable, the
+    pay-out (reel-in) terms for a cable that paid out (reeled in) at > 0.05 m/s for > 0.5 s."""
+    cal = {c["name"]: c for c in load(simulated["work"] / "sim_identified.toml")["cables"]}
+    rates = _cable_rates(simulated["work"] / "sim_default.mcap")
+    bad = {}
+    for i, name in enumerate(["c1", "c2", "c3"]):
+        v = rates[name]
+        expected = ["viscous"]
+        if np.sum(v > 0.05) > 500:
+            expected += ["static_pos", "coulomb_pos"]
+        if np.sum(v < -0.05) > 500:
+            expected += ["static_neg", "coulomb_neg"]
+        f = cal[name]["friction"]
+        for k in expected:
+            std = f.get(f"{k}_std")
+            truth = getattr(TRUE_FRICTION[i], k)
+            if std is None or not abs(f[k] - truth) <= Z_MAX * std:
+                bad[f"{name}.{k}"] = (f[k], std, truth)
+    assert not bad, bad
 
 
 # --------------------------------------------------------------------------- bad input
