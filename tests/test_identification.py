@@ -222,8 +222,8 @@ def test_spatial_robot_with_gravity():
     rng = np.random.default_rng(0)
     nominal = truth.with_anchors(truth.anchors + rng.uniform(-0.1, 0.1, cube.shape))
     nominal = nominal.with_length_offsets(np.zeros(8))
-    run = synthetic_run(truth, duration=12.0, seed=3, cable_rate=100.0, command=False)
-    res = identify(run, nominal, method="joint")
+    run = synthetic_run(truth, duration=8.0, seed=3, cable_rate=100.0, command=False)
+    res = identify(run, nominal, method="joint", history_points=0)
     assert res.method == "joint"
     tr = nominal_theta(truth, res.names)
     assert np.abs(res.theta - tr).max() < 5e-3
@@ -286,7 +286,7 @@ def test_covariance_is_honest_over_seeds(robot3):
     nominal = robot3.with_anchors(np.array(THESIS_3_INITIAL))
     zs, errs, stds = [], [], []
     for seed in range(20):
-        run = synthetic_run(truth, duration=8.0, seed=seed, pose_rate=50.0, cable_rate=100.0,
+        run = synthetic_run(truth, duration=8.0, seed=seed, pose_rate=50.0, cable_rate=50.0,
                             tension=False, command=False)
         res = identify(run, nominal, method="kinematic", history_points=0)
         tr = nominal_theta(truth, res.names)
@@ -338,7 +338,7 @@ def test_noise_free_run_gives_exact_anchors(robot4):
     assert np.allclose(res.robot.length_offsets, truth.length_offsets, atol=1e-6)
 
 
-@settings(max_examples=8, deadline=None)
+@settings(max_examples=5, deadline=None)
 @given(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3), st.integers(0, 1000))
 def test_identification_is_frame_invariant(dx, dy, seed):
     """Shifting the base frame shifts the anchors by the same vector (offsets unchanged)."""

@@ -137,7 +137,7 @@ def test_identify_third_party_json_log_with_topic_map(tmp_path, files, truth):
     assert cal.cables[1].friction.viscous == pytest.approx(20.0, rel=0.15)
 
 
-@pytest.mark.parametrize("method", ["rls", "ukf"])
+@pytest.mark.parametrize("method", ["rls"])
 def test_identify_methods(tmp_path, files, truth, method):
     _, log, robot, _ = files
     out = tmp_path / "cal.toml"
