@@ -214,7 +214,8 @@ def identify(
 
         say(f"running {resolved}")
         rec = run_recursive(resolved, data, robot)
-        theta, cov, layout, hist = rec.theta, rec.cov, rec.layout, rec.history
+        theta, cov, layout = rec.theta, rec.cov, rec.layout
+        hist: History | None = rec.history
         fit = None
         blocks: list[Any] = []
         fr_in_nls = False
@@ -539,7 +540,7 @@ def identify_files(
     from cableid.logs import load_topic_map, read_run
     from cableid.robot import load_robot, save_robot
 
-    nominal = load_robot(robot)
+    nominal = load_robot(Path(robot))
     check_method(method)
     tmap = load_topic_map(topics) if topics is not None else None
     out = Path(output)

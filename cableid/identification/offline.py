@@ -84,7 +84,8 @@ class KinematicBlock:
         self.sigma_e = sigma_e
         self.keep = np.ones(p.shape[0], dtype=bool)
         self.tau = 1.0
-        self.W: np.ndarray | None = None
+        self.W: np.ndarray = np.broadcast_to(np.eye(encoder.shape[1]),
+                                             (p.shape[0], encoder.shape[1], encoder.shape[1]))
         self.t = np.arange(p.shape[0], dtype=float)
 
     def set_whitening(self, theta: np.ndarray) -> None:
@@ -174,6 +175,7 @@ class ForceBlock:
         t = self.tension0[keep]
         if self.phi is not None and self.layout.friction:
             _, _, fr = self.layout.unpack(theta)
+            assert fr is not None
             t = t + np.einsum("kim,im->ki", self.phi[keep], fr)
         return t
 

@@ -226,12 +226,12 @@ def run_recursive(method: str, data: AlignedData, robot: Robot) -> RecursiveFit:
             x0 = np.concatenate([a0, [o0, o0 * o0 - a0 @ a0]])
             # noise of y = |p|^2 - e^2 is about 2 l sigma_p
             nv = (2 * float(np.mean(e[:, i] + o0)) * data.smooth.noise) ** 2
-            est = _make(method, dt, nv).reset(x0)
-            est.fit(H, y)
+            lin = _make(method, dt, nv).reset(x0)
+            lin.fit(H, y)
             idx = list(range(i * d, (i + 1) * d)) + [layout.n_anchor + i]
-            theta[idx] = est.theta_[: d + 1]
-            cov[np.ix_(idx, idx)] = np.asarray(est.cov_)[: d + 1, : d + 1]
-            hist[:, idx] = est.history_[:, : d + 1]
+            theta[idx] = lin.theta_[: d + 1]
+            cov[np.ix_(idx, idx)] = np.asarray(lin.cov_)[: d + 1, : d + 1]
+            hist[:, idx] = lin.history_[:, : d + 1]
         return RecursiveFit(theta=theta, cov=cov, layout=layout,
                             history=_thin(t, hist, None, names))
     # tensions only: normalised force balance, lengths from the current anchors

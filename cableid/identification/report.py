@@ -128,7 +128,7 @@ def _plots(result: IdentificationResult, directory: Path) -> list[str]:
         if c.anchor_std is not None:
             ax.errorbar(c.anchor[0], c.anchor[1], xerr=2 * c.anchor_std[0],
                         yerr=2 * c.anchor_std[1], fmt="none", ecolor="k", lw=0.8)
-        ax.annotate(c.name, c.anchor[:2], fontsize=8)
+        ax.annotate(c.name, (float(c.anchor[0]), float(c.anchor[1])), fontsize=8)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
