@@ -28,7 +28,6 @@ import numpy as np
 
 from cableid.errors import CableidError
 from cableid.kinematics import cable_vectors
-from cableid.tension import homogeneous_3cable, homogeneous_4cable
 
 CONTROLLERS = ("pid", "pda", "smsata", "ba")
 """Controller names of the ``simulate`` command line."""
@@ -153,28 +152,50 @@ def control_wrench(controller: str, e: np.ndarray, e_dot: np.ndarray, e_int: np.
     return ff + mass * (-gains.kb**2 * e - 2.0 * gains.kb * e_dot)
 
 
+def _columns(anchors: np.ndarray, p: np.ndarray, lengths: np.ndarray | None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(b = a^ - p, model lengths |b|, columns b / l)``; ``l`` = measured lengths if given."""
+    b = cable_vectors(anchors, p)
+    lm = np.linalg.norm(b, axis=-1)
+    ll = lm if lengths is None else np.asarray(lengths, dtype=float)
+    return b, lm, b / ll[..., None]
+
+
 def internal_tensions(anchors: np.ndarray, p: np.ndarray, gains: Gains,
-                      tmin: np.ndarray, tmax: np.ndarray) -> np.ndarray:
+                      tmin: np.ndarray, tmax: np.ndarray,
+                      lengths: np.ndarray | None = None) -> np.ndarray:
     """Internal tensions ``tau_0`` [N] (nullspace of the model's ``A``), shape (..., n).
 
-    ``anchors`` (n, d) are the anchors the controller believes, ``p`` (..., d) the poses.
+    ``anchors`` (n, d) or (..., n, d) are the anchors the controller believes, ``p`` (..., d)
+    the poses. ``lengths`` (..., n), when given, are the measured cable lengths [m] that replace
+    ``|a^_i - p|`` in eq. 3.5 / 3.9 and in the columns of ``A^`` (eq. 2.29), as the
+    simulator's controller does; ``A^ tau_0 = 0`` holds either way.
     """
     anchors = np.asarray(anchors, dtype=float)
     p = np.asarray(p, dtype=float)
-    n, d = anchors.shape
+    n, d = anchors.shape[-2:]
     method = tau0_method(gains, n, d)
-    if method == "thesis3":
-        t0 = homogeneous_3cable(anchors, p, gains.alpha)
-        b = cable_vectors(anchors, p)
-        c = np.cross(b[..., 1, :], b[..., 2, :]) + np.cross(b[..., 2, :], b[..., 0, :]) \
-            + np.cross(b[..., 0, :], b[..., 1, :])
-        return np.where(c[..., None] >= 0, t0, -t0)
-    if method == "thesis4":
-        return homogeneous_4cable(anchors, p, gains.alpha1, gains.alpha2)
-    b = cable_vectors(anchors, p)
-    u = b / np.linalg.norm(b, axis=-1, keepdims=True)
-    tmin = np.asarray(tmin, dtype=float)
-    tmax = np.asarray(tmax, dtype=float)
+    b, lm, u = _columns(anchors, p, lengths)
+    L = lm if lengths is None else np.asarray(lengths, dtype=float)
+
+    def C(i: int, j: int) -> np.ndarray:
+        return b[..., i, 0] * b[..., j, 1] - b[..., i, 1] * b[..., j, 0]
+
+    if method == "thesis3":  # eq. 3.5 (corrected, see cableid.tension.homogeneous_3cable)
+        c = np.stack([C(1, 2), C(2, 0), C(0, 1)], axis=-1)
+        sign = np.where(np.sum(c, axis=-1, keepdims=True) >= 0, 1.0, -1.0)
+        return sign * gains.alpha * L * c
+    if method == "thesis4":  # eq. 3.9
+        a1, a2 = gains.alpha1, gains.alpha2
+        l1, l2, l3, l4 = (L[..., i] for i in range(4))
+        return np.stack([
+            a1 * l1 * l2 * C(2, 3),
+            a2 * l1 * l2 * C(2, 3),
+            -a1 * l2 * l3 * C(0, 3) - a2 * l1 * l3 * C(1, 3),
+            a1 * l2 * l4 * C(0, 2) + a2 * l1 * l4 * C(1, 2),
+        ], axis=-1)
+    tmin = np.broadcast_to(np.asarray(tmin, dtype=float), (n,))
+    tmax = np.broadcast_to(np.asarray(tmax, dtype=float), (n,))
     tm = np.where(np.isfinite(tmax), 0.5 * (tmin + tmax), 2.0 * tmin + 1.0)
     w = np.einsum("...nd,n->...d", u, tm)
     M = np.einsum("...nd,...ne->...de", u, u)
@@ -183,18 +204,20 @@ def internal_tensions(anchors: np.ndarray, p: np.ndarray, gains: Gains,
 
 
 def command_tensions(anchors: np.ndarray, p: np.ndarray, wrench: np.ndarray, gains: Gains,
-                     tmin: np.ndarray, tmax: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                     tmin: np.ndarray, tmax: np.ndarray, lengths: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """Tensions ``clip(A^+ F + tau_0, tmin, tmax)`` [N] and a saturation mask, (..., n).
 
-    ``A`` is built from the believed ``anchors`` (n, d) at poses ``p`` (..., d).
+    ``A^`` is built from the believed ``anchors`` (n, d) at poses ``p`` (..., d), with columns
+    ``(a^_i - p) / l_i`` (``lengths`` measured, default ``|a^_i - p|``).
     """
     anchors = np.asarray(anchors, dtype=float)
     p = np.asarray(p, dtype=float)
-    b = cable_vectors(anchors, p)
-    u = b / np.linalg.norm(b, axis=-1, keepdims=True)  # (..., n, d) = A^T
+    _, _, u = _columns(anchors, p, lengths)  # (..., n, d) = A^T
     M = np.einsum("...nd,...ne->...de", u, u)
     y = np.linalg.solve(M, np.asarray(wrench, dtype=float)[..., None])[..., 0]
-    tau = np.einsum("...nd,...d->...n", u, y) + internal_tensions(anchors, p, gains, tmin, tmax)
+    tau = np.einsum("...nd,...d->...n", u, y) + internal_tensions(
+        anchors, p, gains, tmin, tmax, lengths)
     clipped = np.clip(tau, tmin, tmax)
     return clipped, clipped != tau
 

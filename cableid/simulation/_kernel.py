@@ -69,7 +69,15 @@ def state_size(n: int, d: int) -> int:
     return 3 * d + n * d + n * n + n + 5 * n + 25 * n
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def active_size(nx, n, d, est):
+    """Length of the state prefix that evolves (friction-estimator states only when used)."""
+    if est[E_FEST] > 0.5:
+        return nx
+    return 3 * d + n * d + n * n + n
+
+
+@njit(cache=True, error_model="numpy")
 def ws_size(n, d):
     """Length of the scratch work array of :func:`deriv`."""
     return 16 * (n + d) + 4 * n * d + d * d + 64
@@ -80,7 +88,7 @@ def alg_size(n: int, d: int) -> int:
     return 5 * n + 2 * d + N_ALG_FIXED
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _traj(t, kind, tp, wp, d, pd, vd, ad):
     """Desired position, velocity and acceleration at time ``t`` (thesis 3.38 and others)."""
     for j in range(d):
@@ -161,7 +169,7 @@ def _traj(t, kind, tp, wp, d, pd, vd, ad):
                     ad[j] = s2 * dp
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _solve_sym(M, b, d, x):
     """Solve the small symmetric system ``M x = b`` (d = 2 or 3) by Cramer's rule.
 
@@ -192,12 +200,12 @@ def _solve_sym(M, b, d, x):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _cross2(ax, ay, bx, by):
     return ax * by - ay * bx
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _tau0(mode, U, R, L, n, d, ctl, tmin, tmax, out):
     """Internal (homogeneous) tensions: thesis eq. 3.5 / 3.9, or the closed-form midpoint.
 
@@ -250,7 +258,7 @@ def _tau0(mode, U, R, L, n, d, ctl, tmin, tmax, out):
                     out[i] -= U[i, j] * y[j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _stribeck_phi(v, vs1, vs2, psi, phi):
     """Regressor of the contract's stribeck model (thesis 5.23); returns validity."""
     for k in range(5):
@@ -270,7 +278,7 @@ def _stribeck_phi(v, vs1, vs2, psi, phi):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _static_friction(code, fp, v):
     """Static friction force of the plant [N] at length rate ``v`` (codes 1, 2)."""
     if code == FR_COULOMB_VISCOUS:
@@ -302,7 +310,7 @@ def _static_friction(code, fp, v):
     return f * scale
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _dyn_friction(code, fp, v, z):
     """Dynamic friction: returns (force [N], dz/dt) for Dahl (5.11) and LuGre (5.12-5.15).
 
@@ -323,7 +331,7 @@ def _dyn_friction(code, fp, v, z):
     return fp[0] * z + fp[1] * dz + fp[2] * v, dz
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
           fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t,
           dt_noise, W):
@@ -561,9 +569,9 @@ def deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tma
                         dX[iP + i * n + jj] = qq - Pw[i] * Pw[jj] / est[E_R]
 
     # ---- friction estimator (RLS per cable on the stribeck regressor, 5.20-5.28) --------
-    for q in range(30 * n):
-        dX[iF + q] = 0.0
     if est[E_FEST] > 0.5:
+        for q in range(30 * n):
+            dX[iF + q] = 0.0
         for i in range(n):
             if not _stribeck_phi(ld[i], fconst[i, 0], fconst[i, 1], fconst[i, 2], phi):
                 continue
@@ -605,7 +613,7 @@ def deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tma
     alg[5 * n + d + 1] = nsat
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
             fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t):
     """Integrate the closed loop by classical RK4 with a fixed step ``dt`` [s].
@@ -613,16 +621,16 @@ def run_rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, 
     Returns ``(Xs (nsteps+1, nx), algs (nsteps+1, nalg))``: the state at every step and the
     algebraic signals evaluated at the start of every step (and at the final state).
     """
-    nx = X0.shape[0]
+    nx = active_size(X0.shape[0], n, d, est)
     na = 5 * n + 2 * d + N_ALG_FIXED
-    Xs = np.empty((nsteps + 1, nx))
+    Xs = np.empty((nsteps + 1, X0.shape[0]))
     As = np.empty((nsteps + 1, na))
     X = X0.copy()
-    k1 = np.empty(nx)
-    k2 = np.empty(nx)
-    k3 = np.empty(nx)
-    k4 = np.empty(nx)
-    Xt = np.empty(nx)
+    k1 = np.zeros(X0.shape[0])
+    k2 = np.zeros(X0.shape[0])
+    k3 = np.zeros(X0.shape[0])
+    k4 = np.zeros(X0.shape[0])
+    Xt = X0.copy()
     scratch = np.empty(na)
     W = np.empty(ws_size(n, d))
     for s in range(nsteps + 1):
@@ -657,7 +665,7 @@ def run_rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, 
     return Xs, As
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def eval_alg(T, Xs, dt_noise, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
              fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t):
     """Algebraic signals at given times and states (after a Dormand-Prince run)."""
@@ -673,7 +681,7 @@ def eval_alg(T, Xs, dt_noise, n, d, anchors, off_true, off_model, geo, ctl, tmin
     return As
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def deriv_only(t, X, dt_noise, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
                fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t):
     """``dX/dt`` as a new array (the callback scipy's Dormand-Prince integrates)."""
@@ -685,78 +693,129 @@ def deriv_only(t, X, dt_noise, n, d, anchors, off_true, off_model, geo, ctl, tmi
     return dX
 
 
-@njit(cache=True)
-def _metrics_from(Xs, As, dt, n, d, anchors):
-    """Contract metrics of one RK4 run: l2, max first/last 5 s, energy, tmin, tmax, anchor err."""
-    N = Xs.shape[0]
-    ia = 3 * d
+@njit(cache=True, error_model="numpy")
+def run_rk4_metrics(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
+                    est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+                    noise_t):
+    """RK4 run that keeps no history, only the contract metrics (for Monte Carlo).
+
+    Returns ``[l2, max |e| first 5 s, max |e| last 5 s, actuator work, tension min, tension max,
+    final anchor error, slack samples]``, the same numbers :func:`_metrics_from` gives.
+    """
+    nx = active_size(X0.shape[0], n, d, est)
+    na = 5 * n + 2 * d + N_ALG_FIXED
+    X = X0.copy()
+    k1 = np.zeros(X0.shape[0])
+    k2 = np.zeros(X0.shape[0])
+    k3 = np.zeros(X0.shape[0])
+    k4 = np.zeros(X0.shape[0])
+    Xt = X0.copy()
+    alg = np.empty(na)
+    scratch = np.empty(na)
+    W = np.empty(ws_size(n, d))
     ipd = 5 * n + d + N_ALG_FIXED
+    T = nsteps * dt
     l2 = 0.0
     first = 0.0
     last = 0.0
-    T = (N - 1) * dt
-    prev = 0.0
+    work = 0.0
     tmn = 1e300
     tmx = -1e300
-    for s in range(N):
+    prev_e2 = 0.0
+    prev_w = 0.0
+    nslack = 0
+    for s in range(nsteps + 1):
         t = s * dt
+        deriv(t, X, k1, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
+              fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, dt, W)
         e2 = 0.0
         for j in range(d):
-            ee = Xs[s, j] - As[s, ipd + j]
+            ee = X[j] - alg[ipd + j]
             e2 += ee * ee
+        pw = 0.0
+        for i in range(n):
+            tv = alg[n + i]
+            pw += abs(tv * alg[4 * n + i])
+            if tv < tmn:
+                tmn = tv
+            if tv > tmx:
+                tmx = tv
+        if alg[5 * n + d] > 0.5:
+            nslack += 1
         if s > 0:
-            l2 += 0.5 * (e2 + prev) * dt
-        prev = e2
+            l2 += 0.5 * (e2 + prev_e2) * dt
+            work += 0.5 * (pw + prev_w) * dt
+        prev_e2 = e2
+        prev_w = pw
         en = math.sqrt(e2)
         if t <= 5.0 + 1e-9 and en > first:
             first = en
         if t >= T - 5.0 - 1e-9 and en > last:
             last = en
-        for i in range(n):
-            tv = As[s, n + i]
-            if tv < tmn:
-                tmn = tv
-            if tv > tmx:
-                tmx = tv
-    # energy: actuator work sum_i int |tau_i l_dot_i| dt (trapezoid)
-    en_ = 0.0
-    for s in range(1, N):
-        for i in range(n):
-            a0 = abs(As[s - 1, n + i] * As[s - 1, 4 * n + i])
-            a1 = abs(As[s, n + i] * As[s, 4 * n + i])
-            en_ += 0.5 * (a0 + a1) * dt
+        if s == nsteps:
+            break
+        for q in range(nx):
+            Xt[q] = X[q] + 0.5 * dt * k1[q]
+        deriv(t + 0.5 * dt, Xt, k2, scratch, n, d, anchors, off_true, off_model, geo, ctl,
+              tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
+              noise_v, noise_t, dt, W)
+        for q in range(nx):
+            Xt[q] = X[q] + 0.5 * dt * k2[q]
+        deriv(t + 0.5 * dt, Xt, k3, scratch, n, d, anchors, off_true, off_model, geo, ctl,
+              tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
+              noise_v, noise_t, dt, W)
+        for q in range(nx):
+            Xt[q] = X[q] + dt * k3[q]
+        deriv(t + dt, Xt, k4, scratch, n, d, anchors, off_true, off_model, geo, ctl, tmin,
+              tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+              noise_t, dt, W)
+        for q in range(nx):
+            X[q] = X[q] + dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+        if not math.isfinite(X[0]):
+            l2 = math.inf
+            break
     fa = 0.0
+    ia = 3 * d
     for i in range(n):
         s2 = 0.0
         for j in range(d):
-            dd = Xs[N - 1, ia + i * d + j] - anchors[i, j]
+            dd = X[ia + i * d + j] - anchors[i, j]
             s2 += dd * dd
         if math.sqrt(s2) > fa:
             fa = math.sqrt(s2)
-    return math.sqrt(l2), first, last, en_, tmn, tmx, fa
+    out = np.empty(8)
+    out[0] = math.sqrt(l2)
+    out[1] = first
+    out[2] = last
+    out[3] = work
+    out[4] = tmn
+    out[5] = tmx
+    out[6] = fa
+    out[7] = nslack
+    return out
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def run_many(X0s, nsteps, dt, n, d, anchors_s, off_true, off_model, geo, ctl, tmin, tmax, est,
              fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t):
     """Monte Carlo: ``R`` RK4 runs (one per row of ``X0s``/``anchors_s``), in parallel.
 
     ``anchors_s`` (R, n, d) are the plants' true anchors; ``X0s`` (R, nx) the initial states
-    (holding each run's initial anchor estimates). Returns metrics (R, 7).
+    (holding each run's initial anchor estimates). Returns metrics (R, 8), see
+    :func:`run_rk4_metrics`.
     """
     R = X0s.shape[0]
-    out = np.empty((R, 7))
+    out = np.empty((R, 8))
     for r in prange(R):
-        Xs, As = run_rk4(X0s[r], nsteps, dt, n, d, anchors_s[r], off_true, off_model, geo, ctl,
-                         tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp,
-                         noise_p, noise_v, noise_t)
-        m = _metrics_from(Xs, As, dt, n, d, anchors_s[r])
-        for q in range(7):
+        m = run_rk4_metrics(X0s[r], nsteps, dt, n, d, anchors_s[r], off_true, off_model, geo,
+                            ctl, tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm,
+                            twp, noise_p, noise_v, noise_t)
+        for q in range(8):
             out[r, q] = m[q]
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def traj_many(T, kind, tp, wp, d):
     """Desired (p, v, a), each (N, d), at times ``T`` (N,)."""
     N = T.shape[0]

@@ -77,8 +77,8 @@ class Adaptation:
     normalise: float = 1.0
     p_max: float = 300.0
     gamma: float = 6.0
-    q: float = 1e-3
-    r: float = 1e-2
+    q: float = 1e-4
+    r: float = 1.0
     dynamic: bool = True
     friction_beta: float = 0.0
     friction_p0: float = 1e3
