@@ -733,7 +733,12 @@ def damaged(work, small):
     data = full.read_bytes()
     cut = work / "cut.mcap"
     cut.write_bytes(data[: int(len(data) * 0.7)])
-    cases = {"nan": nan, "unordered": unordered, "cut": cut}
+    # camera glitches: every 50th pose 100 m off in x (2 % of the frames)
+    msgs = _msgs(small)
+    for m in [m for m in msgs if m.stream == POSE][::50]:
+        m.payload["pose"]["position"]["x"] += 100.0
+    glitchy = write_mcap(work / "glitchy.mcap", msgs)
+    cases = {"nan": nan, "unordered": unordered, "cut": cut, "glitchy": glitchy}
     procs = run_parallel([["identify", log, "--robot", robot, "--output", work / f"dmg_{k}.toml"]
                           for k, log in cases.items()])
     res = {}
@@ -774,6 +779,22 @@ def test_out_of_order_stamps_sorted_and_reported(damaged):
     leaves = dict(walk(cal["identification"]))
     assert any(("order" in k.lower() or "sort" in k.lower()) and v for k, v in leaves.items()), \
         leaves
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "D5: identify on a log with 16 of 800 camera poses 100 m off succeeds (anchors 0.8 mm) but "
+    "prints 7 numpy RuntimeWarnings on stderr (Mean of empty slice, divide by zero, 'Degrees of "
+    "freedom <= 0' from identification/offline.py:57, models.py:228) and reports "
+    "camera_glitches_rejected = 798"))
+def test_camera_outliers_rejected_quietly(damaged):
+    """A camera pose can be an outlier: still identified, and stderr carries only cableid's
+    own report lines (no Python warnings)."""
+    proc, cal = damaged["glitchy"]
+    assert proc.returncode == 0, proc.stderr
+    _anchors_ok(cal)
+    stray = [ln for ln in proc.stderr.splitlines() if ln.strip() and
+             not ln.startswith("cableid")]
+    assert not stray, stray
 
 
 def test_log_cut_off_mid_write_is_read_up_to_the_break(damaged):
