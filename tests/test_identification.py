@@ -233,7 +233,12 @@ def test_spatial_robot_with_gravity():
 def test_friction_from_dynamics_without_load_cells(robot4):
     truth = truth4(robot4)
     run = synthetic_run(truth, duration=20.0, seed=4, tension=False, cable_rate=250.0)
-    res = identify(run, nominal4(robot4))
+    auto = identify(run, nominal4(robot4), history_points=0)
+    # CONTRACT: without load cells the nominal friction stays unless asked for
+    assert "friction kept from the nominal file" in auto.robot.identification["note"]
+    for c, c0 in zip(auto.robot.cables, nominal4(robot4).cables, strict=True):
+        assert c.friction == c0.friction
+    res = identify(run, nominal4(robot4), method="dynamics")
     assert "friction from the dynamics" in res.robot.identification["estimator"]
     for c in res.robot.cables:
         assert c.friction.viscous == pytest.approx(20.0, rel=0.15)

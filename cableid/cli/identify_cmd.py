@@ -16,7 +16,8 @@ def identify(
     method: str = typer.Option(
         "auto",
         "--method",
-        help="Estimator: auto (fuse all available), kinematic, force, joint, rls, gradient, "
+        help="Estimator: auto (fuse all available), kinematic, force, joint, dynamics "
+        "(kinematic + friction from the dynamics, no load cells needed), rls, gradient, "
         "kalman, ukf.",
     ),
     report: Optional[Path] = typer.Option(  # noqa: UP045
@@ -25,6 +26,14 @@ def identify(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar or summary."),
 ) -> None:
     """Identify anchors, length offsets and friction from LOG; write the calibrated robot."""
+    from cableid._files import check_readable
+    from cableid.robot import load_robot
+
+    # cheap checks first: bad input fails before the numerical stack is imported
+    load_robot(robot)
+    check_readable(log, "log")
+    if topics is not None:
+        check_readable(topics, "topic map")
     from cableid.identification import identify_files
 
     identify_files(

@@ -35,8 +35,9 @@ from cableid.identification.result import History, IdentificationResult
 from cableid.logs.run import Run
 from cableid.robot import FRICTION_IDENTIFIED, Robot
 
-METHODS = ("auto", "kinematic", "force", "joint", "rls", "gradient", "kalman", "ukf")
-"""Estimators of ``--method``: ``auto`` fuses everything the run carries."""
+METHODS = ("auto", "kinematic", "force", "joint", "dynamics", "rls", "gradient", "kalman", "ukf")
+"""Estimators of ``--method``: ``auto`` fuses everything the run carries; ``dynamics`` is the
+kinematic fit plus friction from the dynamics (commands without load cells)."""
 
 OFFLINE = ("kinematic", "force", "joint")
 
@@ -61,6 +62,12 @@ def resolve_method(method: str, data: AlignedData) -> str:
     """The estimator ``auto`` stands for on this run, or ``method`` if the run supports it."""
     check_method(method)
     lengths, tension = data.has_lengths, data.has_tension
+    if method == "dynamics":
+        if not lengths:
+            raise MethodError("method 'dynamics' needs encoder lengths; the run has none")
+        if not data.has_command:
+            raise MethodError("method 'dynamics' needs the command stream; the run has none")
+        return "kinematic"
     if method == "auto":
         if lengths and tension:
             return "joint"
@@ -173,7 +180,8 @@ def identify(
         One of :data:`METHODS`. ``auto``: joint kinematic + force fit when the run has lengths
         and tensions, kinematic with lengths only, force with tensions only; friction from the
         load cells (``measured - command``) when the robot has friction tables and the run
-        tensions and commands, from the dynamics when it has commands but no load cells.
+        tensions and commands (CONTRACT.md). ``dynamics``: the kinematic fit plus friction from
+        the dynamics, for runs with commands but no load cells.
     progress : bool or callable
         ``True`` prints stage names on stderr; a callable receives them.
     log_name : str, optional
@@ -222,7 +230,13 @@ def identify(
     else:
         use_kin = resolved in ("kinematic", "joint")
         use_force = resolved in ("force", "joint")
-        fr_in_nls = fr_mode == "dynamics" and method == "auto" and data.has_lengths
+        # CONTRACT: friction is identified where the log carries tension and command; from the
+        # dynamics (no load cells) only on request, since the static terms are often weak there
+        fr_in_nls = fr_mode == "dynamics" and method == "dynamics" and data.has_lengths
+        if fr_mode == "dynamics" and not fr_in_nls:
+            force_note = _join_note(force_note, (
+                "friction kept from the nominal file: the log has no measured tensions "
+                "(--method dynamics estimates it from the dynamics)"))
         layout = Layout(robot.cable_names, robot.dimension, offsets=use_kin,
                         friction=fr_in_nls)
         fr0 = None
@@ -289,8 +303,9 @@ def identify(
                 gain = np.sqrt(np.diag(joint_cov)[:geo] / np.diag(kin_fit.cov)[:geo])
                 if np.min(gain) > 1.0 - FORCE_GAIN:
                     blocks = [b for b in blocks if b is not force]
-                    force_note = (f"force model not fused: it would shrink no anchor/offset std "
-                                  f"by {FORCE_GAIN:.0%} (best {1 - np.min(gain):.1%})")
+                    force_note = _join_note(force_note, (
+                        f"force model not fused: it would shrink no anchor/offset std "
+                        f"by {FORCE_GAIN:.0%} (best {1 - np.min(gain):.1%})"))
                     resolved = "kinematic"
         say(f"fitting ({resolved})")
         fit = fit_nls(blocks, theta0, callback=say, robust=not pre_fitted)
@@ -396,6 +411,10 @@ def identify(
         message=(("" if ident.ok else "not converged: " + ident.summary()) if fit is None
                  else fit.message), info=info,
     )
+
+
+def _join_note(a: str, b: str) -> str:
+    return f"{a}; {b}" if a else b
 
 
 def _describe(method: str, fr_mode: str | None, fr_in_nls: bool) -> str:
