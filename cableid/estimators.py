@@ -303,7 +303,7 @@ class RLS(RecursiveEstimator):
         ``alpha >= 0`` of the normalising signal; 0 gives plain RLS.
     """
 
-    _param_names = ("forgetting", "p0", "normalise")
+    _param_names: tuple[str, ...] = ("forgetting", "p0", "normalise")
 
     def __init__(self, forgetting: float = 1.0, p0: float = 1e6, normalise: float = 0.0):
         if not 0.0 < forgetting <= 1.0:

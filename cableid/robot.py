@@ -120,7 +120,9 @@ class StribeckFriction:
         self, theta: Sequence[float], std: Sequence[float] | None = None
     ) -> StribeckFriction:
         """Return a copy with the identified parameters (and optionally their std) replaced."""
-        values = dict(zip(FRICTION_IDENTIFIED, (float(x) for x in theta), strict=True))
+        values: dict[str, Any] = dict(
+            zip(FRICTION_IDENTIFIED, (float(x) for x in theta), strict=True)
+        )
         if std is not None:
             values.update(
                 {f"{k}_std": float(s) for k, s in zip(FRICTION_IDENTIFIED, std, strict=True)}
