@@ -168,6 +168,35 @@ def identified(work):
 SCENARIOS = ["planar", "spatial", "vertical"]
 
 
+def test_generated_logs_are_valid_mcap(identified):
+    """The test's own logs are read back by the reference readers (so a cableid failure is not
+    the writer's fault): CDR decoded by mcap_ros2, JSON parsed, stamps and names as written."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(identified["planar"]["log"], "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        counts: dict[str, int] = {}
+        decoders: dict[int, object] = {}
+        for schema, channel, message in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.message_encoding == "cdr" and schema.name.endswith("JointState"):
+                if schema.id not in decoders:
+                    decoders[schema.id] = DecoderFactory().decoder_for("cdr", schema)
+                msg = decoders[schema.id](message.data)
+                assert sorted(msg.name) == ["c1", "c2", "c3"]
+                assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == message.log_time
+            elif channel.message_encoding == "json" and channel.topic == TOPICS[POSE]:
+                pl = json.loads(message.data)
+                assert pl["timestamp"]["sec"] * 10**9 + pl["timestamp"]["nsec"] \
+                    == message.log_time - 30_000_000
+        summary = reader.get_summary()
+    assert counts[TOPICS[POSE]] == 2000 and counts[TOPICS[STATE]] == 20000
+    assert counts[TOPICS[COMMAND]] == 20000 and counts["/diagnostics"] == 200
+    encodings = {ch.topic: ch.message_encoding for ch in summary.channels.values()}
+    assert encodings[TOPICS[POSE]] == "json" and encodings[TOPICS[STATE]] == "cdr"
+
+
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_identify_succeeds(identified, scenario):
     s = identified[scenario]
@@ -262,13 +291,9 @@ def test_friction_identified_within_few_std(identified):
     assert not bad, bad
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "identify fits friction 'from the dynamics' when cable_state effort is empty (contract: only "
-    "where the log carries both tension and command) and writes the unidentifiable static "
-    "terms with wrong signs, e.g. static_neg=+4.4 (std 9.4), static_pos=-39 (std 32), "
-    "replacing the nominal values; see docs/acceptance.md D1"))
 def test_friction_not_identified_without_load_cells(identified):
-    """Robot file with friction tables, log without tension: friction stays as given."""
+    """Robot file with friction tables, log without tension: friction stays as given
+    (D1, fixed in f9e62d7)."""
     s = identified["vertical"]
     nominal = load(s["robot"])
     for c, n in zip(s["cal"]["cables"], nominal["cables"], strict=True):
