@@ -10,7 +10,6 @@ from conftest import (
     THESIS_3_ACTUAL,
     THESIS_3_INITIAL,
     THESIS_4_ACTUAL,
-    THESIS_4_INITIAL,
     make_robot,
 )
 
@@ -144,10 +143,10 @@ def test_kernel_command_agrees_with_numpy_controller_reference(p3, m3):
 
 
 def test_dormand_prince_agrees_with_rk4(p3, m3):
-    a = simulate(p3, m3, "pda", "rls", duration=8.0)
-    b = simulate(p3, m3, "pda", "rls", duration=8.0, integrator="dopri", rtol=1e-8)
-    np.testing.assert_allclose(b.p, a.p, atol=2e-5)
-    np.testing.assert_allclose(b.anchors[-1], a.anchors[-1], atol=1e-4)
+    a = simulate(p3, m3, "ba", "gradient", duration=3.0)
+    b = simulate(p3, m3, "ba", "gradient", duration=3.0, integrator="dopri", rtol=1e-7)
+    np.testing.assert_allclose(b.p, a.p, atol=1e-5)
+    np.testing.assert_allclose(b.anchors[-1], a.anchors[-1], atol=1e-5)
 
 
 def test_summary_has_the_contract_keys_and_frame(p3, m3):

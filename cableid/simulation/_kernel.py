@@ -672,7 +672,7 @@ def eval_alg(T, Xs, dt_noise, n, d, anchors, off_true, off_model, geo, ctl, tmin
     N = T.shape[0]
     nx = Xs.shape[1]
     As = np.empty((N, 5 * n + 2 * d + N_ALG_FIXED))
-    dX = np.empty(nx)
+    dX = np.zeros(nx)
     W = np.empty(ws_size(n, d))
     for s in range(N):
         deriv(T[s], Xs[s], dX, As[s], n, d, anchors, off_true, off_model, geo, ctl, tmin,
@@ -685,7 +685,7 @@ def eval_alg(T, Xs, dt_noise, n, d, anchors, off_true, off_model, geo, ctl, tmin
 def deriv_only(t, X, dt_noise, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
                fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t):
     """``dX/dt`` as a new array (the callback scipy's Dormand-Prince integrates)."""
-    dX = np.empty(X.shape[0])
+    dX = np.zeros(X.shape[0])  # states that do not evolve (unused estimators) stay put
     alg = np.empty(5 * n + 2 * d + N_ALG_FIXED)
     W = np.empty(ws_size(n, d))
     deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est, fcode,

@@ -1,8 +1,8 @@
 """Judge a calibration in closed loop: nominal vs calibrated model against the same plant.
 
 Both models drive the same plant with the same controller, trajectory and seed; the
-improvement of every metric is reported. A fixed-model controller (default ``pda`` without estimator) keeps the
-model's anchors fixed, so the comparison measures the calibration itself.
+improvement of every metric is reported. A fixed-model controller (default ``pda`` without
+estimator) keeps the model's anchors fixed, so the comparison measures the calibration itself.
 """
 
 from __future__ import annotations
