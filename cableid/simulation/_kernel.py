@@ -31,7 +31,7 @@ import numpy as np
 try:  # numba is a dependency; fall back to plain Python if it is unavailable
     from numba import njit, prange
 except ImportError:  # pragma: no cover - exercised only without numba
-    prange = range
+    prange = range  # type: ignore[misc]
 
     def njit(*args, **kwargs):  # type: ignore[no-redef]
         if args and callable(args[0]):

@@ -126,7 +126,7 @@ def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
     run = result.to_run() if output is not None else None
     with _maybe_output(output) as mcap_tmp, _maybe_output(summary) as sum_tmp, \
             _maybe_output(plot) as plot_tmp:
-        if mcap_tmp is not None:
+        if mcap_tmp is not None and run is not None:
             from cableid.logs import write_run
 
             meta = {"generator": "cableid simulate", "controller": ctrl, "estimator": est,

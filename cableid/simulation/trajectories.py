@@ -138,8 +138,9 @@ class MultiSine(Trajectory):
     def kernel_params(self, d: int) -> tuple[int, np.ndarray, np.ndarray]:
         if self.centre.shape != (d,):
             raise SimulationError(f"centre must have {d} components, got {self.centre.size}")
+        phases = np.zeros_like(self.amplitudes) if self.phases is None else self.phases
         rows = [np.concatenate([[w], a, p]) for w, a, p in
-                zip(self.omegas, self.amplitudes, self.phases, strict=True)]
+                zip(self.omegas, self.amplitudes, phases, strict=True)]
         tp = np.concatenate([[self.ramp, len(rows)], self.centre, *rows])
         return K.TR_MULTISINE, tp, np.zeros((1, d))
 
