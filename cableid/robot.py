@@ -119,14 +119,20 @@ class StribeckFriction:
     def with_theta(
         self, theta: Sequence[float], std: Sequence[float] | None = None
     ) -> StribeckFriction:
-        """Return a copy with the identified parameters (and optionally their std) replaced."""
+        """Return a copy with the identified parameters (and optionally their std) replaced.
+
+        Where ``std`` is NaN or infinite the parameter is left as it was (not determined).
+        """
         values: dict[str, Any] = dict(
             zip(FRICTION_IDENTIFIED, (float(x) for x in theta), strict=True)
         )
         if std is not None:
-            values.update(
-                {f"{k}_std": float(s) for k, s in zip(FRICTION_IDENTIFIED, std, strict=True)}
-            )
+            # a non-finite std marks a parameter the data did not determine: value and std kept
+            for k, s in zip(FRICTION_IDENTIFIED, std, strict=True):
+                if math.isfinite(float(s)):
+                    values[f"{k}_std"] = float(s)
+                else:
+                    values[k] = getattr(self, k)
         return replace(self, **values)
 
 

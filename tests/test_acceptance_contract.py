@@ -540,11 +540,6 @@ def _cable_rates(path: Path) -> dict[str, np.ndarray]:
     return {n: np.gradient(np.array([p[n] for p in pos]), tt) for n in pos[0]}
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "D4: identify on the simulated default run (plant with friction, every cable's state and "
-    "command logged) leaves c2 (reels in only) and c3 (pays out only) friction at the nominal "
-    "values without _std - not even viscous and the one-side static/coulomb terms the data "
-    "determine - while printing 'identified 24 parameters' (it identified 14)"))
 def test_simulated_run_friction_identified(simulated):
     """Friction the run determines is identified: viscous for every moving cable, the
     pay-out (reel-in) terms for a cable that paid out (reeled in) at > 0.05 m/s for > 0.5 s."""
@@ -806,11 +801,6 @@ def test_out_of_order_stamps_sorted_and_reported(damaged):
         leaves
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "D5: identify on a log with 16 of 800 camera poses 100 m off succeeds (anchors 0.8 mm) but "
-    "prints 7 numpy RuntimeWarnings on stderr (Mean of empty slice, divide by zero, 'Degrees of "
-    "freedom <= 0' from identification/offline.py:57, models.py:228) and reports "
-    "camera_glitches_rejected = 798"))
 def test_camera_outliers_rejected_quietly(damaged):
     """A camera pose can be an outlier: still identified, and stderr carries only cableid's
     own report lines (no Python warnings)."""

@@ -369,6 +369,13 @@ def identify(
             rms["friction"] = float(np.sqrt(np.nanmean(fr_fit.rms**2)))
             n_samples["friction"] = int(fr_fit.samples.sum())
             noise["tension_N"] = float(np.sqrt(np.nanmean(fr_fit.noise**2)))
+            kept = [f"{c}.{k}" for i, c in enumerate(robot.cable_names)
+                    for j, k in enumerate(FRICTION_IDENTIFIED)
+                    if not np.isfinite(fr_fit.std[i, j])]
+            if kept:
+                force_note = _join_note(force_note, (
+                    "friction not determined by the run (cable moved one way only or too "
+                    f"little), nominal kept: {', '.join(kept)}"))
             extra = [f"{c}.{k}" for c in robot.cable_names for k in FRICTION_IDENTIFIED]
             names = names + tuple(extra)
             theta_all = np.concatenate([theta, fr_fit.theta.ravel()])

@@ -438,7 +438,9 @@ def fit_linear_friction(z: np.ndarray, phi: np.ndarray, valid: np.ndarray,
     valid : ndarray of bool, shape (N, n)
         Samples outside the deadband with finite data.
     theta0 : ndarray, shape (n, 5)
-        Values kept for cables the data does not determine.
+        Values kept for cables, or parameters, the data do not determine (a cable that only
+        paid out determines ``static_pos``, ``coulomb_pos`` and ``viscous``; its ``*_neg``
+        terms keep ``theta0`` and a NaN std).
 
     Returns
     -------
@@ -457,20 +459,29 @@ def fit_linear_friction(z: np.ndarray, phi: np.ndarray, valid: np.ndarray,
         if ok.sum() < 20:
             continue
         H, y = phi[ok, i], z[ok, i]
-        x, *_ = np.linalg.lstsq(H, y, rcond=None)
-        r = y - H @ x
+        # a cable that moved one way only determines that side's terms (and the viscous one):
+        # fit the columns the data excite, keep the others at theta0 (their std stays unknown)
+        cols = np.flatnonzero(np.count_nonzero(H, axis=0) >= 10)
+        if cols.size == 0:
+            continue
+        Hc = H[:, cols]
+        x, *_ = np.linalg.lstsq(Hc, y, rcond=None)
+        r = y - Hc @ x
         s = 1.4826 * np.median(np.abs(r - np.median(r)))
         inl = np.abs(r) < max(5 * s, 1e-12)
-        H, y = H[inl], y[inl]
-        info = H.T @ H
-        if np.linalg.matrix_rank(info, tol=1e-9 * max(np.trace(info), 1e-300)) < 5:
+        Hc, y = Hc[inl], y[inl]
+        info = Hc.T @ Hc
+        k = cols.size
+        if np.linalg.matrix_rank(info, tol=1e-9 * max(np.trace(info), 1e-300)) < k:
             continue
-        x = np.linalg.solve(info, H.T @ y)
-        r = y - H @ x
-        var = float(r @ r / max(r.shape[0] - 5, 1))
+        x = np.linalg.solve(info, Hc.T @ y)
+        r = y - Hc @ x
+        var = float(r @ r / max(r.shape[0] - k, 1))
         tau = autocorrelation_time(r)
         c = np.linalg.inv(info) * var * tau
-        theta[i], cov[i], std[i] = x, c, np.sqrt(np.diag(c))
+        theta[i, cols] = x
+        cov[i][np.ix_(cols, cols)] = c
+        std[i, cols] = np.sqrt(np.diag(c))
         noise[i], rms[i] = np.sqrt(var), np.sqrt(np.mean(r * r))
         samples[i] = r.shape[0]
         fitted[i] = True

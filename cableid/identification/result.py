@@ -113,7 +113,8 @@ class IdentificationResult:
 
     def summary_lines(self) -> list[str]:
         """A short human summary (a few lines)."""
-        lines = [f"identified {len(self.names)} parameters with {self.method} "
+        determined = int(np.isfinite(self.std).sum())
+        lines = [f"identified {determined} parameters with {self.method} "
                  f"from {sum(self.n_samples.values())} samples"]
         rms = ", ".join(
             f"{k} {v * 1000:.3g} mm" if k == "kinematic" else f"{k} {v:.3g} N"

@@ -284,6 +284,21 @@ class SmoothedPose:
         return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
 
 
+def _gross_glitches(z: np.ndarray, noise: float, window: int = 9) -> np.ndarray:
+    """Samples far off a running median (per axis): > 20 robust deviations and > 50 noise-sigma.
+
+    Returns a bool mask (N,). The running median follows a smooth path to within its curvature
+    over ``window`` samples, so only glitches much larger than the motion per sample show.
+    """
+    from scipy.ndimage import median_filter
+
+    med = median_filter(z, size=(window, 1), mode="nearest")
+    dev = np.abs(z - med)
+    scale = 1.4826 * np.median(dev, axis=0) + 1e-12
+    limit = np.maximum(20.0 * scale, 50.0 * noise)
+    return np.any(dev > limit, axis=1)
+
+
 def smooth_pose(
     t: np.ndarray,
     pose: np.ndarray,
@@ -329,11 +344,18 @@ def smooth_pose(
         d3 = np.diff(z, 3, axis=0)
         mad = np.median(np.abs(d3 - np.median(d3, axis=0)), axis=0) * 1.4826
         noise = float(max(np.median(mad) / np.sqrt(20.0), 1e-9))
+    # gross glitches (far beyond the path's own scale) would drag the first smoothing pass
+    # and make good neighbours look bad: take them out against a running median first
+    zc = z.copy()
+    gross = _gross_glitches(z, noise)
+    if np.any(gross) and not np.all(gross):
+        for j in range(z.shape[1]):
+            zc[gross, j] = np.interp(t[gross], t[~gross], z[~gross, j])
     first = steady_state_smooth if N > 200 else kalman_smooth
     q0 = 1.0 if q is None else q
-    p1, _, _ = first(t, z, q=q0, r=noise)
+    p1, _, _ = first(t, zc, q=q0, r=noise)
     dev = np.abs(z - p1)
-    outlier = np.any(dev > reject * max(noise, 1e-12) * 2.0, axis=1)
+    outlier = np.any(dev > reject * max(noise, 1e-12) * 2.0, axis=1) | gross
     zc = z.copy()
     if np.any(outlier) and not np.all(outlier):
         good = ~outlier
