@@ -173,8 +173,9 @@ class DaskExecutor:
                 yield client
             return
         n = max(1, min(self.workers, n_tasks))
-        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                          dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+        with _single_threaded_blas(), \
+                LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                             dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
                 Client(cluster) as client:
             yield client
 
