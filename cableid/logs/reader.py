@@ -119,8 +119,8 @@ class _Accumulator:
     def column(self, j: int, width: int) -> np.ndarray | None:
         """Array ``j`` of all parts, concatenated; the parts are released (call once per j)."""
         parts = [p[j] for p in self.parts]
-        for p in self.parts:
-            p[j] = None  # memory: the parts go as soon as the column is built
+        for part in self.parts:
+            part[j] = None  # memory: the parts go as soon as the column is built
         if all(p is None for p in parts):
             return None
         out = np.empty((sum(s.size for s in self.stamps), width))
