@@ -614,6 +614,30 @@ def deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tma
 
 
 @njit(cache=True, error_model="numpy")
+def _rk4_rest(t, X, Xt, k1, k2, k3, k4, scratch, nx, n, d, anchors, off_true, off_model, geo,
+              ctl, tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
+              noise_v, noise_t, dt, W):
+    """Stages 2-4 of one RK4 step from ``k1`` = f(t, X); advances ``X`` in place."""
+    for q in range(nx):
+        Xt[q] = X[q] + 0.5 * dt * k1[q]
+    deriv(t + 0.5 * dt, Xt, k2, scratch, n, d, anchors, off_true, off_model, geo, ctl,
+          tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
+          noise_v, noise_t, dt, W)
+    for q in range(nx):
+        Xt[q] = X[q] + 0.5 * dt * k2[q]
+    deriv(t + 0.5 * dt, Xt, k3, scratch, n, d, anchors, off_true, off_model, geo, ctl,
+          tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
+          noise_v, noise_t, dt, W)
+    for q in range(nx):
+        Xt[q] = X[q] + dt * k3[q]
+    deriv(t + dt, Xt, k4, scratch, n, d, anchors, off_true, off_model, geo, ctl, tmin,
+          tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+          noise_t, dt, W)
+    for q in range(nx):
+        X[q] = X[q] + dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+
+
+@njit(cache=True, error_model="numpy")
 def run_rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
             fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t):
     """Integrate the closed loop by classical RK4 with a fixed step ``dt`` [s].
@@ -640,23 +664,9 @@ def run_rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, 
               fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, dt, W)
         if s == nsteps:
             break
-        for q in range(nx):
-            Xt[q] = X[q] + 0.5 * dt * k1[q]
-        deriv(t + 0.5 * dt, Xt, k2, scratch, n, d, anchors, off_true, off_model, geo, ctl,
-              tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
-              noise_v, noise_t, dt, W)
-        for q in range(nx):
-            Xt[q] = X[q] + 0.5 * dt * k2[q]
-        deriv(t + 0.5 * dt, Xt, k3, scratch, n, d, anchors, off_true, off_model, geo, ctl,
-              tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
-              noise_v, noise_t, dt, W)
-        for q in range(nx):
-            Xt[q] = X[q] + dt * k3[q]
-        deriv(t + dt, Xt, k4, scratch, n, d, anchors, off_true, off_model, geo, ctl, tmin,
-              tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
-              noise_t, dt, W)
-        for q in range(nx):
-            X[q] = X[q] + dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+        _rk4_rest(t, X, Xt, k1, k2, k3, k4, scratch, nx, n, d, anchors, off_true, off_model,
+                  geo, ctl, tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp,
+                  noise_p, noise_v, noise_t, dt, W)
         if not math.isfinite(X[0]):
             for r in range(s + 1, nsteps + 1):
                 Xs[r] = X
@@ -754,23 +764,9 @@ def run_rk4_metrics(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl
             last = en
         if s == nsteps:
             break
-        for q in range(nx):
-            Xt[q] = X[q] + 0.5 * dt * k1[q]
-        deriv(t + 0.5 * dt, Xt, k2, scratch, n, d, anchors, off_true, off_model, geo, ctl,
-              tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
-              noise_v, noise_t, dt, W)
-        for q in range(nx):
-            Xt[q] = X[q] + 0.5 * dt * k2[q]
-        deriv(t + 0.5 * dt, Xt, k3, scratch, n, d, anchors, off_true, off_model, geo, ctl,
-              tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
-              noise_v, noise_t, dt, W)
-        for q in range(nx):
-            Xt[q] = X[q] + dt * k3[q]
-        deriv(t + dt, Xt, k4, scratch, n, d, anchors, off_true, off_model, geo, ctl, tmin,
-              tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
-              noise_t, dt, W)
-        for q in range(nx):
-            X[q] = X[q] + dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+        _rk4_rest(t, X, Xt, k1, k2, k3, k4, scratch, nx, n, d, anchors, off_true, off_model,
+                  geo, ctl, tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp,
+                  noise_p, noise_v, noise_t, dt, W)
         if not math.isfinite(X[0]):
             l2 = math.inf
             break
