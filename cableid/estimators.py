@@ -165,6 +165,265 @@ def _decay_cumsum(X: Array, lam: float, x0: Array) -> Array:
 
 
 # ---------------------------------------------------------------------------------------------
+# compiled batch paths (numba), with the numpy paths below as the fallback
+# ---------------------------------------------------------------------------------------------
+# The ``_*_loop`` functions are the per-sample recursions of ``update`` written as plain loops
+# for numba: O(p^2) per sample, no temporaries, IEEE arithmetic (no fastmath). They assume
+# checked, C-contiguous float64 input: ``Phi`` (N, p), ``Z`` (N, m); ``thT`` (m, p) is the
+# estimate transposed and ``P`` (p, p) the covariance (symmetric), both updated in place;
+# ``hist`` (N // every, p, m) receives the estimate after samples every-1, 2 every-1, ...
+# ``P`` stays exactly symmetric: its rank-1 update is ``P - u u^T`` with ``u = P phi /
+# sqrt(denominator)``, and ``P phi`` of the next sample is accumulated in the same pass.
+
+_USE_NUMBA = True
+"""Use the compiled batch paths when numba imports (tests switch this off for the numpy path)."""
+
+_COMPILED: dict[str, Any] = {}
+
+_NUMPY_CHUNK = 8192
+"""Samples per chunk of the numpy fallback paths (bounds their (chunk, p, p) temporaries)."""
+
+
+def _rls_loop(
+    Phi: Array, Z: Array, thT: Array, P: Array, sse: Array, neff: float, lam: float,
+    alpha: float, gain: float, every: int, hist: Array,
+) -> float:
+    """:func:`rls_step` over the rows of ``Phi`` with ``c = gain / (1 + alpha phi^T phi)``,
+    and the noise statistics of :meth:`RLS.update`; returns the new effective sample count."""
+    N, p = Phi.shape
+    m = Z.shape[1]
+    Pphi = np.zeros(p)
+    Pn = np.empty(p)
+    inv_lam = 1.0 / lam
+    row = 0
+    nxt = every - 1
+    if N > 0:
+        for j in range(p):
+            for i in range(p):
+                Pphi[i] += P[j, i] * Phi[0, j]
+    for n in range(N):
+        pp = 0.0
+        for i in range(p):
+            pp += Phi[n, i] * Phi[n, i]
+        c = 1.0 / (1.0 + alpha * pp) * gain
+        denom = lam / c
+        for i in range(p):
+            denom += Phi[n, i] * Pphi[i]
+        inv_d = 1.0 / denom
+        w = lam * inv_d
+        for j in range(m):
+            s = 0.0
+            for i in range(p):
+                s += Phi[n, i] * thT[j, i]
+            e = Z[n, j] - s
+            for i in range(p):
+                thT[j, i] += (Pphi[i] * inv_d) * e
+            sse[j] = lam * sse[j] + e * e * w
+        neff = lam * neff + 1.0
+        sd = math.sqrt(inv_d)
+        for i in range(p):
+            Pphi[i] *= sd
+            Pn[i] = 0.0
+        nn = min(n + 1, N - 1)
+        for i in range(p):
+            ui = Pphi[i]
+            fi = Phi[nn, i]
+            for j in range(p):
+                v = (P[i, j] - ui * Pphi[j]) * inv_lam
+                P[i, j] = v
+                Pn[j] += v * fi
+        for i in range(p):
+            Pphi[i] = Pn[i]
+        if n == nxt:
+            for i in range(p):
+                for j in range(m):
+                    hist[row, i, j] = thT[j, i]
+            row += 1
+            nxt += every
+    return neff
+
+
+def _gradient_loop(
+    Phi: Array, Z: Array, thT: Array, GT: Array, g: float, scalar_gain: bool, alpha: float,
+    dt: float, S: Array, sse: Array, every: int, hist: Array,
+) -> None:
+    """:func:`gradient_step` over the rows of ``Phi`` (gain ``g`` if ``scalar_gain``, else the
+    matrix ``GT.T``), the noise statistics of :meth:`NormalisedGradient.update`, and
+    ``sum phi phi^T / m^2`` added to ``S`` (in partial sums of 4096 samples, for accuracy)."""
+    N, p = Phi.shape
+    m = Z.shape[1]
+    gphi = np.empty(p)
+    Sc = np.zeros((p, p))
+    row = 0
+    nxt = every - 1
+    for n in range(N):
+        pp = 0.0
+        for i in range(p):
+            pp += Phi[n, i] * Phi[n, i]
+        ms2 = 1.0 + alpha * pp
+        if scalar_gain:
+            for i in range(p):
+                gphi[i] = g * Phi[n, i]
+        else:
+            for i in range(p):
+                gphi[i] = 0.0
+            for j in range(p):
+                for i in range(p):
+                    gphi[i] += GT[j, i] * Phi[n, j]
+        step = dt / ms2
+        for j in range(m):
+            s = 0.0
+            for i in range(p):
+                s += Phi[n, i] * thT[j, i]
+            e = Z[n, j] - s
+            for i in range(p):
+                thT[j, i] += gphi[i] * e * step
+            sse[j] += e * e / ms2
+        w = 1.0 / ms2
+        for i in range(p):
+            wi = Phi[n, i] * w
+            for j in range(p):
+                Sc[i, j] += wi * Phi[n, j]
+        if n % 4096 == 4095:
+            for i in range(p):
+                for j in range(p):
+                    S[i, j] += Sc[i, j]
+                    Sc[i, j] = 0.0
+        if n == nxt:
+            for i in range(p):
+                for j in range(m):
+                    hist[row, i, j] = thT[j, i]
+            row += 1
+            nxt += every
+    for i in range(p):
+        for j in range(p):
+            S[i, j] += Sc[i, j]
+
+
+def _kalman_loop(
+    Phi: Array, Z: Array, thT: Array, P: Array, q: float, r: float, block: int, sse: Array,
+    every: int, hist: Array,
+) -> None:
+    """:func:`kalman_rw_step` over the rows of ``Phi`` (``block = 1``), or the block filter.
+
+    ``block > 1``: before each block of that many samples ``q * block`` is added to ``P``, then
+    the block's samples are taken one by one without process noise — the exact posterior for
+    parameters constant over the block, i.e. the information-form fold of the numpy path — and
+    every sample of the block gets the block-end estimate in ``hist``. The noise statistics
+    use each sample's innovation under the block's prior (``theta``, ``P + q block I``), as the
+    numpy path does; with ``block = 1`` they are those of :meth:`KalmanRW.update`.
+    """
+    N, p = Phi.shape
+    m = Z.shape[1]
+    Pphi = np.zeros(p)
+    Pn = np.empty(p)
+    Pm = np.empty((p, p))
+    a = np.empty(p)
+    th0 = np.empty((m, p))
+    row = 0
+    nxt = every - 1
+    hi = 0
+    if N > 0:
+        for j in range(p):
+            for i in range(p):
+                Pphi[i] += P[j, i] * Phi[0, j]
+    for n in range(N):
+        if n == hi:  # block start: process noise of the whole block
+            hi = min(N, n + block)
+            qb = q * (hi - n)
+            for i in range(p):
+                P[i, i] += qb
+                Pphi[i] += qb * Phi[n, i]
+            if block > 1:
+                Pm[:, :] = P
+                th0[:, :] = thT
+        s = r
+        for i in range(p):
+            s += Phi[n, i] * Pphi[i]
+        inv_s = 1.0 / s
+        if block > 1:
+            for i in range(p):
+                a[i] = 0.0
+            for j in range(p):
+                for i in range(p):
+                    a[i] += Pm[j, i] * Phi[n, j]
+            s0 = r
+            for i in range(p):
+                s0 += Phi[n, i] * a[i]
+            w0 = r / s0
+            for j in range(m):
+                e0 = 0.0
+                for i in range(p):
+                    e0 += Phi[n, i] * th0[j, i]
+                e0 = Z[n, j] - e0
+                sse[j] += e0 * e0 * w0
+        w = r / s
+        for j in range(m):
+            e = 0.0
+            for i in range(p):
+                e += Phi[n, i] * thT[j, i]
+            e = Z[n, j] - e
+            for i in range(p):
+                thT[j, i] += (Pphi[i] * inv_s) * e
+            if block == 1:
+                sse[j] += e * e * w
+        sd = math.sqrt(inv_s)
+        for i in range(p):
+            Pphi[i] *= sd
+            Pn[i] = 0.0
+        nn = min(n + 1, N - 1)
+        for i in range(p):
+            ui = Pphi[i]
+            fi = Phi[nn, i]
+            for j in range(p):
+                v = P[i, j] - ui * Pphi[j]
+                P[i, j] = v
+                Pn[j] += v * fi
+        for i in range(p):
+            Pphi[i] = Pn[i]
+        if n == hi - 1:
+            while nxt <= n:
+                for i in range(p):
+                    for j in range(m):
+                        hist[row, i, j] = thT[j, i]
+                row += 1
+                nxt += every
+
+
+def _compiled(func: Any) -> Any:
+    """The numba-compiled ``func`` (compiled on first use and cached on disk), or ``None`` when
+    numba is unavailable or switched off (:data:`_USE_NUMBA`)."""
+    if not _USE_NUMBA:
+        return None
+    name = func.__name__
+    if name not in _COMPILED:
+        try:
+            from numba import njit
+        except ImportError:  # pragma: no cover - exercised only without numba
+            _COMPILED[name] = None
+        else:
+            _COMPILED[name] = njit(cache=True, error_model="numpy", nogil=True)(func)
+    return _COMPILED[name]
+
+
+def _loop_state(est: RecursiveEstimator, Z: Array) -> tuple[Array, Array, Array, Array]:
+    """Working copies for a compiled loop: ``thT`` (m, p), ``P`` (p, p) symmetrised, ``Z``
+    (N, m) and ``sse`` (m,)."""
+    p = est.theta_.shape[0]
+    thT = np.ascontiguousarray(np.reshape(est.theta_, (p, -1)).T, dtype=float)
+    P = np.asarray(est.P_, dtype=float)
+    P = np.ascontiguousarray(0.5 * (P + P.T))
+    Zm = np.ascontiguousarray(Z, dtype=float).reshape(Z.shape[0], thT.shape[0])
+    sse = np.array(est._sse, dtype=float).reshape(-1)
+    return thT, P, Zm, sse
+
+
+def _first_kept(lo: int, every: int) -> int:
+    """Index j of the first history row whose sample ``(j + 1) every - 1`` is ``>= lo``."""
+    return -(-(lo + 1) // every) - 1
+
+
+# ---------------------------------------------------------------------------------------------
 # interface
 # ---------------------------------------------------------------------------------------------
 class RecursiveEstimator(ABC):
@@ -237,19 +496,35 @@ class RecursiveEstimator(ABC):
     def update(self, phi: Array, z: Array | float) -> RecursiveEstimator:
         """Take one sample: regressor ``phi`` (p,) and measurement ``z`` () or (m,)."""
 
-    def fit(self, Phi: Array, Z: Array) -> RecursiveEstimator:
+    def fit(self, Phi: Array, Z: Array, *, every: int = 1) -> RecursiveEstimator:
         """Run over a whole run ``Phi`` (N, p), ``Z`` (N,) or (N, m); records ``history_``.
 
         Gives the same result as calling :meth:`update` for each row (the default
-        implementation does exactly that; subclasses vectorise).
+        implementation does exactly that; subclasses run a compiled loop).
+
+        ``every``: keep the estimate history at every ``every``-th sample only (``history_``
+        rows are the estimates after samples ``every-1, 2 every-1, ...``, ``N // every`` rows);
+        the final estimate is the same.
         """
         Phi, Z = self._check_batch(Phi, Z)
-        hist = np.empty((Phi.shape[0], *self.theta_.shape))
+        every = max(1, int(every))
+        hist = np.empty((Phi.shape[0] // every, *self.theta_.shape))
         for k in range(Phi.shape[0]):
             self.update(Phi[k], Z[k])
-            hist[k] = self.theta_
+            if k % every == every - 1:
+                hist[k // every] = self.theta_
         self.history_ = hist
         return self
+
+    def _finish(self, thT: Array, P: Array, sse: Array, hist: Array, n: int) -> None:
+        """Store the state left by a compiled loop (``thT`` (m, p), ``sse`` (m,),
+        ``hist`` (H, p, m)) in the shapes of ``theta_``."""
+        vec = self.theta_.ndim == 1
+        self.theta_ = thT[0].copy() if vec else np.ascontiguousarray(thT.T)
+        self.P_ = P
+        self._sse = sse.reshape(np.shape(self._sse))
+        self.n_updates_ += n
+        self.history_ = hist[:, :, 0] if vec else hist
 
     # -- uncertainty -------------------------------------------------------------------------
     @property
@@ -335,13 +610,36 @@ class RLS(RecursiveEstimator):
     def _sample_lam_c(self, Phi: Array) -> tuple[float, Array]:
         return self.forgetting, self._weights(Phi)
 
-    def fit(self, Phi: Array, Z: Array, *, every: int = 1) -> RLS:
-        """Vectorised over the run through the information form (same answer as ``update``).
+    def _gain(self) -> float:
+        return 1.0
 
-        ``every``: keep the estimate history at every ``every``-th sample only (``history_``
-        rows are samples ``every-1, 2 every-1, ...``); the final estimate is the same.
+    def fit(self, Phi: Array, Z: Array, *, every: int = 1) -> RLS:
+        """Run over a whole run (same answer as looping ``update``); ``every`` as in
+        :meth:`RecursiveEstimator.fit`.
+
+        Compiled (numba): the covariance-form recursion of :func:`rls_step`, O(p^2) per sample.
+        Without numba: the information form, vectorised in chunks (see :meth:`_fit_numpy`).
         """
         Phi, Z = self._check_batch(Phi, Z)
+        every = max(1, int(every))
+        N = Phi.shape[0]
+        loop = _compiled(_rls_loop)
+        if loop is None:
+            return self._fit_numpy(Phi, Z, every)
+        thT, P, Zm, sse = _loop_state(self, Z)
+        hist = np.empty((N // every, Phi.shape[1], thT.shape[0]))
+        neff = loop(np.ascontiguousarray(Phi), Zm, thT, P, sse, float(self._neff),
+                    float(self.forgetting), float(self.normalise), float(self._gain()), every,
+                    hist)
+        self._finish(thT, P, sse, hist, N)
+        self._neff = float(neff)
+        return self
+
+    def _fit_numpy(self, Phi: Array, Z: Array, every: int) -> RLS:
+        """The batch path without numba: information form ``S_k = lam S_{k-1} + c phi phi^T``,
+        ``r_k = lam r_{k-1} + c phi z^T`` by decayed cumulative sums over chunks of
+        :data:`_NUMPY_CHUNK` samples, then batched solves; the noise variance from the exactly
+        minimised weighted cost."""
         N, p = Phi.shape
         if N == 0:
             self.history_ = np.empty((0, *self.theta_.shape))
@@ -352,12 +650,19 @@ class RLS(RecursiveEstimator):
         Zm = Z[:, None] if vec else Z
         S0 = np.linalg.inv(self.P_)
         r0 = S0 @ theta0
-        S = _decay_cumsum(c[:, None, None] * Phi[:, :, None] * Phi[:, None, :], lam, S0)
-        R = _decay_cumsum(c[:, None, None] * Phi[:, :, None] * Zm[:, None, :], lam, r0)
-        every = max(1, int(every))
-        keep = slice(every - 1, None, every)
-        hist = np.linalg.solve(S[keep], R[keep])
-        theta = np.linalg.solve(S[-1], R[-1])
+        hist = np.empty((N // every, *theta0.shape))
+        S_end, R_end = S0, r0
+        for lo in range(0, N, _NUMPY_CHUNK):
+            hi = min(N, lo + _NUMPY_CHUNK)
+            ph, cw = Phi[lo:hi], c[lo:hi, None, None]
+            S = _decay_cumsum(cw * ph[:, :, None] * ph[:, None, :], lam, S_end)
+            R = _decay_cumsum(cw * ph[:, :, None] * Zm[lo:hi, None, :], lam, R_end)
+            j0 = _first_kept(lo, every)
+            keep = slice((j0 + 1) * every - 1 - lo, None, every)
+            sol = np.linalg.solve(S[keep], R[keep])
+            hist[j0 : j0 + sol.shape[0]] = sol
+            S_end, R_end = S[-1], R[-1]
+        theta = np.linalg.solve(S_end, R_end)
         # the recursive cost sum equals the minimised exponentially weighted LS cost plus the
         # prior term; compute it directly (numerically stabler than summing increments)
         res = Zm - Phi @ theta
@@ -369,7 +674,7 @@ class RLS(RecursiveEstimator):
         new_sse = lam**N * np.reshape(self._sse, (-1,)) + cost
         self._sse = new_sse[0] if vec else new_sse
         self._neff = float(lam**N * self._neff + np.sum(decay))
-        self.P_ = np.linalg.inv(S[-1])
+        self.P_ = np.linalg.inv(S_end)
         self.theta_ = theta[:, 0] if vec else theta
         self.n_updates_ += N
         self.history_ = hist[:, :, 0] if vec else hist
@@ -472,36 +777,70 @@ class NormalisedGradient(RecursiveEstimator):
         self.P_ = self.P_ - np.outer(Pphi, Pphi) / (ms2 + float(phi @ Pphi))
 
     def fit(self, Phi: Array, Z: Array, *, every: int = 1) -> NormalisedGradient:
-        """Vectorised by a pairwise scan of the affine recursion (same answer as ``update``).
+        """Run over a whole run (same answer as looping ``update``); ``every`` as in
+        :meth:`RecursiveEstimator.fit`.
 
-        ``every`` thins ``history_`` as in :meth:`RLS.fit`.
+        Compiled (numba): the Euler recursion of :func:`gradient_step`, O(p m) per sample (plus
+        O(p^2) for the information sum behind ``P_``). Without numba: a pairwise scan of the
+        affine recursion in chunks (see :meth:`_fit_numpy`).
         """
         Phi, Z = self._check_batch(Phi, Z)
+        every = max(1, int(every))
+        N, p = Phi.shape
+        loop = _compiled(_gradient_loop)
+        if loop is None:
+            return self._fit_numpy(Phi, Z, every)
+        thT, _, Zm, sse = _loop_state(self, Z)
+        g = np.asarray(self.gamma, dtype=float)
+        scalar = g.ndim == 0
+        GT = np.ascontiguousarray(np.eye(p) if scalar else g.T)
+        S = np.zeros((p, p))
+        hist = np.empty((N // every, p, thT.shape[0]))
+        loop(np.ascontiguousarray(Phi), Zm, thT, GT, float(g) if scalar else 0.0, scalar,
+             float(self.alpha), float(self.dt), S, sse, every, hist)
+        P = np.linalg.inv(np.linalg.inv(self.P_) + 0.5 * (S + S.T))
+        self._finish(thT, P, sse, hist, N)
+        self._neff += N
+        return self
+
+    def _fit_numpy(self, Phi: Array, Z: Array, every: int) -> NormalisedGradient:
+        """The batch path without numba: the affine recursion ``theta_k = A_k theta_{k-1} +
+        B_k`` by a work-efficient pairwise scan (about 2N small matrix products), in chunks of
+        :data:`_NUMPY_CHUNK` samples."""
         N, p = Phi.shape
         if N == 0:
             self.history_ = np.empty((0, *self.theta_.shape))
             return self
         vec = self.theta_.ndim == 1
-        theta0 = self.theta_[:, None] if vec else self.theta_
+        x = self.theta_[:, None] if vec else self.theta_
         Zm = Z[:, None] if vec else Z
-        ms2 = 1.0 + self.alpha * np.einsum("np,np->n", Phi, Phi)
         g = np.asarray(self.gamma, dtype=float)
         G = g * np.eye(p) if g.ndim == 0 else g
-        GPhi = Phi @ G.T  # rows Gamma phi_k
-        w = self.dt / ms2
-        A = np.eye(p)[None] - w[:, None, None] * GPhi[:, :, None] * Phi[:, None, :]
-        B = w[:, None, None] * GPhi[:, :, None] * Zm[:, None, :]
-        hist = _affine_scan(A, B, theta0)
-        prev = np.concatenate([theta0[None], hist[:-1]], axis=0)
-        err = Zm - np.einsum("np,npm->nm", Phi, prev)
-        sse = np.sum(np.square(err) / ms2[:, None], axis=0)
-        S = np.linalg.inv(self.P_) + np.einsum("n,np,nq->pq", 1.0 / ms2, Phi, Phi)
+        hist = np.empty((N // every, *x.shape))
+        sse = np.zeros(x.shape[1])
+        S = np.linalg.inv(self.P_)
+        for lo in range(0, N, _NUMPY_CHUNK):
+            hi = min(N, lo + _NUMPY_CHUNK)
+            ph, zc = Phi[lo:hi], Zm[lo:hi]
+            ms2 = 1.0 + self.alpha * np.einsum("np,np->n", ph, ph)
+            GPhi = ph @ G.T  # rows Gamma phi_k
+            w = self.dt / ms2
+            A = np.eye(p)[None] - w[:, None, None] * GPhi[:, :, None] * ph[:, None, :]
+            B = w[:, None, None] * GPhi[:, :, None] * zc[:, None, :]
+            h = _affine_scan(A, B, x)
+            prev = np.concatenate([x[None], h[:-1]], axis=0)
+            err = zc - np.einsum("np,npm->nm", ph, prev)
+            sse += np.sum(np.square(err) / ms2[:, None], axis=0)
+            S = S + np.einsum("n,np,nq->pq", 1.0 / ms2, ph, ph)
+            j0 = _first_kept(lo, every)
+            kept = h[(j0 + 1) * every - 1 - lo :: every]
+            hist[j0 : j0 + kept.shape[0]] = kept
+            x = h[-1]
         self.P_ = np.linalg.inv(S)
-        self.theta_ = hist[-1, :, 0] if vec else hist[-1]
+        self.theta_ = x[:, 0] if vec else x
         self._sse = self._sse + (sse[0] if vec else sse)
         self._neff += N
         self.n_updates_ += N
-        hist = hist[max(1, int(every)) - 1 :: max(1, int(every))]
         self.history_ = hist[:, :, 0] if vec else hist
         return self
 
@@ -523,10 +862,10 @@ class KalmanRW(RecursiveEstimator):
     p0 : float
         Initial covariance scale.
     block : int
-        1: one filterpy predict/update per sample. ``block > 1``: the samples of each block of
-        that many are folded into one information-form update (exact when the parameters are
-        constant over a block; process noise ``q * block`` is added between blocks) — the fast
-        path for long runs.
+        1: one predict/update per sample. ``block > 1``: the samples of each block of that many
+        are folded into one update (exact when the parameters are constant over a block; process
+        noise ``q * block`` is added before each block; every sample of a block gets the
+        block-end estimate in ``history_``).
     estimate_noise : bool
         Scale ``cov_`` by the innovation-based noise estimate instead of ``r``.
     """
@@ -581,36 +920,57 @@ class KalmanRW(RecursiveEstimator):
         self.n_updates_ += 1
         return self
 
-    def fit(self, Phi: Array, Z: Array) -> KalmanRW:
+    def fit(self, Phi: Array, Z: Array, *, every: int = 1) -> KalmanRW:
+        """Run over a whole run (same answer as looping ``update``, or the block filter for
+        ``block > 1``); ``every`` as in :meth:`RecursiveEstimator.fit`.
+
+        Compiled (numba): the recursion of :func:`kalman_rw_step` (which the tests check against
+        filterpy's ``KalmanFilter`` and against looping ``update``), O(p^2) per sample; blocks
+        as sequential updates without process noise inside the block. Without numba:
+        ``block = 1`` loops ``update`` (filterpy), ``block > 1`` folds each block into one
+        information-form update (:meth:`_fit_blocks_numpy`).
+        """
         Phi, Z = self._check_batch(Phi, Z)
-        if self.block == 1:
-            return super().fit(Phi, Z)  # type: ignore[return-value]
+        every = max(1, int(every))
+        N = Phi.shape[0]
+        loop = _compiled(_kalman_loop)
+        if loop is None:
+            if self.block == 1:
+                return super().fit(Phi, Z, every=every)  # type: ignore[return-value]
+            return self._fit_blocks_numpy(Phi, Z, every)
+        thT, P, Zm, sse = _loop_state(self, Z)
+        hist = np.empty((N // every, Phi.shape[1], thT.shape[0]))
+        loop(np.ascontiguousarray(Phi), Zm, thT, P, float(self.q), float(self.r), self.block,
+             sse, every, hist)
+        self._finish(thT, P, sse, hist, N)
+        self._neff += N
+        return self
+
+    def _fit_blocks_numpy(self, Phi: Array, Z: Array, every: int) -> KalmanRW:
+        """Block filter without numba: each block's information ``sum phi phi^T / r``,
+        ``sum phi z^T / r`` added to the prior's in one update."""
         N, p = Phi.shape
         vec = self.theta_.ndim == 1
         theta = self.theta_[:, None] if vec else self.theta_.copy()
         Zm = Z[:, None] if vec else Z
         P = self.P_
-        nb = -(-N // self.block)
-        hist = np.empty((N, *theta.shape))
-        # per-block information sums, vectorised
-        idx = np.minimum(np.arange(nb + 1) * self.block, N)
-        outer = np.einsum("np,nq->npq", Phi, Phi)
-        cz = np.einsum("np,nm->npm", Phi, Zm)
-        Sblk = np.add.reduceat(outer, idx[:-1], axis=0) / self.r
-        Rblk = np.add.reduceat(cz, idx[:-1], axis=0) / self.r
+        hist = np.empty((N // every, *theta.shape))
         sse = np.zeros(theta.shape[1])
         eye = np.eye(p)
-        for b in range(nb):
-            lo, hi = idx[b], idx[b + 1]
+        for lo in range(0, N, self.block):
+            hi = min(N, lo + self.block)
+            ph, zb = Phi[lo:hi], Zm[lo:hi]
             Pm = P + self.q * (hi - lo) * eye
-            err = Zm[lo:hi] - Phi[lo:hi] @ theta
+            err = zb - ph @ theta
             # innovation variance of each sample under the block prior, for the noise estimate
-            s = np.einsum("np,pq,nq->n", Phi[lo:hi], Pm, Phi[lo:hi]) + self.r
+            s = np.einsum("np,pq,nq->n", ph, Pm, ph) + self.r
             sse += np.sum(np.square(err) * (self.r / s)[:, None], axis=0)
-            S_post = np.linalg.inv(Pm) + Sblk[b]
+            S_post = np.linalg.inv(Pm) + (ph.T @ ph) / self.r
             P = np.linalg.inv(S_post)
-            theta = P @ (np.linalg.solve(Pm, theta) + Rblk[b])
-            hist[lo:hi] = theta
+            theta = P @ (np.linalg.solve(Pm, theta) + (ph.T @ zb) / self.r)
+            j0 = _first_kept(lo, every)
+            j1 = hi // every
+            hist[j0:j1] = theta
         self.P_ = P
         self.theta_ = theta[:, 0] if vec else theta
         self._sse = self._sse + (sse[0] if vec else sse)
