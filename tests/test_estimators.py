@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 
+import cableid.estimators as estimators_module
 from cableid.estimators import (
     RLS,
     ContinuousRLS,
@@ -137,3 +140,191 @@ def test_bad_shapes_raise_clear_errors():
         RLS(forgetting=1.5)
     with pytest.raises(EstimatorInputError, match="unknown estimator"):
         make_estimator("nope")
+
+
+# ---------------------------------------------------------------------------------------------
+# compiled (numba) batch paths against the per-sample recursion and the numpy fallback
+# ---------------------------------------------------------------------------------------------
+def _makers(p):
+    """Every estimator with forgetting < 1 and normalisation on where it has them."""
+    return {
+        "rls": lambda: RLS(),
+        "rls-forget-norm": lambda: RLS(forgetting=0.995, normalise=0.1, p0=1e3),
+        "crls": lambda: ContinuousRLS(beta=2.0, alpha=0.5, dt=1e-3, p0=1e3),
+        "gradient": lambda: NormalisedGradient(gamma=6.0, alpha=0.5, dt=1e-2),
+        "gradient-matrix": lambda: NormalisedGradient(
+            gamma=np.diag(np.linspace(2.0, 8.0, p)) + 0.1, alpha=0.5, dt=1e-2),
+        "kalman": lambda: KalmanRW(q=1e-6, r=1e-2, p0=1e3),
+        "kalman-block": lambda: KalmanRW(q=1e-6, r=1e-2, p0=1e3, block=2 * p + 1),
+    }
+
+
+NAMES = list(_makers(3))
+
+
+@pytest.fixture
+def numpy_path(monkeypatch):
+    """Switch the batch paths to the numpy fallback (as without numba)."""
+    monkeypatch.setattr(estimators_module, "_USE_NUMBA", False)
+
+
+def _fit(make, Phi, Z, theta0, compiled, every=1):
+    old = estimators_module._USE_NUMBA
+    estimators_module._USE_NUMBA = compiled
+    try:
+        return make().reset(theta0).fit(Phi, Z, every=every)
+    finally:
+        estimators_module._USE_NUMBA = old
+
+
+def _close(a, b, rtol):
+    """Max difference relative to the largest entry of ``b``."""
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape
+    scale = max(float(np.max(np.abs(b))), 1e-300)
+    assert float(np.max(np.abs(a - b))) <= rtol * scale, float(np.max(np.abs(a - b))) / scale
+
+
+@pytest.mark.parametrize("p", [3, 5, 12])
+@pytest.mark.parametrize("m", [1, 2])
+@pytest.mark.parametrize("name", NAMES)
+def test_compiled_fit_equals_looped_update(name, p, m):
+    rng = np.random.default_rng(10 + p + m)
+    theta, Phi, Z = _data(rng, n=600, p=p, m=2)
+    if m == 1:
+        Z, theta0 = Z[:, 0], np.zeros(p)
+    else:
+        theta0 = np.zeros((p, m))
+    make = _makers(p)[name]
+    a = _fit(make, Phi, Z, theta0, compiled=True)
+    b = make().reset(theta0)
+    hist = []
+    for k in range(Phi.shape[0]):
+        b.update(Phi[k], Z[k])
+        hist.append(b.theta_.copy())
+    hist = np.array(hist)
+    if isinstance(a, KalmanRW) and a.block > 1:
+        # the block filter differs from the per-sample one by the process noise only
+        _close(a.theta_, b.theta_, 1e-3)
+        return
+    _close(a.theta_, b.theta_, 1e-9)
+    _close(a.history_, hist, 1e-8)
+    # the compiled P_ is exactly symmetric; the per-sample covariance update drifts from
+    # symmetry by rounding (~1e-8 relative here), so compare with its symmetric part
+    _close(a.P_, 0.5 * (b.P_ + b.P_.T), 1e-8)
+    if not isinstance(a, NormalisedGradient):  # there P_ = inv(inv(P0) + sum) as in numpy
+        np.testing.assert_array_equal(a.P_, a.P_.T)
+    _close(a.noise_var_, b.noise_var_, 1e-8)
+    assert a.n_updates_ == b.n_updates_ == Phi.shape[0]
+    assert a.theta_.shape == theta0.shape and a.history_.shape == (Phi.shape[0], *theta0.shape)
+
+
+@pytest.mark.parametrize("p", [3, 5, 12])
+@pytest.mark.parametrize("name", NAMES)
+def test_compiled_fit_equals_numpy_path(name, p):
+    rng = np.random.default_rng(20 + p)
+    _, Phi, Z = _data(rng, n=3000, p=p, m=2)
+    make = _makers(p)[name]
+    theta0 = np.zeros((p, 2))
+    for every in (1, 7):
+        a = _fit(make, Phi, Z, theta0, compiled=True, every=every)
+        b = _fit(make, Phi, Z, theta0, compiled=False, every=every)
+        _close(a.theta_, b.theta_, 1e-9)
+        # the first few estimates (fewer samples than parameters, P0 large) are ill-conditioned
+        _close(a.history_[p:], b.history_[p:], 1e-8)
+        _close(a.P_, b.P_, 1e-9)
+        _close(a.noise_var_, b.noise_var_, 1e-9)
+        assert a.history_.shape == b.history_.shape == (3000 // every, p, 2)
+        assert a._neff == pytest.approx(b._neff, rel=1e-12)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+@pytest.mark.parametrize("name", NAMES)
+def test_every_thins_history_only(name, compiled):
+    rng = np.random.default_rng(30)
+    _, Phi, Z = _data(rng, n=250, p=4, m=2)
+    make = _makers(4)[name]
+    full = _fit(make, Phi, Z, np.zeros((4, 2)), compiled)
+    thin = _fit(make, Phi, Z, np.zeros((4, 2)), compiled, every=10)
+    np.testing.assert_allclose(thin.theta_, full.theta_, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(thin.history_, full.history_[9::10], rtol=1e-9, atol=1e-12)
+    assert thin.history_.shape == (25, 4, 2)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+@pytest.mark.parametrize("name", NAMES)
+def test_fit_in_two_parts_equals_one_fit(name, compiled):
+    rng = np.random.default_rng(31)
+    _, Phi, Z = _data(rng, n=700, p=5, m=2)
+    make = _makers(5)[name]
+    whole = _fit(make, Phi, Z, np.zeros((5, 2)), compiled)
+    old = estimators_module._USE_NUMBA
+    estimators_module._USE_NUMBA = compiled
+    try:
+        # 385 = 35 blocks of 11: the block filter's blocks line up
+        parts = make().reset(np.zeros((5, 2))).fit(Phi[:385], Z[:385]).fit(Phi[385:], Z[385:])
+    finally:
+        estimators_module._USE_NUMBA = old
+    np.testing.assert_allclose(parts.theta_, whole.theta_, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(parts.P_, whole.P_, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(parts.noise_var_, whole.noise_var_, rtol=1e-8)
+    assert parts.n_updates_ == 700
+
+
+@pytest.mark.parametrize("p", [3, 12])
+def test_compiled_kalman_matches_filterpy_and_pure_function(p):
+    rng = np.random.default_rng(40 + p)
+    _, Phi, Z = _data(rng, n=300, p=p, m=1)
+    q, r = 1e-4, 0.05
+    fit = KalmanRW(q=q, r=r, p0=10.0).reset(np.zeros(p)).fit(Phi, Z[:, 0])
+    kf = KalmanRW(q=q, r=r, p0=10.0).reset(np.zeros(p))  # update: filterpy KalmanFilter
+    theta, P = np.zeros(p), 10.0 * np.eye(p)
+    for k in range(300):
+        kf.update(Phi[k], Z[k, 0])
+        theta, P, _, _ = kalman_rw_step(theta, P, Phi[k], Z[k, 0], q, r)
+        if k in (0, p, 299):
+            np.testing.assert_allclose(fit.history_[k], kf.theta_, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(fit.theta_, kf.theta_, rtol=1e-10)
+    np.testing.assert_allclose(fit.theta_, theta, rtol=1e-10)
+    np.testing.assert_allclose(fit.P_, kf.P_, rtol=1e-8, atol=1e-14)
+    np.testing.assert_allclose(fit.P_, P, rtol=1e-8, atol=1e-14)
+
+
+@pytest.mark.parametrize("block", [3, 10, 40])
+def test_compiled_block_filter_equals_per_sample_filter_for_constant_parameters(block):
+    # q = 0: folding a block is exact, so the block-end estimates are the per-sample filter's,
+    # also for blocks shorter than p (where the numpy information form loses digits)
+    rng = np.random.default_rng(50 + block)
+    p = 12
+    _, Phi, Z = _data(rng, n=400, p=p, m=2)
+    a = KalmanRW(q=0.0, r=1e-2, p0=1e3, block=block).reset(np.zeros((p, 2))).fit(Phi, Z)
+    b = KalmanRW(q=0.0, r=1e-2, p0=1e3).reset(np.zeros((p, 2))).fit(Phi, Z)
+    ends = np.minimum(np.arange(400) // block * block + block - 1, 399)
+    _close(a.history_, b.history_[ends], 1e-9)
+    _close(a.P_, b.P_, 1e-9)
+
+
+def test_numpy_fallback_when_numba_is_missing(monkeypatch):
+    rng = np.random.default_rng(60)
+    _, Phi, Z = _data(rng, n=300, p=4, m=2)
+    compiled = [make().reset(np.zeros((4, 2))).fit(Phi, Z) for make in _makers(4).values()]
+    monkeypatch.setitem(sys.modules, "numba", None)  # import numba fails
+    monkeypatch.setattr(estimators_module, "_COMPILED", {})
+    assert estimators_module._compiled(estimators_module._rls_loop) is None
+    for make, c in zip(_makers(4).values(), compiled, strict=True):
+        est = make().reset(np.zeros((4, 2))).fit(Phi, Z)
+        np.testing.assert_allclose(est.theta_, c.theta_, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(est.history_[4:], c.history_[4:], rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("make", ESTIMATORS, ids=IDS)
+def test_numpy_path_fit_equals_looped_update(make, numpy_path):
+    test_fit_equals_looped_update(make)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_empty_run(compiled):
+    for make in _makers(3).values():
+        est = _fit(make, np.empty((0, 3)), np.empty((0, 2)), np.zeros((3, 2)), compiled)
+        assert est.history_.shape == (0, 3, 2) and est.n_updates_ == 0
+        np.testing.assert_array_equal(est.theta_, np.zeros((3, 2)))
