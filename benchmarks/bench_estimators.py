@@ -59,7 +59,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--numpy", action="store_true", help="time the numpy fallback paths")
     args = ap.parse_args()
-    estimators_module._USE_NUMBA = not args.numpy
+    estimators_module._ENGINE = "numpy" if args.numpy else "compiled"
     rng = np.random.default_rng(0)
     N = args.samples
     print(f"{'numpy fallback' if args.numpy else 'compiled'} paths, {N} samples, "

@@ -27,8 +27,9 @@ against :func:`kalman_rw_step`.
 from __future__ import annotations
 
 import math
+import sys
 from abc import ABC, abstractmethod
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -175,8 +176,14 @@ def _decay_cumsum(X: Array, lam: float, x0: Array) -> Array:
 # ``P`` stays exactly symmetric: its rank-1 update is ``P - u u^T`` with ``u = P phi /
 # sqrt(denominator)``, and ``P phi`` of the next sample is accumulated in the same pass.
 
-_USE_NUMBA = True
-"""Use the compiled batch paths when numba imports (tests switch this off for the numpy path)."""
+_ENGINE: Literal["auto", "compiled", "numpy"] = "auto"
+"""Batch path. ``"compiled"``: numba whenever it imports; ``"numpy"``: the numpy paths;
+``"auto"``: compiled when numba is already imported or the run is long enough to repay
+importing it (about 1 s per process: import and first dispatch), numpy otherwise."""
+
+_AUTO_MIN_SAMPLES = 100_000
+"""``"auto"``: runs shorter than this (in samples; for the Kalman filter, in numpy-path
+iterations, ``N / block``: 2 000) take the numpy path unless numba is already imported."""
 
 _COMPILED: dict[str, Any] = {}
 
@@ -390,10 +397,17 @@ def _kalman_loop(
                 nxt += every
 
 
-def _compiled(func: Any) -> Any:
-    """The numba-compiled ``func`` (compiled on first use and cached on disk), or ``None`` when
-    numba is unavailable or switched off (:data:`_USE_NUMBA`)."""
-    if not _USE_NUMBA:
+def _numba_imported() -> bool:
+    return "numba" in sys.modules
+
+
+def _compiled(func: Any, work: float, min_work: float = _AUTO_MIN_SAMPLES) -> Any:
+    """The numba-compiled ``func`` (compiled on first use and cached on disk), or ``None`` for
+    the numpy path: numba unavailable, :data:`_ENGINE` ``"numpy"``, or ``"auto"`` with ``work <
+    min_work`` and numba not yet imported."""
+    if _ENGINE == "numpy":
+        return None
+    if _ENGINE == "auto" and work < min_work and not _numba_imported():
         return None
     name = func.__name__
     if name not in _COMPILED:
@@ -623,7 +637,7 @@ class RLS(RecursiveEstimator):
         Phi, Z = self._check_batch(Phi, Z)
         every = max(1, int(every))
         N = Phi.shape[0]
-        loop = _compiled(_rls_loop)
+        loop = _compiled(_rls_loop, N)
         if loop is None:
             return self._fit_numpy(Phi, Z, every)
         thT, P, Zm, sse = _loop_state(self, Z)
@@ -787,7 +801,7 @@ class NormalisedGradient(RecursiveEstimator):
         Phi, Z = self._check_batch(Phi, Z)
         every = max(1, int(every))
         N, p = Phi.shape
-        loop = _compiled(_gradient_loop)
+        loop = _compiled(_gradient_loop, N)
         if loop is None:
             return self._fit_numpy(Phi, Z, every)
         thT, _, Zm, sse = _loop_state(self, Z)
@@ -933,7 +947,7 @@ class KalmanRW(RecursiveEstimator):
         Phi, Z = self._check_batch(Phi, Z)
         every = max(1, int(every))
         N = Phi.shape[0]
-        loop = _compiled(_kalman_loop)
+        loop = _compiled(_kalman_loop, max(N, 50 * N / self.block))
         if loop is None:
             if self.block == 1:
                 return super().fit(Phi, Z, every=every)  # type: ignore[return-value]

@@ -162,19 +162,20 @@ def _makers(p):
 NAMES = list(_makers(3))
 
 
-@pytest.fixture
-def numpy_path(monkeypatch):
-    """Switch the batch paths to the numpy fallback (as without numba)."""
-    monkeypatch.setattr(estimators_module, "_USE_NUMBA", False)
+@pytest.fixture(params=["compiled", "numpy"])
+def engine(request, monkeypatch):
+    """Run a test with the compiled batch paths and again with the numpy fallback."""
+    monkeypatch.setattr(estimators_module, "_ENGINE", request.param)
+    return request.param
 
 
 def _fit(make, Phi, Z, theta0, compiled, every=1):
-    old = estimators_module._USE_NUMBA
-    estimators_module._USE_NUMBA = compiled
+    old = estimators_module._ENGINE
+    estimators_module._ENGINE = "compiled" if compiled else "numpy"
     try:
         return make().reset(theta0).fit(Phi, Z, every=every)
     finally:
-        estimators_module._USE_NUMBA = old
+        estimators_module._ENGINE = old
 
 
 def _close(a, b, rtol):
@@ -258,13 +259,13 @@ def test_fit_in_two_parts_equals_one_fit(name, compiled):
     _, Phi, Z = _data(rng, n=700, p=5, m=2)
     make = _makers(5)[name]
     whole = _fit(make, Phi, Z, np.zeros((5, 2)), compiled)
-    old = estimators_module._USE_NUMBA
-    estimators_module._USE_NUMBA = compiled
+    old = estimators_module._ENGINE
+    estimators_module._ENGINE = "compiled" if compiled else "numpy"
     try:
         # 385 = 35 blocks of 11: the block filter's blocks line up
         parts = make().reset(np.zeros((5, 2))).fit(Phi[:385], Z[:385]).fit(Phi[385:], Z[385:])
     finally:
-        estimators_module._USE_NUMBA = old
+        estimators_module._ENGINE = old
     np.testing.assert_allclose(parts.theta_, whole.theta_, rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(parts.P_, whole.P_, rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(parts.noise_var_, whole.noise_var_, rtol=1e-8)
@@ -307,10 +308,11 @@ def test_compiled_block_filter_equals_per_sample_filter_for_constant_parameters(
 def test_numpy_fallback_when_numba_is_missing(monkeypatch):
     rng = np.random.default_rng(60)
     _, Phi, Z = _data(rng, n=300, p=4, m=2)
-    compiled = [make().reset(np.zeros((4, 2))).fit(Phi, Z) for make in _makers(4).values()]
+    compiled = [_fit(make, Phi, Z, np.zeros((4, 2)), True) for make in _makers(4).values()]
     monkeypatch.setitem(sys.modules, "numba", None)  # import numba fails
     monkeypatch.setattr(estimators_module, "_COMPILED", {})
-    assert estimators_module._compiled(estimators_module._rls_loop) is None
+    monkeypatch.setattr(estimators_module, "_ENGINE", "compiled")
+    assert estimators_module._compiled(estimators_module._rls_loop, 1e9) is None
     for make, c in zip(_makers(4).values(), compiled, strict=True):
         est = make().reset(np.zeros((4, 2))).fit(Phi, Z)
         np.testing.assert_allclose(est.theta_, c.theta_, rtol=1e-8, atol=1e-10)
@@ -318,8 +320,20 @@ def test_numpy_fallback_when_numba_is_missing(monkeypatch):
 
 
 @pytest.mark.parametrize("make", ESTIMATORS, ids=IDS)
-def test_numpy_path_fit_equals_looped_update(make, numpy_path):
+def test_each_path_fit_equals_looped_update(make, engine):
     test_fit_equals_looped_update(make)
+
+
+def test_auto_engine_takes_numpy_for_short_runs_until_numba_is_imported(monkeypatch):
+    f = estimators_module._rls_loop
+    monkeypatch.setattr(estimators_module, "_ENGINE", "auto")
+    monkeypatch.setattr(estimators_module, "_numba_imported", lambda: False)
+    assert estimators_module._compiled(f, 10_000) is None
+    assert estimators_module._compiled(f, 10**6) is not None
+    monkeypatch.setattr(estimators_module, "_numba_imported", lambda: True)
+    assert estimators_module._compiled(f, 10) is not None
+    monkeypatch.setattr(estimators_module, "_ENGINE", "numpy")
+    assert estimators_module._compiled(f, 10**6) is None
 
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
