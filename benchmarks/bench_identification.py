@@ -3,7 +3,8 @@ comparison, speed. Prints the figures quoted in docs/identification.md.
 
 Usage: ``python benchmarks/bench_identification.py [accuracy] [friction] [thesis] [speed]``
 (all sections by default). ``--seeds N`` sets the Monte Carlo size (default 6); ``--json``
-also prints the figures as JSON; ``BENCH_ROBOTS=0,3`` picks robots for the accuracy section.
+also prints the figures as JSON; ``BENCH_ROBOTS=0,3`` picks robots for the accuracy section,
+``BENCH_METHOD=joint`` the ``identify`` method (default ``auto``).
 """
 
 from __future__ import annotations
@@ -33,8 +34,12 @@ from conftest import (  # noqa: E402
 
 from cableid.identification import identify  # noqa: E402
 from cableid.identification.data import window_mean  # noqa: E402
-from cableid.identification.models import Layout, cable_units, whitening  # noqa: E402
-from cableid.identification.offline import ForceBlock, KinematicBlock  # noqa: E402
+from cableid.identification.models import (  # noqa: E402
+    Layout,
+    cable_units,
+    force_jacobian,
+    whitening,
+)
 from cableid.identification.result import nominal_theta  # noqa: E402
 from cableid.robot import StribeckFriction  # noqa: E402
 from cableid.synthetic import Noise, synthetic_run, trajectory_states  # noqa: E402
@@ -73,18 +78,30 @@ def robots():
 def crb(truth, run, noise: Noise, duration: float, force: bool = True) -> np.ndarray:
     """Cramer-Rao bound (covariance) of anchors and offsets for the run's sampling.
 
-    Fisher information of the kinematic model (camera noise along the cables plus encoder
-    noise, per camera sample; the encoder interpolated between two samples has 2/3 of the
-    variance on average) and of the force balance with the load-cell noise averaged over the
-    camera interval, accelerations taken as known (so the bound is optimistic).
+    Every camera sample ``k`` measures the platform position ``p_k`` (camera noise), the cable
+    lengths ``|a_i - p_k| - o_i`` (encoder noise; interpolated between two encoder samples, 2/3
+    of its variance on average) and, with tensions, the force balance
+    ``sum_i tau_i u_i(a, p_k) - m (p_ddot_k - g)`` (load-cell noise averaged over the camera
+    interval). The positions ``p_k`` are unknown nuisance parameters: the Fisher information of
+    the anchors and offsets is the Schur complement over each sample's ``p_k``. Accelerations
+    are taken as known, so the bound is still optimistic where the force model matters.
     """
     lay = Layout(truth.cable_names, truth.dimension, offsets=True)
-    theta = lay.pack(truth.anchors, truth.length_offsets)
+    P = lay.size
+    n, d = truth.n_cables, truth.dimension
     p, _, a = trajectory_states(truth, run.pose_t, duration=duration, seed=0)
-    enc = np.linalg.norm(truth.anchors[None] - p[:, None], axis=-1) - truth.length_offsets
-    kin = KinematicBlock(p, enc, lay, noise.pose, noise.encoder * np.sqrt(2 / 3))
-    kin.set_whitening(theta)
-    J = [kin.jacobian(theta)]
+    N = p.shape[0]
+    u, lengths = cable_units(truth.anchors, p)
+    sp, se = noise.pose, noise.encoder * np.sqrt(2 / 3)
+    # rows: camera (d), lengths (n), force (d); columns: theta (P) and p_k (d)
+    A = [np.zeros((N, d, P))]
+    B = [np.broadcast_to(np.eye(d) / sp, (N, d, d))]
+    Jl = np.zeros((N, n, P))
+    for i in range(n):
+        Jl[:, i, i * d:(i + 1) * d] = u[:, i] / se
+        Jl[:, i, lay.n_anchor + i] = -1.0 / se
+    A.append(Jl)
+    B.append(-u / se)
     if run.tension is not None and force:
         dtp = float(np.median(np.diff(run.pose_t)))
         pc, _, ac = trajectory_states(truth, run.cable_t, duration=duration, seed=0)
@@ -93,13 +110,20 @@ def crb(truth, run, noise: Noise, duration: float, force: bool = True) -> np.nda
         tau, _ = window_mean(run.cable_t, realising_tensions(truth, pc, ac), run.pose_t,
                              dtp / 2)
         per = max(1.0, dtp * float(1 / np.median(np.diff(run.cable_t))))
-        f = ForceBlock(p, a, tau, truth.mass, truth.gravity, lay)
-        u, _ = cable_units(truth.anchors, p)
-        cov = noise.tension**2 / per * np.mean(np.einsum("kid,kie->kde", u, u), axis=0)
-        f.Wf = whitening(cov)
-        J.append(f.jacobian(theta))
-    Jt = np.concatenate(J)
-    return np.linalg.inv(Jt.T @ Jt)
+        cov = noise.tension**2 / per * np.einsum("kid,kie->kde", u, u)
+        W = whitening(cov)  # (N, d, d)
+        Ja = force_jacobian(truth.anchors, p, tau, np.eye(d), lay)  # (N, d, P)
+        proj = np.eye(d)[None, None] - u[..., :, None] * u[..., None, :]
+        K = np.einsum("ki,kide->kde", tau / lengths, proj)
+        A.append(np.einsum("kef,kfp->kep", W, Ja))
+        B.append(-np.einsum("kef,kfg->keg", W, K))
+    A = np.concatenate(A, axis=1)
+    B = np.concatenate(B, axis=1)
+    AtB = np.einsum("krp,krq->kpq", A, B)
+    BtB = np.einsum("krp,krq->kpq", B, B)
+    info = np.einsum("krp,krq->pq", A, A) - np.einsum(
+        "kpd,kdq->pq", AtB, np.linalg.solve(BtB, np.transpose(AtB, (0, 2, 1))))
+    return np.linalg.inv(info)
 
 
 def accuracy(seeds: int) -> dict:
@@ -118,7 +142,8 @@ def accuracy(seeds: int) -> dict:
                 run = synthetic_run(truth, duration=60.0, seed=seed, noise=noise,
                                     command=False)
                 t = time.perf_counter()
-                res = identify(run, nominal, history_points=0)
+                res = identify(run, nominal, history_points=0,
+                               method=os.environ.get("BENCH_METHOD", "auto"))
                 t_fit += time.perf_counter() - t
                 P = len(truth.cable_names) * (truth.dimension + 1)
                 tr = nominal_theta(truth, res.names)[:P]

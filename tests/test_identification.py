@@ -20,6 +20,8 @@ from cableid.identification.models import (
     kinematic_jacobian,
     kinematic_noise,
     kinematic_residuals,
+    length_position_jacobian,
+    length_positions,
     whitening,
 )
 from cableid.identification.offline import fit_linear_friction
@@ -93,6 +95,47 @@ def test_force_jacobian_matches_finite_differences():
 
     J = force_jacobian(anchors, p, tau, Wf, lay).reshape(-1, lay.size)
     assert np.allclose(J, _numjac(f, anchors.ravel().astype(float)), atol=1e-6)
+
+
+@pytest.mark.parametrize("anchors", [
+    np.array([[-15.0, -14.0], [17.0, -13.0], [12.0, 14.0]]),
+    np.array([[0, 0, 4], [6, 0, 4], [6, 5, 0], [0, 5, 1.0], [3, 2, 5]]),
+], ids=["planar3", "spatial5"])
+def test_force_jacobian_through_length_positions_matches_finite_differences(anchors):
+    # the cable directions use the positions the lengths give, p*(anchors, offsets): the
+    # Jacobian carries dp*/dtheta
+    rng = np.random.default_rng(4)
+    n, d = anchors.shape
+    lay = Layout(tuple("abcde"[:n]), d, offsets=True)
+    N = 5
+    p_true = rng.uniform(1, 3, (N, d))
+    offsets = rng.uniform(-0.3, 0.3, n)
+    enc = np.linalg.norm(anchors[None] - p_true[:, None], axis=-1) - offsets
+    enc = enc + rng.normal(0, 1e-3, enc.shape)  # lengths not exactly consistent
+    p0 = p_true + rng.normal(0, 2e-3, p_true.shape)
+    tau = rng.uniform(100, 500, (N, n))
+    acc = rng.normal(size=(N, d))
+    g = np.zeros(d)
+    g[-1] = -9.81
+    Wf = np.linalg.cholesky(np.eye(d) + 0.2)
+    theta = lay.pack(anchors, offsets)
+
+    def f(x):
+        a, o, _ = lay.unpack(x)
+        ps = length_positions(a, o, enc, p0, iterations=8)
+        return force_residuals(a, ps, acc, tau, 20.0, g) @ Wf.T
+
+    ps = length_positions(anchors, offsets, enc, p0)
+    # Gauss-Newton has converged: the length residuals are orthogonal to the directions
+    u, lengths = cable_units(anchors, ps)
+    assert np.abs(np.einsum("kid,ki->kd", u, lengths - enc - offsets)).max() < 1e-12
+    J = length_position_jacobian(anchors, ps, tau, Wf, lay).reshape(-1, lay.size)
+    # first order: dp*/dtheta neglects the curvature times the (1 mm) length residuals
+    num = _numjac(f, theta)
+    assert np.allclose(J, num, rtol=2e-3, atol=1e-3 * np.abs(num).max())
+    # and it differs from the Jacobian at fixed positions (the chain term matters)
+    J0 = force_jacobian(anchors, ps, tau, Wf, lay).reshape(-1, lay.size)
+    assert not np.allclose(J0, num, rtol=2e-3, atol=1e-3 * np.abs(num).max())
 
 
 def test_whitening_and_noise_decomposition():

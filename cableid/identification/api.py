@@ -41,6 +41,9 @@ kinematic fit plus friction from the dynamics (commands without load cells)."""
 
 OFFLINE = ("kinematic", "force", "joint")
 
+LENGTH_POSITIONS = True
+"""The force model takes the platform position from the lengths when the run has them."""
+
 FORCE_GAIN = 0.5
 """``auto`` fuses the force model with the lengths only if it shrinks some anchor/offset
 standard deviation by at least this fraction."""
@@ -251,10 +254,16 @@ def identify(
                                          data.smooth.noise, data.smooth.noise))
             blocks[-1].t = data.t[ok]
         fo = data.force_ok
+        enc_f = None
+        if use_kin and LENGTH_POSITIONS:
+            # cable directions from the positions the lengths give (see ForceBlock)
+            assert data.encoder is not None
+            fo = fo & data.encoder_ok
+            enc_f = data.encoder[fo]
         if use_force:
             assert data.tension is not None
             blocks.append(ForceBlock(data.smooth.p[fo], data.smooth.a[fo], data.tension[fo],
-                                     robot.mass, robot.gravity, layout))
+                                     robot.mass, robot.gravity, layout, encoder=enc_f))
             blocks[-1].t = data.t[fo]
         if fr_in_nls:
             assert data.command is not None
@@ -266,7 +275,8 @@ def identify(
             phi, valid = friction_phi(robot, ld)
             phi = phi * valid[..., None]
             blocks.append(ForceBlock(data.smooth.p[fo], data.smooth.a[fo], data.command[fo],
-                                     robot.mass, robot.gravity, layout, phi=phi))
+                                     robot.mass, robot.gravity, layout, phi=phi,
+                                     encoder=enc_f))
             blocks[-1].name = "dynamics"
             blocks[-1].t = data.t[fo]
         if use_force and not use_kin:

@@ -15,6 +15,11 @@ Models (shapes: N samples, n cables, d dimensions):
   ``u_i = (a_i - p)/|a_i - p|`` exact, for any n and d, with gravity and during motion. The
   tension is measured, or ``command + friction(l_dot)`` when the run has no load cells (friction
   from the dynamics, stacked over time - unbiased, unlike the thesis' ``A^+`` projection).
+  With encoder lengths the platform position in ``u_i`` is not the camera's but the one the
+  lengths give, ``p*(theta)`` (least squares over the cables, :func:`length_positions`), and
+  the Jacobian carries ``dp*/dtheta``: camera errors, slow after smoothing and multiplied by the
+  cable stiffness ``sum tau_i (I - u_i u_i^T)/l_i`` of the internal tensions, would otherwise
+  be common to the kinematic and force residuals and bias the joint fit.
 * **friction** ``measured - command = phi(l_dot) theta_f`` [N] per cable (thesis eq. 5.20-5.23),
   linear.
 """
@@ -200,6 +205,61 @@ def force_jacobian(anchors: np.ndarray, p: np.ndarray, tension: np.ndarray, Wf: 
     return J
 
 
+def length_positions(anchors: np.ndarray, offsets: np.ndarray, encoder: np.ndarray,
+                     p0: np.ndarray, iterations: int = 3) -> np.ndarray:
+    """Platform positions the cable lengths give: ``argmin_p sum_i (|a_i - p| - e_i - o_i)^2``.
+
+    Gauss-Newton from ``p0`` (camera or smoothed positions, within millimetres), vectorised over
+    samples.
+
+    Parameters
+    ----------
+    anchors : ndarray, shape (n, d)
+    offsets : ndarray, shape (n,)
+    encoder : ndarray, shape (N, n)
+        Encoder lengths [m].
+    p0 : ndarray, shape (N, d)
+        Starting positions [m].
+
+    Returns
+    -------
+    ndarray, shape (N, d)
+    """
+    p = np.array(p0, dtype=float)
+    for _ in range(iterations):
+        u, lengths = cable_units(anchors, p)
+        r = lengths - encoder - offsets
+        UtU = np.einsum("kid,kie->kde", u, u)
+        p = p + np.linalg.solve(UtU, np.einsum("kid,ki->kd", u, r)[..., None])[..., 0]
+    return p
+
+
+def length_position_jacobian(anchors: np.ndarray, p: np.ndarray, tension: np.ndarray,
+                             Wf: np.ndarray, layout: Layout,
+                             friction_phi: np.ndarray | None = None) -> np.ndarray:
+    """Whitened Jacobian of the force residuals at ``p = p*(theta)`` (N, d, layout.size).
+
+    ``d r / d theta = d r / d theta |_p + (d r / d p) dp*/dtheta`` with
+    ``d r / d p = -K``, ``K = sum_i tau_i (I - u_i u_i^T)/l_i`` and
+    ``dp*/dtheta = (U^T U)^-1 U^T d r_kin/d theta`` (``d r_kin,i / d a_i = u_i^T``,
+    ``d r_kin,i / d o_i = -1``).
+    """
+    J = force_jacobian(anchors, p, tension, Wf, layout, friction_phi)
+    u, lengths = cable_units(anchors, p)
+    N, n, d = u.shape
+    proj = np.eye(d)[None, None] - u[..., :, None] * u[..., None, :]
+    K = np.einsum("ki,kide->kde", tension / lengths, proj)  # (N, d, d)
+    UtU = np.einsum("kid,kie->kde", u, u)
+    M = np.linalg.solve(UtU, np.transpose(u, (0, 2, 1)))  # (N, d, n)
+    WK = np.einsum("ef,kfg->keg", Wf, K)  # (N, d, d)
+    WKM = np.einsum("keg,kgi->kei", WK, M)  # (N, d, n)
+    # anchors: -K M_i u_i^T ; offsets: +K M_i
+    J[:, :, : layout.n_anchor] -= (WKM[..., None] * u[:, None, :, :]).reshape(N, d, n * d)
+    if layout.offsets:
+        J[:, :, layout.offset_slice] += WKM
+    return J
+
+
 # -- friction --------------------------------------------------------------------------------
 def friction_phi(robot: Robot, ldot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Stribeck regressors of every cable: phi (N, n, 5) and valid (N, n) (outside deadband)."""
@@ -255,5 +315,7 @@ __all__ = [
     "kinematic_jacobian",
     "kinematic_noise",
     "kinematic_residuals",
+    "length_position_jacobian",
+    "length_positions",
     "whitening",
 ]

@@ -37,6 +37,8 @@ from cableid.identification.models import (
     kinematic_jacobian,
     kinematic_noise,
     kinematic_residuals,
+    length_position_jacobian,
+    length_positions,
     whitening,
 )
 
@@ -151,13 +153,19 @@ class ForceBlock:
     layout : Layout
     phi : ndarray, shape (N, n, 5), optional
         Stribeck regressors (friction from the dynamics).
+    encoder : ndarray, shape (N, n), optional
+        Encoder lengths: the cable directions then use the positions the lengths give for the
+        current anchors and offsets (:func:`~cableid.identification.models.length_positions`),
+        not ``p``, which is only the starting point; requires ``layout.offsets``.
     """
 
     name = "force"
 
     def __init__(self, p: np.ndarray, p_ddot: np.ndarray, tension: np.ndarray, mass: float,
-                 gravity: np.ndarray, layout: Layout, phi: np.ndarray | None = None) -> None:
+                 gravity: np.ndarray, layout: Layout, phi: np.ndarray | None = None,
+                 encoder: np.ndarray | None = None) -> None:
         self.p = p
+        self.encoder = encoder if layout.offsets else None
         self.acc = p_ddot
         self.tension0 = tension
         self.mass = mass
@@ -179,12 +187,19 @@ class ForceBlock:
             t = t + np.einsum("kim,im->ki", self.phi[keep], fr)
         return t
 
+    def positions(self, theta: np.ndarray, keep: np.ndarray) -> np.ndarray:
+        """Platform positions [m] (N_kept, d) in the cable directions."""
+        if self.encoder is None:
+            return self.p[keep]
+        a, o, _ = self.layout.unpack(theta)
+        return length_positions(a, o, self.encoder[keep], self.p[keep])
+
     def raw(self, theta: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
         """Unwhitened residuals [N] (N_kept, d)."""
         k = self.keep if keep is None else keep
         a, _, _ = self.layout.unpack(theta)
-        return force_residuals(a, self.p[k], self.acc[k], self.tension(theta, k), self.mass,
-                               self.gravity)
+        return force_residuals(a, self.positions(theta, k), self.acc[k],
+                               self.tension(theta, k), self.mass, self.gravity)
 
     def residual(self, theta: np.ndarray) -> np.ndarray:
         return (self.raw(theta) @ self.Wf.T / np.sqrt(self.tau * self.inflation)).ravel()
@@ -192,8 +207,9 @@ class ForceBlock:
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
         a, _, _ = self.layout.unpack(theta)
         phi = None if self.phi is None else self.phi[self.keep]
-        J = force_jacobian(a, self.p[self.keep], self.tension(theta, self.keep), self.Wf,
-                           self.layout, phi)
+        jac = force_jacobian if self.encoder is None else length_position_jacobian
+        J = jac(a, self.positions(theta, self.keep), self.tension(theta, self.keep), self.Wf,
+                self.layout, phi)
         return (J / np.sqrt(self.tau * self.inflation)).reshape(-1, self.layout.size)
 
     def set_whitening(self, theta: np.ndarray) -> None:
