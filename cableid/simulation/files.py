@@ -16,6 +16,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from cableid._files import atomic_output
 from cableid.controllers import check_controller
 from cableid.errors import SimulationError
@@ -115,11 +117,22 @@ def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
     model_robot = _load(robot, "robot")
     _match_model(plant_robot, model_robot)
     tgt = parse_target(target, plant_robot.dimension)
+    feasible = True
+    if tgt is not None:
+        from cableid.workspace import feasible_points
+
+        feasible = bool(feasible_points(plant_robot, np.array(tgt))[0])
+        if not feasible:
+            sys.stderr.write(
+                f"warning: target {', '.join(f'{x:g}' for x in tgt)} is outside the plant's "
+                "static wrench-feasible workspace (tensions within the cable bounds): the "
+                "platform cannot be held there\n")
     result = simulate(plant_robot, model_robot, ctrl, est, target=tgt, duration=float(duration),
                       **kwargs)
     if result.diverged:
         raise SimulationError("the simulation diverged (non-finite state); no output written")
     summ = result.summary()
+    summ["target_feasible"] = feasible
     summ["plant"] = str(plant)
     summ["robot"] = str(robot)
     text = json.dumps(summ, indent=2, default=_json_default, allow_nan=True) + "\n"
