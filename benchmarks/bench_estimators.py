@@ -67,7 +67,7 @@ def main() -> None:
     t = time.perf_counter()
     for _, make, kw in cases(args.numpy):  # compile (or load the numba cache) first
         make().reset(np.zeros((3, 2))).fit(np.ones((20, 3)), np.ones((20, 2)), **kw)
-    print(f"{'first calls (numba compile or cache load)':45s} {time.perf_counter() - t:6.2f} s")
+    print(f"{'first calls (imports, numba compile or cache)':45s} {time.perf_counter() - t:6.2f} s")
     for p, m in ((3, 2), (5, 1), (12, 2)):
         Phi = rng.random(size=(N, p))
         Z = rng.normal(size=(N, m))

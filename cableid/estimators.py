@@ -9,9 +9,17 @@ Every estimator solves the linear parametric model ``z_k = Theta^T phi_k + noise
 - ``z_k`` is a scalar or a vector (m,).
 
 Interface: hyperparameters in ``__init__``; :meth:`reset` sets the initial estimate and
-covariance; :meth:`update` takes one sample; :meth:`fit` runs a whole run (vectorised where the
-maths allows) and gives the same estimate as looping :meth:`update`; learned state lives in
+covariance; :meth:`update` takes one sample; :meth:`fit` runs a whole run and gives the same
+estimate, history, ``P_`` and noise variance as looping :meth:`update`; learned state lives in
 trailing-underscore attributes ``theta_``, ``P_``, ``n_updates_``, ``history_``.
+
+Batch paths. :meth:`fit` runs the per-sample recursion compiled by numba (O(p^2) per sample, no
+(N, p, p) temporaries, several million samples/s for p <= 12). Without numba, and for short
+runs while numba is not yet imported (its start-up costs about a second; see
+:data:`_ENGINE`), it takes numpy paths vectorised over chunks of the run: the information form
+for RLS, a pairwise scan for the gradient law, the information-form block fold (or the filterpy
+loop) for the Kalman filter. Both paths are tested against looping :meth:`update` and against
+each other.
 
 Covariance. ``P_`` is the estimator's own matrix; :attr:`cov_` scales it by the noise variance
 estimated from the (normalised) prediction errors, so that for ``forgetting = 1`` it is the
@@ -19,9 +27,9 @@ least-squares covariance of the estimate: column j of ``Theta`` has covariance
 ``noise_var_[j] * P_``.
 
 The maths are exported as pure functions (:func:`rls_step`, :func:`gradient_step`,
-:func:`kalman_rw_step`) which the classes call, so both agree by construction; the Kalman
-filter's per-sample path goes through ``filterpy.kalman.KalmanFilter`` and a test checks it
-against :func:`kalman_rw_step`.
+:func:`kalman_rw_step`) which the classes' :meth:`update` call; the Kalman filter's
+:meth:`update` goes through ``filterpy.kalman.KalmanFilter``, and tests check its compiled batch
+path against filterpy and against :func:`kalman_rw_step`.
 """
 
 from __future__ import annotations
@@ -342,8 +350,11 @@ def _kalman_loop(
                 P[i, i] += qb
                 Pphi[i] += qb * Phi[n, i]
             if block > 1:
-                Pm[:, :] = P
-                th0[:, :] = thT
+                for i in range(p):
+                    for j in range(p):
+                        Pm[i, j] = P[i, j]
+                    for j in range(m):
+                        th0[j, i] = thT[j, i]
         s = r
         for i in range(p):
             s += Phi[n, i] * Pphi[i]
