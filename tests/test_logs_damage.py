@@ -79,6 +79,34 @@ def test_nan_in_json_written_by_python_json(tmp_path):
     assert back.length.shape == (499, 4)
 
 
+@pytest.mark.parametrize("empty_every", [7, 1])
+def test_velocity_empty_in_some_messages(tmp_path, empty_every):
+    # CONTRACT: velocity "may be empty" - per message too. The positions of those messages
+    # stand; the rates are interpolated (a few gaps) or left out (empty in most messages)
+    run = make_run(command=False)
+    msgs = joint_msgs(run, "cable_state")
+    gaps = list(range(3, len(msgs), empty_every)) if empty_every > 1 else list(range(len(msgs)))
+    gaps = gaps if empty_every > 1 else gaps[: len(msgs) * 3 // 4]
+    for k in gaps:
+        msgs[k][1]["velocity"] = []
+    back = read_run(write_mcap_json(tmp_path / "v.mcap", run, joint_override=msgs), ROBOT4)
+    rep = back.report.streams["cable_state"]
+    assert rep.nonfinite == 0 and back.length.shape == (500, 4)
+    np.testing.assert_array_equal(back.length, run.length)
+    np.testing.assert_array_equal(back.tension, run.tension)
+    if empty_every > 1:
+        assert rep.filled == {"velocity": len(gaps)}
+        keep = np.setdiff1d(np.arange(500), gaps)
+        np.testing.assert_array_equal(back.velocity[keep], run.velocity[keep])
+        k = gaps[5]
+        expect = 0.5 * (run.velocity[k - 1] + run.velocity[k + 1])  # evenly spaced stamps
+        np.testing.assert_allclose(back.velocity[k], expect, rtol=1e-6, atol=1e-9)
+        assert any("velocity empty in" in line for line in back.report.lines())
+    else:
+        assert back.velocity is None and rep.fields_dropped == ("velocity",)
+        assert any("not used" in line for line in back.report.lines())
+
+
 def test_out_of_order_and_duplicate_stamps(tmp_path):
     run = make_run(command=False)
     items = _items(run)

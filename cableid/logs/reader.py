@@ -301,10 +301,45 @@ class Scan:
     report: DamageReport
 
 
+def _optional_arrays(stamp: np.ndarray, velocity: np.ndarray | None,
+                     effort: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray | None,
+                                                         dict[str, int], tuple[str, ...]]:
+    """Cable-state ``velocity`` / ``effort`` that some messages left empty (CONTRACT: "may be
+    empty"): a sample whose array is empty (all NaN) is not damaged, its position stands. The
+    gaps are filled by linear interpolation in time; an array empty in over half of the
+    messages is dropped. Single NaN values stay NaN (damage, dropped by the caller)."""
+    filled: dict[str, int] = {}
+    dropped: list[str] = []
+    out: list[np.ndarray | None] = []
+    for name, arr in (("velocity", velocity), ("effort", effort)):
+        if arr is None:
+            out.append(None)
+            continue
+        empty = np.isnan(arr).all(axis=1)
+        k = int(empty.sum())
+        if k == 0:
+            out.append(arr)
+        elif 2 * k > empty.size:
+            dropped.append(name)
+            out.append(None)
+        else:
+            have = np.flatnonzero(~empty)
+            order = have[np.argsort(stamp[have], kind="stable")]
+            t = (stamp - stamp[order[0]]).astype(float)
+            arr = arr.copy()
+            for j in range(arr.shape[1]):
+                arr[empty, j] = np.interp(t[empty], t[order], arr[order, j])
+            filled[name] = k
+            out.append(arr)
+    return out[0], out[1], filled, tuple(dropped)
+
+
 def _clean(acc: _Accumulator, dimension: int, n: int) -> StreamData:
     stamp = np.concatenate(acc.stamps) if acc.stamps else np.empty(0, dtype=np.int64)
     velocity: np.ndarray | None = None
     effort: np.ndarray | None = None
+    filled: dict[str, int] = {}
+    dropped: tuple[str, ...] = ()
     values: np.ndarray
     if acc.role == "pose":
         values = acc.full_column(0, 3)
@@ -323,6 +358,7 @@ def _clean(acc: _Accumulator, dimension: int, n: int) -> StreamData:
                 raise LogError(f"topic {acc.topic}: field position (encoder cable length) is "
                                "empty in every message")
             values = position
+            velocity, effort, filled, dropped = _optional_arrays(stamp, velocity, effort)
             finite = np.isfinite(values).all(axis=1)
             for extra in (velocity, effort):
                 if extra is not None:
@@ -355,7 +391,7 @@ def _clean(acc: _Accumulator, dimension: int, n: int) -> StreamData:
     report = StreamReport(
         topic=acc.topic, messages=acc.messages, kept=int(stamp.size), nonfinite=nonfinite,
         reordered=reordered, duplicates=duplicates, log_time_stamps=acc.log_time_stamps,
-        encodings=tuple(sorted(acc.encodings)),
+        encodings=tuple(sorted(acc.encodings)), filled=filled, fields_dropped=dropped,
     )
     if stamp.size == 0:
         raise MissingStreamError(

@@ -33,6 +33,11 @@ class StreamReport:
         Samples whose stamp was zero, timed by the MCAP log time instead.
     encodings : tuple of str
         Message encodings seen on the topic (``"cdr"``, ``"json"``).
+    filled : dict of str to int
+        Optional arrays (``velocity``, ``effort``) that some messages left empty: how many
+        samples had them filled by linear interpolation in time.
+    fields_dropped : tuple of str
+        Optional arrays left out of the run because most messages (over half) had them empty.
     """
 
     topic: str
@@ -43,11 +48,14 @@ class StreamReport:
     duplicates: int = 0
     log_time_stamps: int = 0
     encodings: tuple[str, ...] = ()
+    filled: dict[str, int] = field(default_factory=dict)
+    fields_dropped: tuple[str, ...] = ()
 
     @property
     def damaged(self) -> bool:
-        """True when samples were dropped or reordered."""
-        return bool(self.nonfinite or self.reordered or self.duplicates)
+        """True when samples were dropped, reordered or filled in."""
+        return bool(self.nonfinite or self.reordered or self.duplicates or self.filled
+                    or self.fields_dropped)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (TOML/JSON friendly)."""
@@ -59,6 +67,8 @@ class StreamReport:
             "reordered": self.reordered,
             "duplicate_stamps_dropped": self.duplicates,
             "log_time_stamps": self.log_time_stamps,
+            "filled": dict(self.filled),
+            "fields_dropped": list(self.fields_dropped),
         }
 
 
@@ -103,6 +113,11 @@ class DamageReport:
             if s.nonfinite:
                 out.append(f"{s.topic}: dropped {s.nonfinite} of {s.messages} samples with NaN, "
                            "infinite or missing values")
+            for name, k in s.filled.items():
+                out.append(f"{s.topic}: {name} empty in {k} of {s.messages} messages; filled "
+                           "by interpolation in time")
+            for name in s.fields_dropped:
+                out.append(f"{s.topic}: {name} empty in most messages; not used")
             if s.reordered:
                 out.append(f"{s.topic}: {s.reordered} samples out of order; sorted by stamp")
             if s.duplicates:
