@@ -973,7 +973,9 @@ class KalmanRW(RecursiveEstimator):
 
     def _fit_blocks_numpy(self, Phi: Array, Z: Array, every: int) -> KalmanRW:
         """Block filter without numba: each block's information ``sum phi phi^T / r``,
-        ``sum phi z^T / r`` added to the prior's in one update."""
+        ``sum phi z^T / r`` added to the prior's in one update, in square-root form (QR of
+        the stacked prior factor ``chol(P + q block I)^-1`` and block rows ``phi / sqrt(r)``:
+        the conditioning of the covariance, not of its square, as the per-sample filter)."""
         N, p = Phi.shape
         vec = self.theta_.ndim == 1
         theta = self.theta_[:, None] if vec else self.theta_.copy()
@@ -982,17 +984,21 @@ class KalmanRW(RecursiveEstimator):
         hist = np.empty((N // every, *theta.shape))
         sse = np.zeros(theta.shape[1])
         eye = np.eye(p)
+        sr = math.sqrt(self.r)
         for lo in range(0, N, self.block):
             hi = min(N, lo + self.block)
             ph, zb = Phi[lo:hi], Zm[lo:hi]
             Pm = P + self.q * (hi - lo) * eye
+            Pm = 0.5 * (Pm + Pm.T)
             err = zb - ph @ theta
             # innovation variance of each sample under the block prior, for the noise estimate
             s = np.einsum("np,pq,nq->n", ph, Pm, ph) + self.r
             sse += np.sum(np.square(err) * (self.r / s)[:, None], axis=0)
-            S_post = np.linalg.inv(Pm) + (ph.T @ ph) / self.r
-            P = np.linalg.inv(S_post)
-            theta = P @ (np.linalg.solve(Pm, theta) + (ph.T @ zb) / self.r)
+            W0 = np.linalg.solve(np.linalg.cholesky(Pm), eye)  # W0^T W0 = Pm^-1
+            Q, R = np.linalg.qr(np.vstack([W0, ph / sr]))
+            Rinv = np.linalg.solve(R, eye)
+            theta = theta + Rinv @ (Q[p:].T @ (err / sr))
+            P = Rinv @ Rinv.T
             j0 = _first_kept(lo, every)
             j1 = hi // every
             hist[j0:j1] = theta

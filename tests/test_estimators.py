@@ -292,14 +292,14 @@ def test_compiled_kalman_matches_filterpy_and_pure_function(p):
 
 
 @pytest.mark.parametrize("block", [3, 10, 40])
-def test_compiled_block_filter_equals_per_sample_filter_for_constant_parameters(block):
+def test_block_filter_equals_per_sample_filter_for_constant_parameters(block, engine):
     # q = 0: folding a block is exact, so the block-end estimates are the per-sample filter's,
-    # also for blocks shorter than p (where the numpy information form loses digits)
+    # also for blocks shorter than p
     rng = np.random.default_rng(50 + block)
     p = 12
     _, Phi, Z = _data(rng, n=400, p=p, m=2)
     a = KalmanRW(q=0.0, r=1e-2, p0=1e3, block=block).reset(np.zeros((p, 2))).fit(Phi, Z)
-    b = KalmanRW(q=0.0, r=1e-2, p0=1e3).reset(np.zeros((p, 2))).fit(Phi, Z)
+    b = KalmanRW(q=0.0, r=1e-2, p0=1e3).reset(np.zeros((p, 2))).fit(Phi, Z)  # numpy: filterpy
     ends = np.minimum(np.arange(400) // block * block + block - 1, 399)
     _close(a.history_, b.history_[ends], 1e-9)
     _close(a.P_, b.P_, 1e-9)
