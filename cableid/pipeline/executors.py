@@ -18,14 +18,18 @@ batch order whatever order they complete in.
 from __future__ import annotations
 
 import contextlib
+import functools
+import math
 import multiprocessing
 import os
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any, Protocol
+from typing import Any, Protocol, Self
 
 from cableid.errors import PipelineError
+from cableid.pipeline.timing import ExecutorTimings, timed_call, warm_up
 
 EXECUTORS = ("process", "dask", "serial")
 """Names accepted by :func:`make_executor`."""
@@ -34,17 +38,32 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 class Executor(Protocol):
-    """Maps a picklable function over tasks, yielding ``(index, result)`` as they complete."""
+    """Maps a picklable function over tasks, yielding ``(index, result)`` as they complete.
+
+    As a context manager, the workers (pool, cluster) stay up between :meth:`imap` and
+    :meth:`map` calls until the block ends.
+    """
 
     name: str
     workers: int
+    timings: ExecutorTimings | None
+    """The timeline of the last :meth:`imap` call (``None`` before the first)."""
+
+    def __enter__(self) -> Self: ...
+
+    def __exit__(self, *exc: object) -> None: ...
 
     def imap(
         self, fn: Callable[[Any], Any], tasks: Sequence[Any],
-        on_error: Callable[[int, BaseException], Any],
+        on_error: Callable[[int, BaseException], Any], *, order: Sequence[int] | None = None,
     ) -> Iterator[tuple[int, Any]]:
         """Yield ``(i, fn(tasks[i]))`` in completion order; a task whose worker died yields
-        ``(i, on_error(i, exc))`` instead."""
+        ``(i, on_error(i, exc))`` instead. ``order`` is the order in which to start the tasks
+        (longest first keeps the idle tail short)."""
+        ...
+
+    def map(self, fn: Callable[..., Any], kwargs: Sequence[dict[str, Any]]) -> list[Any]:
+        """``[fn(**kw) for kw in kwargs]`` on the workers, in order."""
         ...
 
 
@@ -61,14 +80,34 @@ class SerialExecutor:
 
     name = "serial"
 
-    def __init__(self, workers: int | None = None) -> None:
-        del workers
+    def __init__(self, workers: int | None = None, *, warm: Sequence[str] = ()) -> None:
+        del workers, warm
         self.workers = 1
+        self.timings: ExecutorTimings | None = None
 
-    def imap(self, fn, tasks, on_error):  # type: ignore[no-untyped-def]
-        """Yield ``(i, fn(tasks[i]))`` for each task in order."""
+    def __enter__(self) -> SerialExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
+    def imap(self, fn, tasks, on_error, *, order=None):  # type: ignore[no-untyped-def]
+        """Yield ``(i, fn(tasks[i]))`` for each task, in index order (``order`` is ignored:
+        one at a time, the order changes nothing)."""
+        self.timings = timings = ExecutorTimings(self.name, 1)
+        timings.ready = time.time()
+        cpu0 = time.process_time()
         for i, task in enumerate(tasks):
-            yield i, fn(task)
+            result, timing = timed_call(fn, i, task)
+            timings.tasks.append(timing)
+            timings.finished = time.time()
+            timings.main_cpu = time.process_time() - cpu0
+            yield i, result
+        timings.closed = time.time()
+
+    def map(self, fn: Callable[..., Any], kwargs: Sequence[dict[str, Any]]) -> list[Any]:
+        """``[fn(**kw) for kw in kwargs]`` here."""
+        return [fn(**kw) for kw in kwargs]
 
 
 @contextlib.contextmanager
@@ -87,8 +126,45 @@ def _single_threaded_blas() -> Iterator[None]:
                 os.environ[k] = v
 
 
+_FAST_EXIT_INSTALLED = False
+
+
+def _fast_exit() -> None:  # pragma: no cover - runs at a worker's interpreter exit
+    """Leave without tearing the interpreter down (0.5 s of module clean-up per worker)."""
+    import logging
+    import sys
+
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    logging.shutdown()
+    os._exit(0)
+
+
+def init_worker(modules: tuple[str, ...] = (), fast_exit: bool = True) -> None:
+    """Start-up of a worker process of ours: import ``modules`` up front (timed, reported with
+    the worker's first task) and, with ``fast_exit``, skip the interpreter's clean-up when the
+    process ends (every output is written and closed by then). Never raises."""
+    global _FAST_EXIT_INSTALLED
+    if fast_exit and not _FAST_EXIT_INSTALLED:
+        import atexit
+
+        atexit.register(_fast_exit)
+        _FAST_EXIT_INSTALLED = True
+    warm_up(modules)
+
+
+def _call(fn: Callable[..., Any], kwargs: dict[str, Any]) -> Any:
+    return fn(**kwargs)
+
+
 class ProcessExecutor:
     """A local pool of worker processes (``concurrent.futures``, ``spawn`` start method).
+
+    Use it as a context manager to keep the pool for :meth:`map` after :meth:`imap` (the batch
+    plots of the report); :meth:`imap` alone opens and closes its own pool. Workers import
+    ``warm`` when they start, run single-threaded BLAS, and skip the interpreter's clean-up
+    when they exit.
 
     A worker that dies (segfault, out-of-memory killer, ``os._exit``) breaks the pool and every
     unfinished task with it. The unfinished tasks are then run again one at a time in a
@@ -98,41 +174,113 @@ class ProcessExecutor:
 
     name = "process"
 
-    def __init__(self, workers: int | None = None) -> None:
+    def __init__(self, workers: int | None = None, *, warm: Sequence[str] = ()) -> None:
         self.workers = int(workers) if workers else default_workers()
         if self.workers < 1:
             raise PipelineError(f"--workers must be at least 1, got {workers}")
+        self.warm = tuple(warm)
+        self.timings: ExecutorTimings | None = None
+        self._pool: ProcessPoolExecutor | None = None
+        self._size = 0
+        self._entered = False
 
-    def imap(self, fn, tasks, on_error):  # type: ignore[no-untyped-def]
-        """Yield ``(i, fn(tasks[i]))`` in completion order."""
-        ctx = multiprocessing.get_context("spawn")
-        pending = list(range(len(tasks)))
+    def __enter__(self) -> ProcessExecutor:
+        self._entered = True
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._entered = False
+        self.close()
+
+    def _get_pool(self, n: int) -> ProcessPoolExecutor:
+        if self._pool is not None and self._size != n:
+            self.close()
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(
+                n, mp_context=multiprocessing.get_context("spawn"), initializer=init_worker,
+                initargs=(self.warm,))
+            self._size = n
+        return self._pool
+
+    def close(self) -> None:
+        """Shut the pool down (waits for the workers to exit)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+            if self.timings is not None:
+                self.timings.closed = time.time()
+
+    def imap(self, fn, tasks, on_error, *, order=None):  # type: ignore[no-untyped-def]
+        """Yield ``(i, fn(tasks[i]))`` in completion order; submit in ``order`` (default:
+        index order)."""
+        self.timings = timings = ExecutorTimings(self.name, self.workers)
+        cpu0 = time.process_time()
+        pending = list(range(len(tasks))) if order is None else list(order)
+        call = functools.partial(timed_call, fn)
         isolated = False
-        while pending:
-            n = 1 if isolated else min(self.workers, len(pending))
-            broken: list[int] = []
-            with _single_threaded_blas(), ProcessPoolExecutor(n, mp_context=ctx) as pool:
-                futures = {pool.submit(fn, tasks[i]): i for i in pending}
+        try:
+            while pending:
+                n = 1 if isolated else min(self.workers, len(pending))
+                broken: list[int] = []
+                # the workers start at the first submit and inherit the environment then
+                with _single_threaded_blas():
+                    pool = self._get_pool(n)
+                    if math.isnan(timings.ready):
+                        timings.ready = time.time()
+                    futures = {pool.submit(call, i, tasks[i]): i for i in pending}
                 not_done = set(futures)
                 while not_done:
                     done, not_done = wait(not_done, return_when=FIRST_COMPLETED)
                     for fut in done:
                         i = futures[fut]
                         try:
-                            result = fut.result()
+                            result, timing = fut.result()
                         except BrokenProcessPool:
                             broken.append(i)
                         except Exception as err:  # noqa: BLE001 - e.g. unpicklable result
                             yield i, on_error(i, err)
                         else:
+                            timings.tasks.append(timing)
+                            timings.finished = time.time()
+                            timings.main_cpu = time.process_time() - cpu0
                             yield i, result
-            broken.sort()
-            if broken and isolated:
-                # one worker, tasks in submission order: the first unfinished one broke it
-                culprit = broken.pop(0)
-                yield culprit, on_error(culprit, BrokenProcessPool(
-                    "the worker process died while running this task"))
-            pending, isolated = broken, isolated or bool(broken)
+                if broken:
+                    self.close()
+                # the order they were submitted in
+                position = {i: k for k, i in enumerate(pending)}
+                broken.sort(key=position.__getitem__)
+                if broken and isolated:
+                    # one worker, tasks in submission order: the first unfinished one broke it
+                    culprit = broken.pop(0)
+                    yield culprit, on_error(culprit, BrokenProcessPool(
+                        "the worker process died while running this task"))
+                pending, isolated = broken, isolated or bool(broken)
+        finally:
+            if not self._entered:
+                self.close()
+
+    def map(self, fn: Callable[..., Any], kwargs: Sequence[dict[str, Any]]) -> list[Any]:
+        """``[fn(**kw) for kw in kwargs]`` on the pool's workers (the open pool if any)."""
+        with _single_threaded_blas():
+            pool = self._get_pool(max(1, min(self.workers, len(kwargs))))
+            futures = [pool.submit(_call, fn, kw) for kw in kwargs]
+        try:
+            return [f.result() for f in futures]
+        finally:
+            if not self._entered:
+                self.close()
+
+
+DASK_LOCAL_CONFIG: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+"""Settings of the ``LocalCluster`` this executor starts. Dask's statistical profiler (a
+thread sampling the task's stack every 10 ms) and its 20 ms event-loop tick wake the worker
+process constantly and compete with the task for the GIL: measured, they cost a run 5-10 %
+more CPU than in a process-pool worker; with these settings 2 %."""
 
 
 class DaskExecutor:
@@ -145,22 +293,53 @@ class DaskExecutor:
         existing scheduler.
     scheduler : str, optional
         Address of an existing scheduler (``tcp://host:8786``); without it a
-        ``LocalCluster(n_workers, threads_per_worker=1, processes=True)`` is started and closed.
+        ``LocalCluster(n_workers, threads_per_worker=1, processes=True)`` is started (with
+        :data:`DASK_LOCAL_CONFIG`, no dashboard, workers importing ``warm`` up front) and
+        closed afterwards.
+    warm : sequence of str
+        Modules the ``LocalCluster`` workers import before their first task.
+
+    Use it as a context manager to keep the cluster for :meth:`map` after :meth:`imap`.
     """
 
     name = "dask"
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
+    def __init__(self, workers: int | None = None, scheduler: str | None = None, *,
+                 warm: Sequence[str] = ()) -> None:
         self.workers = int(workers) if workers else default_workers()
         self.scheduler = scheduler
+        self.warm = tuple(warm)
+        self.timings: ExecutorTimings | None = None
+        self._stack: contextlib.ExitStack | None = None
+        self._client: Any = None
+        self._entered = False
 
-    @contextlib.contextmanager
-    def _client(self, n_tasks: int) -> Iterator[Any]:
+    def __enter__(self) -> DaskExecutor:
+        self._entered = True
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._entered = False
+        self.close()
+
+    def close(self) -> None:
+        """Disconnect; close the ``LocalCluster`` if this executor started it."""
+        if self._stack is not None:
+            stack, self._stack, self._client = self._stack, None, None
+            stack.close()
+            if self.timings is not None:
+                self.timings.closed = time.time()
+
+    def _connect(self, n_tasks: int) -> Any:
+        if self._client is not None:
+            return self._client
         import logging
 
+        import dask
         from distributed import Client, LocalCluster
 
         logging.getLogger("distributed").setLevel(logging.ERROR)
+        stack = contextlib.ExitStack()
         if self.scheduler:
             _check_reachable(self.scheduler)
             try:
@@ -169,18 +348,25 @@ class DaskExecutor:
                 raise PipelineError(
                     f"cannot connect to the Dask scheduler {self.scheduler!r} ({err})"
                 ) from None
-            with client:
-                yield client
-            return
-        n = max(1, min(self.workers, n_tasks))
-        with _single_threaded_blas(), \
-                LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                             dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
-                Client(cluster) as client:
-            yield client
+            stack.enter_context(client)
+        else:
+            n = max(1, min(self.workers, n_tasks))
+            try:
+                with _single_threaded_blas(), dask.config.set(DASK_LOCAL_CONFIG):
+                    cluster = stack.enter_context(LocalCluster(
+                        n_workers=n, threads_per_worker=1, processes=True,
+                        dashboard_address=None, silence_logs=logging.ERROR))
+                    client = stack.enter_context(Client(cluster))
+                client.run(init_worker, self.warm)
+            except BaseException:
+                stack.close()
+                raise
+        self._stack, self._client = stack, client
+        return client
 
-    def imap(self, fn, tasks, on_error):  # type: ignore[no-untyped-def]
-        """Yield ``(i, fn(tasks[i]))`` in completion order."""
+    def imap(self, fn, tasks, on_error, *, order=None):  # type: ignore[no-untyped-def]
+        """Yield ``(i, fn(tasks[i]))`` in completion order; ``order`` (default: index order)
+        is the order of the tasks' priorities."""
         from distributed import as_completed
 
         if not tasks:
@@ -188,18 +374,41 @@ class DaskExecutor:
         import uuid
 
         batch = uuid.uuid4().hex[:12]   # unique keys: batches may share a scheduler
-        with self._client(len(tasks)) as client:
-            futures = client.map(fn, list(tasks), pure=False,
-                                 key=[f"cableid-{batch}-run-{i}" for i in range(len(tasks))])
-            index = {f.key: i for i, f in enumerate(futures)}
+        self.timings = timings = ExecutorTimings(self.name, self.workers)
+        cpu0 = time.process_time()
+        order = list(range(len(tasks))) if order is None else list(order)
+        try:
+            client = self._connect(len(tasks))
+            timings.ready = time.time()
+            # client.map gives the tasks decreasing priority in list order
+            futures = client.map(functools.partial(timed_call, fn), order,
+                                 [tasks[i] for i in order], pure=False,
+                                 key=[f"cableid-{batch}-run-{i}" for i in order])
+            index = {f.key: i for f, i in zip(futures, order, strict=True)}
             for fut in as_completed(futures):
                 i = index[fut.key]
                 try:
-                    result = fut.result()
+                    result, timing = fut.result()
                 except Exception as err:  # noqa: BLE001 - a worker died (KilledWorker ...)
                     yield i, on_error(i, err)
                 else:
+                    timings.tasks.append(timing)
+                    timings.finished = time.time()
+                    timings.main_cpu = time.process_time() - cpu0
                     yield i, result
+        finally:
+            if not self._entered:
+                self.close()
+
+    def map(self, fn: Callable[..., Any], kwargs: Sequence[dict[str, Any]]) -> list[Any]:
+        """``[fn(**kw) for kw in kwargs]`` on the cluster's workers."""
+        try:
+            client = self._connect(len(kwargs))
+            futures = client.map(_call, [fn] * len(kwargs), list(kwargs), pure=False)
+            return list(client.gather(futures))
+        finally:
+            if not self._entered:
+                self.close()
 
 
 def _check_reachable(address: str) -> None:
@@ -220,7 +429,7 @@ def _check_reachable(address: str) -> None:
 
 
 def make_executor(name: str = "process", *, workers: int | None = None,
-                  scheduler: str | None = None) -> Executor:
+                  scheduler: str | None = None, warm: Sequence[str] = ()) -> Executor:
     """The executor called ``name``.
 
     Raises
@@ -237,16 +446,18 @@ def make_executor(name: str = "process", *, workers: int | None = None,
     if name == "serial":
         return SerialExecutor(workers)
     if name == "process":
-        return ProcessExecutor(workers)
-    return DaskExecutor(workers, scheduler)
+        return ProcessExecutor(workers, warm=warm)
+    return DaskExecutor(workers, scheduler, warm=warm)
 
 
 __all__ = [
+    "DASK_LOCAL_CONFIG",
     "EXECUTORS",
     "DaskExecutor",
     "Executor",
     "ProcessExecutor",
     "SerialExecutor",
     "default_workers",
+    "init_worker",
     "make_executor",
 ]

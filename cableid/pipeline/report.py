@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import html
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -283,11 +283,20 @@ def run_html(r: RunResult, batch: BatchResult, base: Path) -> str:
                       *_run_html(r, batch, base), "</body></html>"])
 
 
-def batch_plots(batch: BatchResult) -> dict[str, Path]:
-    """Batch-level PNGs: anchor error and validation error, nominal vs calibrated, per run."""
+PlotMap = Callable[[Callable[..., Any], Sequence[dict[str, Any]]], list[Any]]
+"""``plot_map(fn, kwargs)`` -> ``[fn(**kw) for kw in kwargs]``, possibly on worker processes."""
+
+
+def batch_plots(batch: BatchResult, plot_map: PlotMap | None = None) -> dict[str, Path]:
+    """Batch-level PNGs: anchor error and validation error, nominal vs calibrated, per run.
+
+    ``plot_map`` draws them (for example in parallel on the batch's workers, which have
+    matplotlib loaded already); if it fails they are drawn here.
+    """
     from cableid.pipeline import plots
 
-    out: dict[str, Path] = {}
+    kinds: list[str] = []
+    jobs: list[dict[str, Any]] = []
     pairs = (
         ("anchor_error", "anchor_error_nominal", "anchor_error_calibrated",
          "largest anchor error [m]", "Anchor error before and after calibration"),
@@ -298,12 +307,21 @@ def batch_plots(batch: BatchResult) -> dict[str, Path]:
         runs = [r for r in batch.runs if before in r.metrics and after in r.metrics]
         if not runs:
             continue
-        out[kind] = plots.batch_plot(
-            batch.out / "plots" / f"{kind}.png", [r.name for r in runs],
-            [max(r.metrics[before], 1e-9) for r in runs],
-            [max(r.metrics[after], 1e-9) for r in runs], ylabel=ylabel, title=title,
-        )
-    return out
+        kinds.append(kind)
+        jobs.append({"path": batch.out / "plots" / f"{kind}.png",
+                     "runs": [r.name for r in runs],
+                     "before": [max(r.metrics[before], 1e-9) for r in runs],
+                     "after": [max(r.metrics[after], 1e-9) for r in runs],
+                     "ylabel": ylabel, "title": title})
+    paths: list[Any] | None = None
+    if plot_map is not None and jobs:
+        try:
+            paths = plot_map(plots.batch_plot, jobs)
+        except Exception:  # noqa: BLE001 - e.g. the workers are gone: draw them here
+            paths = None
+    if paths is None:
+        paths = [plots.batch_plot(**job) for job in jobs]
+    return {kind: Path(path) for kind, path in zip(kinds, paths, strict=True)}
 
 
 def _write_text(path: Path, text: str) -> Path:
@@ -313,8 +331,10 @@ def _write_text(path: Path, text: str) -> Path:
 
 
 def write_reports(batch: BatchResult, *, html_report: bool = True,
-                  plots: bool = True) -> dict[str, Path]:
+                  plots: bool = True, plot_map: PlotMap | None = None) -> dict[str, Path]:
     """Write the batch's reports into ``batch.out``.
+
+    ``plot_map`` draws the batch plots (see :func:`batch_plots`).
 
     Returns
     -------
@@ -323,7 +343,7 @@ def write_reports(batch: BatchResult, *, html_report: bool = True,
     """
     out = Path(batch.out)
     out.mkdir(parents=True, exist_ok=True)
-    pngs = batch_plots(batch) if plots else {}
+    pngs = batch_plots(batch, plot_map) if plots else {}
     written: dict[str, Path] = {f"plot_{k}": v for k, v in pngs.items()}
     for r in batch.runs:
         run_dir = out / "runs" / _slug(r.name)

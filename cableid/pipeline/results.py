@@ -15,6 +15,7 @@ from typing import Any
 import pandas as pd
 
 from cableid.pipeline.gates import GateOutcome
+from cableid.pipeline.timing import TaskTiming
 
 
 @dataclass(frozen=True)
@@ -113,7 +114,14 @@ class BatchResult:
     reports : dict of str to Path
         Report files written (``markdown``, ``html``, ``json``, plots ...).
     elapsed : float
-        Wall-clock time of the batch [s].
+        Wall-clock time of the batch's runs and gates [s] (``timings`` has the rest).
+    timings : dict of str to float
+        Where the time went [s], for throughput diagnostics: the main process's phases
+        (``prepare.wall``, ``execute.wall``, ``report.wall`` and their ``.cpu``) and the
+        executor's overheads (``executor.startup``, ``executor.tail_idle`` ...; see
+        :meth:`cableid.pipeline.timing.ExecutorTimings.summary`). Not in ``batch.json``.
+    task_timings : tuple of TaskTiming
+        When, where and at what CPU cost each run executed.
     """
 
     name: str
@@ -124,6 +132,8 @@ class BatchResult:
     gates: tuple[GateOutcome, ...]
     reports: Mapping[str, Path] = field(default_factory=dict)
     elapsed: float = 0.0
+    timings: Mapping[str, float] = field(default_factory=dict)
+    task_timings: tuple[TaskTiming, ...] = ()
 
     @property
     def passed(self) -> bool:

@@ -17,8 +17,9 @@ from cableid.pipeline.executors import make_executor
 from cableid.pipeline.gates import evaluate_gates
 from cableid.pipeline.report import write_reports
 from cableid.pipeline.results import BatchResult, RunResult
+from cableid.pipeline.schedule import longest_first
 from cableid.pipeline.spec import RunTask, expand_runs, load_pipeline
-from cableid.pipeline.steps import run_task
+from cableid.pipeline.steps import run_task, worker_modules
 
 EXIT_OK = 0
 EXIT_GATE_FAILED = 1
@@ -71,46 +72,78 @@ def run_pipeline(
     PipelineError, InputFileNotFoundError
         On a bad pipeline file or executor options; nothing is written then.
     """
+    clock = _Phases()
     spec = load_pipeline(path)
-    ex = make_executor(executor, workers=workers, scheduler=scheduler)
+    warm = worker_modules([s.step for s in spec.steps], spec.outputs.plots)
+    ex = make_executor(executor, workers=workers, scheduler=scheduler, warm=warm)
     out = Path(out).resolve()
     if out.exists() and not out.is_dir():
         raise PipelineError(f"output directory {out} exists and is not a directory")
     tasks = expand_runs(spec, out)
+    order = longest_first(tasks)
+    clock.mark("prepare")
     t0 = time.perf_counter()
     results: list[RunResult | None] = [None] * len(tasks)
     on_error = _worker_died(tasks)
-    if progress:
-        from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-        )
+    with ex:   # the workers stay up for the batch plots
+        if progress:
+            from rich.console import Console
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+            )
 
-        bar = Progress(TextColumn(f"[bold]{spec.name}[/] ({ex.name})"), BarColumn(),
-                       MofNCompleteColumn(), TimeElapsedColumn(),
-                       TextColumn("{task.description}"),
-                       console=Console(stderr=True), transient=False)
-        with bar:
-            job = bar.add_task("", total=len(tasks))
-            for i, res in ex.imap(run_task, tasks, on_error):
+            bar = Progress(TextColumn(f"[bold]{spec.name}[/] ({ex.name})"), BarColumn(),
+                           MofNCompleteColumn(), TimeElapsedColumn(),
+                           TextColumn("{task.description}"),
+                           console=Console(stderr=True), transient=False)
+            with bar:
+                job = bar.add_task("", total=len(tasks))
+                for i, res in ex.imap(run_task, tasks, on_error, order=order):
+                    results[i] = res
+                    mark = "ok" if res.ok else "[red]error[/]"
+                    bar.update(job, advance=1, description=f"{res.name} {mark}")
+        else:
+            for i, res in ex.imap(run_task, tasks, on_error, order=order):
                 results[i] = res
-                mark = "ok" if res.ok else "[red]error[/]"
-                bar.update(job, advance=1, description=f"{res.name} {mark}")
-    else:
-        for i, res in ex.imap(run_task, tasks, on_error):
-            results[i] = res
-    runs = tuple(r if r is not None else on_error(i, RuntimeError("no result"))
-                 for i, r in enumerate(results))
-    gates = evaluate_gates(runs, spec.gates)
-    batch = BatchResult(name=spec.name, pipeline=spec.path, out=out, executor=ex.name,
-                        runs=runs, gates=gates, elapsed=time.perf_counter() - t0)
-    reports = write_reports(batch, html_report=spec.outputs.html, plots=spec.outputs.plots)
+        clock.mark("execute")
+        runs = tuple(r if r is not None else on_error(i, RuntimeError("no result"))
+                     for i, r in enumerate(results))
+        gates = evaluate_gates(runs, spec.gates)
+        batch = BatchResult(name=spec.name, pipeline=spec.path, out=out, executor=ex.name,
+                            runs=runs, gates=gates, elapsed=time.perf_counter() - t0)
+        reports = write_reports(batch, html_report=spec.outputs.html,
+                                plots=spec.outputs.plots, plot_map=ex.map)
+        clock.mark("report")
+    clock.mark("close")
+    timings = clock.as_dict()
+    if ex.timings is not None:
+        timings.update({f"executor.{k}": v for k, v in ex.timings.summary().items()})
     return BatchResult(name=batch.name, pipeline=batch.pipeline, out=out, executor=ex.name,
-                       runs=runs, gates=gates, reports=reports, elapsed=batch.elapsed)
+                       runs=runs, gates=gates, reports=reports,
+                       elapsed=batch.elapsed, timings=timings,
+                       task_timings=tuple(ex.timings.tasks if ex.timings is not None else ()))
+
+
+class _Phases:
+    """Wall and CPU time of the main process's phases (``prepare``, ``execute``, ``report``,
+    ``close``: the workers shutting down)."""
+
+    def __init__(self) -> None:
+        self._wall, self._cpu = time.perf_counter(), time.process_time()
+        self._marks: dict[str, float] = {}
+
+    def mark(self, phase: str) -> None:
+        wall, cpu = time.perf_counter(), time.process_time()
+        self._marks[f"{phase}.wall"] = wall - self._wall
+        self._marks[f"{phase}.cpu"] = cpu - self._cpu
+        self._wall, self._cpu = wall, cpu
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self._marks)
 
 
 def run_pipeline_command(path: str | Path, out: str | Path, **kw: object) -> int:

@@ -29,7 +29,7 @@ import inspect
 import math
 import time
 import traceback
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -208,6 +208,25 @@ def resolve_step(name: str) -> StepFunction:
     )
 
 
+_REAL_STEP_MODULES = ("cableid.logs", "cableid.identification", "cableid.simulation",
+                      "cableid.synthetic", "cableid.workspace")
+
+
+def worker_modules(steps: Sequence[str], plots: bool) -> tuple[str, ...]:
+    """Modules a worker imports before its first run of these steps (its warm-up).
+
+    The built-in science steps need the log reader, identification, simulator and workspace
+    modules, plots need matplotlib, and a ``"package.module:function"`` step its module.
+    """
+    mods = ["cableid.pipeline.steps"]
+    if any(s in ("simulate", "identify", "validate") for s in steps):
+        mods += _REAL_STEP_MODULES
+    mods += [s.partition(":")[0] for s in steps if ":" in s]
+    if plots:
+        mods.append("matplotlib.pyplot")
+    return tuple(dict.fromkeys(mods))
+
+
 def step_parameters(name: str) -> tuple[str, ...]:
     """Keyword parameters a step accepts (for validating pipeline files)."""
     sig = inspect.signature(resolve_step(name))
@@ -317,4 +336,5 @@ __all__ = [
     "toy_fit",
     "toy_raise",
     "validate_step",
+    "worker_modules",
 ]
