@@ -5,7 +5,13 @@ and with a Dask ``LocalCluster`` of the same size, the speed-ups, and whether th
 identical (``--json FILE`` also writes the figures). Targets (issue 6):
 process pool >= 1.7x one worker on 2 cores; Dask within 20 % of the process pool.
 
-Usage: ``python benchmarks/bench_pipeline.py [--logs 20] [--duration 60] [--keep DIR]``
+Usage: ``python benchmarks/bench_pipeline.py [--quick] [--logs 20] [--duration 60]
+[--configs process-1,process-N,dask-N] [--keep DIR] [--json FILE]``
+
+Each configuration also prints where its wall time went, measured directly (meaningful on a
+loaded machine, when the wall times are not): the main process's phases, every worker-second
+split into tasks, waiting for the first task (start-up, imports), gaps between tasks, the
+idle tail at the end and shut-down, and the CPU the workers spent before their first task.
 """
 
 from __future__ import annotations
@@ -117,36 +123,88 @@ def machine_parallelism(workers: int) -> float:
     return workers * one / many
 
 
+def breakdown(key: str, batch) -> str:  # type: ignore[no-untyped-def]
+    """Where the wall time of one configuration went (the overheads, measured directly)."""
+    t = dict(batch.timings)
+    g = t.get
+    k = int(g("executor.n_workers_used", 1))
+    total = sum(g(f"{p}.wall", 0.0) for p in ("prepare", "execute", "report", "close"))
+    lines = [
+        f"  {key}: {total:.1f} s = prepare {g('prepare.wall', 0):.2f} + execute "
+        f"{g('execute.wall', 0):.2f} + report {g('report.wall', 0):.2f} + close "
+        f"{g('close.wall', 0):.2f} (main process; its CPU in report "
+        f"{g('report.cpu', 0):.2f} s, in close {g('close.cpu', 0):.2f} s)",
+        f"    {k} worker(s) x {g('executor.wall', 0):.2f} s = "
+        f"{k * g('executor.wall', 0):.1f} worker-s: tasks {g('executor.task_wall', 0):.1f}"
+        f" + before first task {g('executor.idle_before_first', 0):.2f}"
+        f" + gaps {g('executor.gaps', 0):.2f} + tail {g('executor.tail_idle', 0):.2f}"
+        f" + after last {g('executor.idle_after_last', 0):.2f}",
+        f"    start-up: pool/cluster object {g('executor.startup', 0):.2f} s, first task "
+        f"at {g('executor.first_task_mean', 0):.2f} s (max {g('executor.first_task_max', 0):.2f}),"
+        f" worker CPU before it {g('executor.worker_boot_cpu', 0):.2f} s (warm-up wall "
+        f"{g('executor.warm_up_wall', float('nan')):.2f} s, CPU "
+        f"{g('executor.warm_up_cpu', float('nan')):.2f} s), first task extra CPU "
+        f"{g('executor.first_task_extra_cpu', float('nan')):.2f} s",
+        f"    tasks: CPU {g('executor.task_cpu', 0):.1f} s, wall "
+        f"{g('executor.task_wall', 0):.1f} s; main-process CPU while executing "
+        f"{g('executor.main_cpu', 0):.2f} s",
+    ]
+    return "\n".join(lines)
+
+
+def load_text() -> str:
+    one, five, _ = os.getloadavg()
+    return f"load average {one:.2f} (1 min), {five:.2f} (5 min)"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--logs", type=int, default=20)
-    parser.add_argument("--duration", type=float, default=60.0, help="log length [s]")
-    parser.add_argument("--validate-duration", type=float, default=40.0)
+    parser.add_argument("--logs", type=int, default=None, help="number of logs (default 20)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="log length [s] (default 60)")
+    parser.add_argument("--validate-duration", type=float, default=None,
+                        help="closed-loop validation length [s] (default 40)")
+    parser.add_argument("--quick", action="store_true",
+                        help="8 logs of 20 s, 10 s validation: for iterating on the executors "
+                             "(the overhead breakdown is the useful part)")
+    parser.add_argument("--configs", default=None,
+                        help="comma-separated subset of process-1,process-N,dask-N,serial-1")
     parser.add_argument("--no-plots", action="store_true")
-    parser.add_argument("--keep", type=Path, default=None, help="keep the logs/outputs here")
+    parser.add_argument("--keep", type=Path, default=None,
+                        help="keep the logs/outputs here (logs are reused when present)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
+    quick = (8, 20.0, 10.0) if args.quick else (20, 60.0, 40.0)
+    n_logs = args.logs or quick[0]
+    duration = args.duration or quick[1]
+    vdur = args.validate_duration or quick[2]
 
     from cableid.pipeline import run_pipeline
     from cableid.pipeline.executors import default_workers
 
     cores = default_workers()
+    print(load_text())
     with tempfile.TemporaryDirectory(prefix="cableid-bench-") as tmp:
         root = args.keep or Path(tmp)
-        logs = root / "logs"
+        logs = root / f"logs-{n_logs}x{duration:g}s"
         logs.mkdir(parents=True, exist_ok=True)
         t = time.perf_counter()
-        make_logs(logs, args.logs, args.duration)
-        print(f"generated {args.logs} logs of {args.duration:g} s in "
-              f"{time.perf_counter() - t:.1f} s "
+        if len(list(logs.glob("*.mcap"))) != n_logs:
+            make_logs(logs, n_logs, duration)
+        print(f"{n_logs} logs of {duration:g} s in {time.perf_counter() - t:.1f} s "
               f"({sum(p.stat().st_size for p in logs.glob('*.mcap')) / 1e6:.1f} MB)")
-        pipe = write_pipeline(root, logs, args.validate_duration, not args.no_plots)
+        pipe = write_pipeline(root, logs, vdur, not args.no_plots)
         free = machine_parallelism(cores)
         print(f"machine: {cores} cores, busy-loop speed-up with {cores} processes "
-              f"{free:.2f}x (other load on the machine lowers it)", flush=True)
+              f"{free:.2f}x (other load on the machine lowers it); {load_text()}", flush=True)
         configs = [("process", 1), ("process", cores), ("dask", cores)]
+        if args.configs:
+            wanted = [c.strip().replace("-N", f"-{cores}") for c in args.configs.split(",")]
+            configs = [(c.rsplit("-", 1)[0], int(c.rsplit("-", 1)[1])) for c in wanted]
         times: dict[str, float] = {}
         metrics: dict[str, list] = {}
+        timings: dict[str, dict[str, float]] = {}
+        task_cpu: dict[str, dict[int, float]] = {}
         prints = [code_fingerprint()]
         for ex, n in configs:
             key = f"{ex}-{n}"
@@ -155,36 +213,66 @@ def main() -> int:
                                  progress=False)
             times[key] = time.perf_counter() - t
             metrics[key] = [dict(r.metrics) for r in batch.runs]
+            timings[key] = dict(batch.timings)
+            task_cpu[key] = {tt.index: tt.cpu for tt in batch.task_timings}
             failed = [r.name for r in batch.runs if not r.ok]
             print(f"{key:>10}: {times[key]:7.1f} s, {len(batch.runs)} runs, "
-                  f"{len(batch.runs) / times[key] * 60:.1f} runs/min, failed runs: {failed}",
-                  flush=True)
+                  f"{len(batch.runs) / times[key] * 60:.1f} runs/min, failed runs: {failed}; "
+                  f"{load_text()}", flush=True)
+            print(breakdown(key, batch), flush=True)
             prints.append(code_fingerprint())
-    one, pool, dask = times["process-1"], times[f"process-{cores}"], times[f"dask-{cores}"]
-    identical = all(m == metrics["process-1"] for m in metrics.values())
+    ref_key = next(iter(metrics))
+    identical = all(m == metrics[ref_key] for m in metrics.values())
     stable = len(set(prints)) == 1
     if not stable:
         print("warning: the cableid sources changed during the benchmark; the identity "
               "check compares different code")
     for key, runs in metrics.items():
-        for k, (a, b) in enumerate(zip(metrics["process-1"], runs, strict=True)):
+        for k, (a, b) in enumerate(zip(metrics[ref_key], runs, strict=True)):
             diff = {m: (a[m], b.get(m)) for m in a if a[m] != b.get(m)}
             if diff:
-                print(f"  {key} run {k} differs from process-1: {list(diff.items())[:3]}")
+                print(f"  {key} run {k} differs from {ref_key}: {list(diff.items())[:3]}")
+    # the same tasks' wall time on each configuration: runs side by side on the cores slow
+    # each other down (shared cache, memory bandwidth, clock), which caps any speed-up
+    for key in timings:
+        if key != ref_key and timings[key].get("executor.task_wall"):
+            a, b = timings[ref_key]["executor.task_wall"], timings[key]["executor.task_wall"]
+            print(f"  task wall on {key} vs {ref_key}: {b / a - 1:+.1%} per run"
+                  + (f" (ceiling for the speed-up with {int(key.rsplit('-', 1)[1])} "
+                     f"workers: {int(key.rsplit('-', 1)[1]) * a / b:.2f}x)"
+                     if ref_key.endswith("-1") else ""))
+    # the same task's CPU on each configuration: a per-task overhead (Dask's worker threads,
+    # BLAS threads, cache contention) shows here, load or not
+    for key, cpu in task_cpu.items():
+        if key == ref_key:
+            continue
+        common = sorted(set(cpu) & set(task_cpu[ref_key]))
+        if common:
+            extra = sum(cpu[i] - task_cpu[ref_key][i] for i in common) / len(common)
+            print(f"  task CPU on {key} vs {ref_key}: {extra:+.3f} s per run "
+                  f"({extra / (sum(task_cpu[ref_key][i] for i in common) / len(common)):+.1%})")
     result = {
-        "cores": cores, "logs": args.logs, "log_duration_s": args.duration,
-        "validate_duration_s": args.validate_duration, "plots": not args.no_plots,
-        "busy_loop_speedup": free, "wall_s": times, "speedup_pool_vs_one_worker": one / pool,
-        "dask_vs_pool": dask / pool, "identical_results": identical,
-        "code_unchanged": stable,
+        "cores": cores, "logs": n_logs, "log_duration_s": duration,
+        "validate_duration_s": vdur, "plots": not args.no_plots,
+        "busy_loop_speedup": free, "load_average_end": os.getloadavg()[0], "wall_s": times,
+        "identical_results": identical, "code_unchanged": stable, "timings": timings,
     }
-    print(f"process pool speed-up vs one worker: {one / pool:.2f}x (target >= 1.7x on 2 cores)")
-    print(f"dask / process pool wall time: {dask / pool:.2f} (target <= 1.2)")
+    ok = identical or not stable
+    one, pool, dask = (times.get("process-1"), times.get(f"process-{cores}"),
+                       times.get(f"dask-{cores}"))
+    if one and pool:
+        result["speedup_pool_vs_one_worker"] = one / pool
+        print(f"process pool speed-up vs one worker: {one / pool:.2f}x "
+              f"(target >= 1.7x on 2 cores; aim 1.8x)")
+        ok = ok and (cores < 2 or one / pool >= 1.7)
+    if pool and dask:
+        result["dask_vs_pool"] = dask / pool
+        print(f"dask / process pool wall time: {dask / pool:.2f} (target <= 1.2; aim 1.1)")
+        ok = ok and dask / pool <= 1.2
     print(f"identical metrics on every executor: {identical}")
-    print(json.dumps(result, indent=2))
+    print(f"busy-loop speed-up {free:.2f}x, {load_text()}")
     if args.json:
         args.json.write_text(json.dumps(result, indent=2))
-    ok = (identical or not stable) and (cores < 2 or one / pool >= 1.7) and dask / pool <= 1.2
     return 0 if ok else 1
 
 
