@@ -334,3 +334,73 @@ def test_reports_json_markdown_html_png(tmp_path):
     assert list(frame.index) == [r.name for r in batch.runs]
     assert frame.loc["b/01", "status"] == "error"
     assert frame.loc["a/00", "slope"] == batch.runs[0].metrics["slope"]
+
+
+# -- throughput: timings, start order, the workers kept for the report --------------------
+def test_timings_account_for_every_worker_second(tmp_path):
+    """Diagnostics only (no timing thresholds): every run has a worker timing, and the
+    worker-seconds split exactly into tasks and the four overheads."""
+    batch = run_pipeline(write_toy(tmp_path), tmp_path / "out", executor="process",
+                         workers=2, progress=False)
+    t = batch.timings
+    for phase in ("prepare", "execute", "report", "close"):
+        assert t[f"{phase}.wall"] >= 0 and f"{phase}.cpu" in t
+    assert sorted(tt.index for tt in batch.task_timings) == list(range(len(batch.runs)))
+    k = t["executor.n_workers_used"]
+    parts = sum(t[f"executor.{p}"] for p in ("task_wall", "idle_before_first", "gaps",
+                                              "tail_idle", "idle_after_last"))
+    assert math.isclose(k * t["executor.wall"], parts, rel_tol=1e-9, abs_tol=1e-9)
+    firsts = {}
+    for tt in sorted(batch.task_timings, key=lambda tt: tt.start):
+        firsts.setdefault(tt.worker, tt)
+    assert all(tt.warm_up is not None and tt.warm_up.error is None for tt in firsts.values())
+    assert "timings" not in json.loads((tmp_path / "out" / "batch.json").read_text())
+
+
+def test_runs_start_longest_first_and_report_in_pipeline_order(tmp_path, robot3):
+    from cableid.pipeline.schedule import expected_cost, longest_first
+
+    robot = tmp_path / "robot.toml"
+    from cableid.robot import save_robot
+
+    save_robot(robot3, robot)
+    path = tmp_path / "p.toml"
+    path.write_text(textwrap.dedent(f"""
+        [[inputs]]
+        name = "short"
+        robot = "{robot}"
+        truth = "{robot}"
+        simulate = {{ count = 2, duration = 10.0 }}
+        [[inputs]]
+        name = "long"
+        robot = "{robot}"
+        truth = "{robot}"
+        simulate = {{ count = 2, duration = 30.0 }}
+        [[steps]]
+        step = "simulate"
+        [[steps]]
+        step = "identify"
+        [[steps]]
+        step = "validate"
+        duration = 5.0
+    """))
+    tasks = expand_runs(load_pipeline(path), tmp_path / "out")
+    assert [t.name for t in tasks] == ["short/00", "short/01", "long/00", "long/01"]
+    assert expected_cost(tasks[2]) > expected_cost(tasks[0]) > 0
+    assert longest_first(tasks) == [2, 3, 0, 1]
+    toy = expand_runs(load_pipeline(write_toy(tmp_path)), tmp_path / "toy")
+    assert longest_first(toy) == list(range(len(toy)))   # no estimate: pipeline order
+
+
+@pytest.mark.parametrize("name", ["serial", "process", "dask"])
+def test_executors_keep_their_workers_for_map_inside_a_with_block(name):
+    import os
+
+    ex = make_executor(name, workers=2)
+    with ex:
+        pids = [r for _, r in ex.imap(os.getpid, [], lambda i, e: None)]
+        assert pids == []
+        got = ex.map(complex, [{"real": 3.0, "imag": 4.0}, {"real": 5.0}])
+        assert got == [3 + 4j, 5 + 0j]
+        remote = set(ex.map(os.getpid, [{}, {}]))
+    assert (remote == {os.getpid()}) == (name == "serial")
