@@ -113,14 +113,16 @@ def machine_parallelism(workers: int) -> float:
     """Speed-up of ``workers`` pure-Python busy loops over one (the cores really free now)."""
     import multiprocessing
 
-    n = 5_000_000
-    one = _spin(n)
+    n = 10_000_000
+    best = 0.0
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
         pool.map(_spin, [1000] * workers)   # start the workers first
-        t = time.perf_counter()
-        pool.map(_spin, [n] * workers)
-        many = time.perf_counter() - t
-    return workers * one / many
+        for _ in range(2):                  # the better of two: load comes and goes
+            one = _spin(n)
+            t = time.perf_counter()
+            pool.map(_spin, [n] * workers)
+            best = max(best, workers * one / (time.perf_counter() - t))
+    return best
 
 
 def breakdown(key: str, batch) -> str:  # type: ignore[no-untyped-def]
