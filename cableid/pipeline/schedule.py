@@ -87,8 +87,8 @@ def expected_cost(task: RunTask) -> float:
 
 
 def longest_first(tasks: Sequence[RunTask]) -> list[int]:
-    """Task indices by decreasing :func:`expected_cost` (ties in pipeline order)."""
-    costs = [expected_cost(t) for t in tasks]
+    """Task indices by decreasing :func:`expected_cost` (ties, to 0.01 s, in pipeline order)."""
+    costs = [round(expected_cost(t), 2) for t in tasks]
     return sorted(range(len(tasks)), key=lambda i: (-costs[i], i))
 
 
