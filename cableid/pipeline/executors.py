@@ -13,6 +13,13 @@ batch order whatever order they complete in.
     A Dask ``distributed`` cluster: an existing scheduler (``scheduler="tcp://host:8786"``)
     or, without an address, a ``LocalCluster`` of worker processes that is closed afterwards.
     Workers must be able to import :mod:`cableid` and see the input and output paths.
+
+Throughput: :meth:`~Executor.imap` starts the tasks in the ``order`` given (the batch passes
+longest first, :mod:`cableid.pipeline.schedule`) and records a
+:class:`~cableid.pipeline.timing.TaskTiming` per task in ``executor.timings``. Our own
+workers (pool, ``LocalCluster``) import the ``warm`` modules when they start and skip the
+interpreter's clean-up when they exit. Used as a context manager an executor keeps its workers
+between calls, so that the report's plots are drawn there with :meth:`~Executor.map`.
 """
 
 from __future__ import annotations
@@ -262,7 +269,7 @@ class ProcessExecutor:
     def map(self, fn: Callable[..., Any], kwargs: Sequence[dict[str, Any]]) -> list[Any]:
         """``[fn(**kw) for kw in kwargs]`` on the pool's workers (the open pool if any)."""
         with _single_threaded_blas():
-            pool = self._get_pool(max(1, min(self.workers, len(kwargs))))
+            pool = self._pool or self._get_pool(max(1, min(self.workers, len(kwargs))))
             futures = [pool.submit(_call, fn, kw) for kw in kwargs]
         try:
             return [f.result() for f in futures]
