@@ -374,15 +374,15 @@ class DaskExecutor:
     def imap(self, fn, tasks, on_error, *, order=None):  # type: ignore[no-untyped-def]
         """Yield ``(i, fn(tasks[i]))`` in completion order; ``order`` (default: index order)
         is the order of the tasks' priorities."""
-        from distributed import as_completed
-
         if not tasks:
             return
-        import uuid
-
-        batch = uuid.uuid4().hex[:12]   # unique keys: batches may share a scheduler
         self.timings = timings = ExecutorTimings(self.name, self.workers)
         cpu0 = time.process_time()
+        import uuid
+
+        from distributed import as_completed  # in the timings: 0.6-0.9 s the pool does not pay
+
+        batch = uuid.uuid4().hex[:12]   # unique keys: batches may share a scheduler
         order = list(range(len(tasks))) if order is None else list(order)
         try:
             client = self._connect(len(tasks))
