@@ -125,35 +125,6 @@ def machine_parallelism(workers: int) -> float:
     return best
 
 
-def breakdown(key: str, batch) -> str:  # type: ignore[no-untyped-def]
-    """Where the wall time of one configuration went (the overheads, measured directly)."""
-    t = dict(batch.timings)
-    g = t.get
-    k = int(g("executor.n_workers_used", 1))
-    total = sum(g(f"{p}.wall", 0.0) for p in ("prepare", "execute", "report", "close"))
-    lines = [
-        f"  {key}: {total:.1f} s = prepare {g('prepare.wall', 0):.2f} + execute "
-        f"{g('execute.wall', 0):.2f} + report {g('report.wall', 0):.2f} + close "
-        f"{g('close.wall', 0):.2f} (main process; its CPU in report "
-        f"{g('report.cpu', 0):.2f} s, in close {g('close.cpu', 0):.2f} s)",
-        f"    {k} worker(s) x {g('executor.wall', 0):.2f} s = "
-        f"{k * g('executor.wall', 0):.1f} worker-s: tasks {g('executor.task_wall', 0):.1f}"
-        f" + before first task {g('executor.idle_before_first', 0):.2f}"
-        f" + gaps {g('executor.gaps', 0):.2f} + tail {g('executor.tail_idle', 0):.2f}"
-        f" + after last {g('executor.idle_after_last', 0):.2f}",
-        f"    start-up: pool/cluster object {g('executor.startup', 0):.2f} s, first task "
-        f"at {g('executor.first_task_mean', 0):.2f} s (max {g('executor.first_task_max', 0):.2f}),"
-        f" worker CPU before it {g('executor.worker_boot_cpu', 0):.2f} s (warm-up wall "
-        f"{g('executor.warm_up_wall', float('nan')):.2f} s, CPU "
-        f"{g('executor.warm_up_cpu', float('nan')):.2f} s), first task extra CPU "
-        f"{g('executor.first_task_extra_cpu', float('nan')):.2f} s",
-        f"    tasks: CPU {g('executor.task_cpu', 0):.1f} s, wall "
-        f"{g('executor.task_wall', 0):.1f} s; main-process CPU while executing "
-        f"{g('executor.main_cpu', 0):.2f} s",
-    ]
-    return "\n".join(lines)
-
-
 def load_text() -> str:
     one, five, _ = os.getloadavg()
     return f"load average {one:.2f} (1 min), {five:.2f} (5 min)"
@@ -183,6 +154,7 @@ def main() -> int:
 
     from cableid.pipeline import run_pipeline
     from cableid.pipeline.executors import default_workers
+    from cableid.pipeline.timing import format_timings
 
     cores = default_workers()
     print(load_text())
@@ -221,7 +193,7 @@ def main() -> int:
             print(f"{key:>10}: {times[key]:7.1f} s, {len(batch.runs)} runs, "
                   f"{len(batch.runs) / times[key] * 60:.1f} runs/min, failed runs: {failed}; "
                   f"{load_text()}", flush=True)
-            print(breakdown(key, batch), flush=True)
+            print(format_timings(batch.timings, key), flush=True)
             prints.append(code_fingerprint())
     ref_key = next(iter(metrics))
     identical = all(m == metrics[ref_key] for m in metrics.values())

@@ -142,3 +142,14 @@ def test_batch_through_typer_cli_runner(tmp_path):
     res = runner.invoke(app, ["batch", str(toy(tmp_path)), "--out", str(out),
                               "--executor", "serial", "--quiet"])
     assert res.exit_code == 0, res.output
+
+
+def test_batch_timings_flag_prints_where_the_time_went(tmp_path):
+    out = tmp_path / "out"
+    proc = run_cli("batch", toy(tmp_path), "--out", out, "--executor", "process",
+                   "--workers", "2", "--quiet", "--timings")
+    assert proc.returncode == 0, proc.stderr
+    assert "cli-toy (process):" in proc.stderr
+    for part in ("prepare", "worker-s: tasks", "before first task", "tail", "start-up:"):
+        assert part in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -17,13 +17,16 @@ def batch(
     ),
     workers: Optional[int] = typer.Option(None, "--workers", help="Number of workers."),  # noqa: UP045
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+    timings: bool = typer.Option(
+        False, "--timings", help="Print where the time went (start-up, runs, idle tail ...)."
+    ),
 ) -> None:
     """Run a batch pipeline (simulate -> identify -> validate) and check its gates."""
     from cableid.pipeline import run_pipeline_command
 
     code = run_pipeline_command(
         pipeline, out, executor=executor, scheduler=scheduler, workers=workers,
-        progress=not quiet,
+        progress=not quiet, timings=timings,
     )
     if code:
         raise SystemExit(code)

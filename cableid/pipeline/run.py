@@ -146,11 +146,12 @@ class _Phases:
         return dict(self._marks)
 
 
-def run_pipeline_command(path: str | Path, out: str | Path, **kw: object) -> int:
+def run_pipeline_command(path: str | Path, out: str | Path, *, timings: bool = False,
+                         **kw: object) -> int:
     """``cableid batch``: run the pipeline, print a summary, return the exit code.
 
     Prints where the report is on stdout; every failed gate (naming the run and the gate) and
-    every failed run on stderr.
+    every failed run on stderr; with ``timings``, where the time went on stderr too.
 
     Returns
     -------
@@ -162,6 +163,11 @@ def run_pipeline_command(path: str | Path, out: str | Path, **kw: object) -> int
     report = batch.reports.get("markdown", batch.out / "report.md")
     print(f"cableid batch {batch.name}: {len(batch.runs)} runs, {n_ok} completed, "
           f"{len(batch.failures)} gate failures, {batch.elapsed:.1f} s; report: {report}")
+    if timings:
+        from cableid.pipeline.timing import format_timings
+
+        sys.stderr.write(format_timings(batch.timings, f"{batch.name} ({batch.executor})")
+                         + "\n")
     for g in batch.failures:
         sys.stderr.write(f"cableid: gate failed: {g.message}\n")
     sys.stderr.flush()

@@ -19,7 +19,7 @@ import math
 import os
 import socket
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -232,8 +232,43 @@ class ExecutorTimings:
         return out
 
 
+def format_timings(timings: Mapping[str, float], label: str = "batch") -> str:
+    """Where a batch's wall time went, as text (``BatchResult.timings``; ``cableid batch
+    --timings``, the benchmark).
+
+    Lines: the main process's phases; the worker-seconds split into runs and overheads; the
+    workers' start-up; the runs' CPU and wall time.
+    """
+    nan = math.nan
+
+    def g(key: str, default: float = 0.0) -> float:
+        return float(timings.get(key, default))
+
+    k = int(g("executor.n_workers_used", 1))
+    total = sum(g(f"{p}.wall") for p in ("prepare", "execute", "report", "close"))
+    lines = [
+        f"  {label}: {total:.1f} s = prepare {g('prepare.wall'):.2f} + execute "
+        f"{g('execute.wall'):.2f} + report {g('report.wall'):.2f} + close "
+        f"{g('close.wall'):.2f} (main process; its CPU in report {g('report.cpu'):.2f} s, "
+        f"in close {g('close.cpu'):.2f} s)",
+        f"    {k} worker(s) x {g('executor.wall'):.2f} s = {k * g('executor.wall'):.1f} "
+        f"worker-s: tasks {g('executor.task_wall'):.1f} + before first task "
+        f"{g('executor.idle_before_first'):.2f} + gaps {g('executor.gaps'):.2f} + tail "
+        f"{g('executor.tail_idle'):.2f} + after last {g('executor.idle_after_last'):.2f}",
+        f"    start-up: pool/cluster object {g('executor.startup'):.2f} s, first task at "
+        f"{g('executor.first_task_mean'):.2f} s (max {g('executor.first_task_max'):.2f}), "
+        f"worker CPU before it {g('executor.worker_boot_cpu'):.2f} s (warm-up wall "
+        f"{g('executor.warm_up_wall', nan):.2f} s, CPU {g('executor.warm_up_cpu', nan):.2f} s), "
+        f"first task extra CPU {g('executor.first_task_extra_cpu', nan):.2f} s",
+        f"    tasks: CPU {g('executor.task_cpu'):.1f} s, wall {g('executor.task_wall'):.1f} s; "
+        f"main-process CPU while executing {g('executor.main_cpu'):.2f} s",
+    ]
+    return "\n".join(lines)
+
+
 def _mean(values: list[float]) -> float:
     return sum(values) / len(values) if values else math.nan
 
 
-__all__ = ["ExecutorTimings", "TaskTiming", "WarmUp", "timed_call", "warm_up", "worker_id"]
+__all__ = ["ExecutorTimings", "TaskTiming", "WarmUp", "format_timings", "timed_call", "warm_up",
+           "worker_id"]
