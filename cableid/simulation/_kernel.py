@@ -64,6 +64,22 @@ N_FRP = 10  # parameters per cable of the plant friction model
 N_ALG_FIXED = 2
 
 
+def _runtime_switch() -> dict[str, bool]:
+    """``{"_nrt": False}`` when numba accepts it (its switch to compile a function without the
+    runtime; not public API, so without it the kernel still works, only slower)."""
+    try:
+        from numba.core.cpu import CPUTargetOptions
+    except ImportError:  # pragma: no cover - no numba, or a reorganised one
+        return {}
+    return {"_nrt": False} if hasattr(CPUTargetOptions, "_nrt") else {}
+
+
+# compiled without numba's runtime (no allocation, no reference counting; see "how the hot path
+# is kept cheap" below)
+_HOT = {"cache": True, "error_model": "numpy", **_runtime_switch()}
+_INLINE = {"cache": True, "error_model": "numpy", "inline": "always"}
+
+
 def state_size(n: int, d: int) -> int:
     """Length of the augmented state for ``n`` cables in ``d`` dimensions."""
     return 3 * d + n * d + n * n + n + 5 * n + 25 * n
@@ -77,10 +93,47 @@ def active_size(nx, n, d, est):
     return 3 * d + n * d + n * n + n
 
 
+# ---- how the hot path is kept cheap ----------------------------------------------------------
+# (measured on the thesis' 3-cable PDA + RLS run, 40 s at 1 ms: 0.14 s of CPU before, see
+# docs/simulation.md "Speed")
+# - No reference counting: numba increments and decrements the reference count of every array
+#   argument and of every view (slice, reshape) it creates, an atomic operation each; with ~20
+#   array arguments and ~25 views per right-hand-side call that was ~40 % of the time. The
+#   functions on the hot path therefore never allocate and are compiled without the runtime
+#   (``_HOT``); their intermediate vectors live in one flat work array ``W`` addressed by
+#   offsets, never through views.
+# - Constant sizes: the right-hand side is inlined into the RK4 loop once for the thesis' planar
+#   robots (3 and 4 cables) with ``n`` and ``d`` constant, so the compiler unrolls the small
+#   loops (about twice as fast as loops over run-time sizes), and once for any other robot.
+# - No calls per stage: the four RK4 stages share one inlined copy of the right-hand side
+#   (a call with ~20 array arguments costs ~75 ns, i.e. as much as a stage's arithmetic).
+
+
+@njit(**_INLINE)
+def _ws_offsets(n, d):
+    """Offsets of the blocks of the work array (see :func:`deriv`)."""
+    o_traj = 0            # desired p, v, a (3 d)
+    o_pm = 3 * d          # measured position (d)
+    o_vm = 4 * d          # measured velocity (d)
+    o_e = 5 * d           # position error (d)
+    o_ed = 6 * d          # velocity error (d)
+    o_f = 7 * d           # controller wrench (d)
+    o_y = 8 * d           # (A A^T)^-1 F (d)
+    o_acc = 9 * d         # platform acceleration (d)
+    o_m = 10 * d          # A A^T (d * d)
+    o_ut = o_m + d * d    # plant unit vectors (n * d)
+    o_r = o_ut + n * d    # model vectors a^_i - p (n * d)
+    o_u = o_r + n * d     # model columns (a^_i - p) / l_i (n * d)
+    o_lt = o_u + n * d    # plant lengths (n)
+    return o_traj, o_pm, o_vm, o_e, o_ed, o_f, o_y, o_acc, o_m, o_ut, o_r, o_u, o_lt
+
+
 @njit(cache=True, error_model="numpy")
 def ws_size(n, d):
     """Length of the scratch work array of :func:`deriv`."""
-    return 16 * (n + d) + 4 * n * d + d * d + 64
+    # 10 d-blocks, A A^T, 3 (n, d) blocks, 10 n-blocks, 2 five-vectors, closed-form tau0
+    # scratch (n + 2 d + d^2)
+    return 12 * d + 2 * d * d + 3 * n * d + 11 * n + 16
 
 
 def alg_size(n: int, d: int) -> int:
@@ -88,30 +141,45 @@ def alg_size(n: int, d: int) -> int:
     return 5 * n + 2 * d + N_ALG_FIXED
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _traj(t, kind, tp, wp, d, pd, vd, ad):
-    """Desired position, velocity and acceleration at time ``t`` (thesis 3.38 and others)."""
-    for j in range(d):
-        pd[j] = 0.0
-        vd[j] = 0.0
-        ad[j] = 0.0
+@njit(**_INLINE)
+def _traj(t, kind, tp, wp, d, out, o):
+    """Desired position, velocity and acceleration at time ``t`` (thesis 3.38 and others).
+
+    Written to ``out[o:o+d]``, ``out[o+d:o+2d]`` and ``out[o+2d:o+3d]``.
+    """
     if kind == TR_SETPOINT:
         for j in range(d):
-            pd[j] = tp[j]
-    elif kind == TR_EXCITATION:
+            out[o + j] = tp[j]
+            out[o + d + j] = 0.0
+            out[o + 2 * d + j] = 0.0
+    else:
+        _traj_moving(t, kind, tp, wp, d, out, o)
+
+
+@njit(**_HOT)
+def _traj_moving(t, kind, tp, wp, d, out, o):
+    """:func:`_traj` for the moving references (excitation, multi-sine, stop-and-go)."""
+    op = o
+    ov = o + d
+    oa = o + 2 * d
+    for j in range(d):
+        out[op + j] = 0.0
+        out[ov + j] = 0.0
+        out[oa + j] = 0.0
+    if kind == TR_EXCITATION:
         # p = Omega + d w0 t (cos w1 t, sin w1 t)  (eq. 3.38); tp = [O1, O2, dw0, w1, (O3)]
         c = tp[2]
         w = tp[3]
         cw = math.cos(w * t)
         sw = math.sin(w * t)
-        pd[0] = tp[0] + c * t * cw
-        pd[1] = tp[1] + c * t * sw
-        vd[0] = c * cw - c * t * w * sw
-        vd[1] = c * sw + c * t * w * cw
-        ad[0] = -2.0 * c * w * sw - c * t * w * w * cw
-        ad[1] = 2.0 * c * w * cw - c * t * w * w * sw
+        out[op] = tp[0] + c * t * cw
+        out[op + 1] = tp[1] + c * t * sw
+        out[ov] = c * cw - c * t * w * sw
+        out[ov + 1] = c * sw + c * t * w * cw
+        out[oa] = -2.0 * c * w * sw - c * t * w * w * cw
+        out[oa + 1] = 2.0 * c * w * cw - c * t * w * w * sw
         if d == 3:
-            pd[2] = tp[4]
+            out[op + 2] = tp[4]
     elif kind == TR_MULTISINE:
         # tp = [ramp, K, centre(d), then K rows of (omega, amp(d), phase(d))]
         ramp = tp[0]
@@ -140,9 +208,9 @@ def _traj(t, kind, tp, wp, d, pd, vd, ad):
                 s0 += amp * (sv - math.sin(ph))
                 s1 += amp * om * cv
                 s2 += -amp * om * om * sv
-            pd[j] = tp[2 + j] + m0 * s0
-            vd[j] = m1 * s0 + m0 * s1
-            ad[j] = m2 * s0 + 2.0 * m1 * s1 + m0 * s2
+            out[op + j] = tp[2 + j] + m0 * s0
+            out[ov + j] = m1 * s0 + m0 * s1
+            out[oa + j] = m2 * s0 + 2.0 * m1 * s1 + m0 * s2
     else:  # TR_STOPGO: tp = [move, dwell]; wp (K, d) waypoints, p holds wp[0] at t=0
         move = tp[0]
         dwell = tp[1]
@@ -151,12 +219,12 @@ def _traj(t, kind, tp, wp, d, pd, vd, ad):
         seg = int(t // period)
         if seg >= nw - 1:
             for j in range(d):
-                pd[j] = wp[nw - 1, j]
+                out[op + j] = wp[nw - 1, j]
         else:
             tau = t - seg * period
             if tau >= move:
                 for j in range(d):
-                    pd[j] = wp[seg + 1, j]
+                    out[op + j] = wp[seg + 1, j]
             else:
                 x = tau / move
                 s0 = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
@@ -164,135 +232,179 @@ def _traj(t, kind, tp, wp, d, pd, vd, ad):
                 s2 = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (move * move)
                 for j in range(d):
                     dp = wp[seg + 1, j] - wp[seg, j]
-                    pd[j] = wp[seg, j] + s0 * dp
-                    vd[j] = s1 * dp
-                    ad[j] = s2 * dp
+                    out[op + j] = wp[seg, j] + s0 * dp
+                    out[ov + j] = s1 * dp
+                    out[oa + j] = s2 * dp
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _solve_sym(M, b, d, x):
-    """Solve the small symmetric system ``M x = b`` (d = 2 or 3) by Cramer's rule.
+@njit(**_INLINE)
+def _solve_sym(W, om, ob, ox, d):
+    """Solve the small system ``M x = b`` (d = 2 or 3) by Cramer's rule, in the work array.
 
-    Returns False when ``M`` is (numerically) singular.
+    ``M`` (d, d) row-major at ``W[om:]``, ``b`` at ``W[ob:]``, ``x`` written to ``W[ox:]``.
+    Returns False (``x`` untouched) when ``M`` is (numerically) singular.
     """
     if d == 2:
-        det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+        m00 = W[om]
+        m01 = W[om + 1]
+        m10 = W[om + 2]
+        m11 = W[om + 3]
+        det = m00 * m11 - m01 * m10
         if abs(det) < 1e-12:
             return False
-        x[0] = (b[0] * M[1, 1] - M[0, 1] * b[1]) / det
-        x[1] = (M[0, 0] * b[1] - b[0] * M[1, 0]) / det
+        b0 = W[ob]
+        b1 = W[ob + 1]
+        W[ox] = (b0 * m11 - m01 * b1) / det
+        W[ox + 1] = (m00 * b1 - b0 * m10) / det
         return True
-    c00 = M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]
-    c01 = M[1, 2] * M[2, 0] - M[1, 0] * M[2, 2]
-    c02 = M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]
-    det = M[0, 0] * c00 + M[0, 1] * c01 + M[0, 2] * c02
+    m00 = W[om]
+    m01 = W[om + 1]
+    m02 = W[om + 2]
+    m10 = W[om + 3]
+    m11 = W[om + 4]
+    m12 = W[om + 5]
+    m20 = W[om + 6]
+    m21 = W[om + 7]
+    m22 = W[om + 8]
+    c00 = m11 * m22 - m12 * m21
+    c01 = m12 * m20 - m10 * m22
+    c02 = m10 * m21 - m11 * m20
+    det = m00 * c00 + m01 * c01 + m02 * c02
     if abs(det) < 1e-12:
         return False
-    c10 = M[0, 2] * M[2, 1] - M[0, 1] * M[2, 2]
-    c11 = M[0, 0] * M[2, 2] - M[0, 2] * M[2, 0]
-    c12 = M[0, 1] * M[2, 0] - M[0, 0] * M[2, 1]
-    c20 = M[0, 1] * M[1, 2] - M[0, 2] * M[1, 1]
-    c21 = M[0, 2] * M[1, 0] - M[0, 0] * M[1, 2]
-    c22 = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
-    x[0] = (c00 * b[0] + c10 * b[1] + c20 * b[2]) / det
-    x[1] = (c01 * b[0] + c11 * b[1] + c21 * b[2]) / det
-    x[2] = (c02 * b[0] + c12 * b[1] + c22 * b[2]) / det
+    c10 = m02 * m21 - m01 * m22
+    c11 = m00 * m22 - m02 * m20
+    c12 = m01 * m20 - m00 * m21
+    c20 = m01 * m12 - m02 * m11
+    c21 = m02 * m10 - m00 * m12
+    c22 = m00 * m11 - m01 * m10
+    b0 = W[ob]
+    b1 = W[ob + 1]
+    b2 = W[ob + 2]
+    W[ox] = (c00 * b0 + c10 * b1 + c20 * b2) / det
+    W[ox + 1] = (c01 * b0 + c11 * b1 + c21 * b2) / det
+    W[ox + 2] = (c02 * b0 + c12 * b1 + c22 * b2) / det
     return True
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(**_INLINE)
 def _cross2(ax, ay, bx, by):
     return ax * by - ay * bx
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _tau0(mode, U, R, L, n, d, ctl, tmin, tmax, out):
+@njit(**_INLINE)
+def _tau0(mode, W, o_u, o_r, o_l, n, d, ctl, tmin, tmax, o_out, o_scr):
     """Internal (homogeneous) tensions: thesis eq. 3.5 / 3.9, or the closed-form midpoint.
 
-    ``U`` (n, d) unit vectors of the model, ``R`` (n, d) vectors a_i - p, ``L`` (n,) their
-    lengths. The thesis formulas use ``L = |a_i - p|`` so that ``A tau0 = 0`` exactly.
+    In the work array: ``U`` (n, d) unit vectors of the model at ``W[o_u:]``, ``R`` (n, d)
+    vectors a_i - p at ``W[o_r:]``, ``L`` (n,) their lengths at ``W[o_l:]``; the result goes
+    to ``W[o_out:o_out+n]``; the closed form uses ``n + 2 d + d^2`` scratch at ``W[o_scr:]``.
+    The thesis formulas use ``L = |a_i - p|`` so that ``A tau0 = 0`` exactly.
     """
     if mode == TAU0_THESIS3:
         al = ctl[C_ALPHA]
-        c1 = _cross2(R[1, 0], R[1, 1], R[2, 0], R[2, 1])
-        c2 = _cross2(R[2, 0], R[2, 1], R[0, 0], R[0, 1])
-        c3 = _cross2(R[0, 0], R[0, 1], R[1, 0], R[1, 1])
+        r0x, r0y = W[o_r], W[o_r + 1]
+        r1x, r1y = W[o_r + 2], W[o_r + 3]
+        r2x, r2y = W[o_r + 4], W[o_r + 5]
+        c1 = _cross2(r1x, r1y, r2x, r2y)
+        c2 = _cross2(r2x, r2y, r0x, r0y)
+        c3 = _cross2(r0x, r0y, r1x, r1y)
         sg = 1.0 if c1 + c2 + c3 >= 0.0 else -1.0
-        out[0] = sg * al * L[0] * c1
-        out[1] = sg * al * L[1] * c2
-        out[2] = sg * al * L[2] * c3
+        W[o_out] = sg * al * W[o_l] * c1
+        W[o_out + 1] = sg * al * W[o_l + 1] * c2
+        W[o_out + 2] = sg * al * W[o_l + 2] * c3
     elif mode == TAU0_THESIS4:
         a1 = ctl[C_ALPHA1]
         a2 = ctl[C_ALPHA2]
-        c34 = _cross2(R[2, 0], R[2, 1], R[3, 0], R[3, 1])
-        c14 = _cross2(R[0, 0], R[0, 1], R[3, 0], R[3, 1])
-        c24 = _cross2(R[1, 0], R[1, 1], R[3, 0], R[3, 1])
-        c13 = _cross2(R[0, 0], R[0, 1], R[2, 0], R[2, 1])
-        c23 = _cross2(R[1, 0], R[1, 1], R[2, 0], R[2, 1])
-        out[0] = a1 * L[0] * L[1] * c34
-        out[1] = a2 * L[0] * L[1] * c34
-        out[2] = -a1 * L[1] * L[2] * c14 - a2 * L[0] * L[2] * c24
-        out[3] = a1 * L[1] * L[3] * c13 + a2 * L[0] * L[3] * c23
+        r0x, r0y = W[o_r], W[o_r + 1]
+        r1x, r1y = W[o_r + 2], W[o_r + 3]
+        r2x, r2y = W[o_r + 4], W[o_r + 5]
+        r3x, r3y = W[o_r + 6], W[o_r + 7]
+        l0, l1, l2, l3 = W[o_l], W[o_l + 1], W[o_l + 2], W[o_l + 3]
+        c34 = _cross2(r2x, r2y, r3x, r3y)
+        c14 = _cross2(r0x, r0y, r3x, r3y)
+        c24 = _cross2(r1x, r1y, r3x, r3y)
+        c13 = _cross2(r0x, r0y, r2x, r2y)
+        c23 = _cross2(r1x, r1y, r2x, r2y)
+        W[o_out] = a1 * l0 * l1 * c34
+        W[o_out + 1] = a2 * l0 * l1 * c34
+        W[o_out + 2] = -a1 * l1 * l2 * c14 - a2 * l0 * l2 * c24
+        W[o_out + 3] = a1 * l1 * l3 * c13 + a2 * l0 * l3 * c23
     else:
-        # closed form (Pott): tau0 = (I - A+ A) tau_m, tau_m the middle of the bounds
-        tm = np.empty(n)
+        _tau0_closed_form(W, o_u, n, d, tmin, tmax, o_out, o_scr)
+
+
+@njit(**_HOT)
+def _tau0_closed_form(W, o_u, n, d, tmin, tmax, o_out, o_scr):
+    """Closed-form internal tensions (Pott): ``tau0 = (I - A+ A) tau_m``, ``tau_m`` the middle
+    of the bounds (layout as :func:`_tau0`)."""
+    o_tm = o_scr
+    o_w = o_tm + n
+    o_mm = o_w + d
+    o_y = o_mm + d * d
+    for i in range(n):
+        tm = 0.5 * (tmin[i] + tmax[i])
+        if not math.isfinite(tm):
+            tm = 2.0 * tmin[i] + 1.0
+        W[o_tm + i] = tm
+    for j in range(d):
+        s = 0.0
         for i in range(n):
-            tm[i] = 0.5 * (tmin[i] + tmax[i])
-            if not math.isfinite(tm[i]):
-                tm[i] = 2.0 * tmin[i] + 1.0
-        w = np.zeros(d)
-        for j in range(d):
+            s += W[o_u + i * d + j] * W[o_tm + i]
+        W[o_w + j] = s
+    for j in range(d):
+        for k in range(d):
+            s = 0.0
             for i in range(n):
-                w[j] += U[i, j] * tm[i]
-        M = np.zeros((d, d))
-        for j in range(d):
-            for k in range(d):
-                for i in range(n):
-                    M[j, k] += U[i, j] * U[i, k]
-        y = np.zeros(d)
-        ok = _solve_sym(M, w, d, y)
-        for i in range(n):
-            out[i] = tm[i]
-            if ok:
-                for j in range(d):
-                    out[i] -= U[i, j] * y[j]
+                s += W[o_u + i * d + j] * W[o_u + i * d + k]
+            W[o_mm + j * d + k] = s
+    ok = _solve_sym(W, o_mm, o_w, o_y, d)
+    for i in range(n):
+        v = W[o_tm + i]
+        if ok:
+            for j in range(d):
+                v -= W[o_u + i * d + j] * W[o_y + j]
+        W[o_out + i] = v
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _stribeck_phi(v, vs1, vs2, psi, phi):
-    """Regressor of the contract's stribeck model (thesis 5.23); returns validity."""
+@njit(**_HOT)
+def _stribeck_phi(v, vs1, vs2, psi, phi, o):
+    """Regressor of the contract's stribeck model (thesis 5.23) into ``phi[o:o+5]``.
+
+    Returns its validity (False inside the deadband ``|v| < psi``, regressor zero).
+    """
     for k in range(5):
-        phi[k] = 0.0
+        phi[o + k] = 0.0
     av = abs(v)
     if av < psi:
         return False
     e1 = math.exp(-av / vs1)
     e2 = 1.0 - math.exp(-av / vs2)
     if v >= psi:
-        phi[2] = e1
-        phi[3] = e2
+        phi[o + 2] = e1
+        phi[o + 3] = e2
     else:
-        phi[0] = e1
-        phi[1] = e2
-    phi[4] = v
+        phi[o] = e1
+        phi[o + 1] = e2
+    phi[o + 4] = v
     return True
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _static_friction(code, fp, v):
-    """Static friction force of the plant [N] at length rate ``v`` (codes 1, 2)."""
+@njit(**_HOT)
+def _static_friction_row(code, fprm, i, v):
+    """Static friction force [N] of cable ``i`` (parameters ``fprm[i]``) at length rate ``v``."""
     if code == FR_COULOMB_VISCOUS:
         # fp = [coulomb_pos, coulomb_neg, viscous, v_reg]; eq. 5.7, sign regularised on v_reg
-        vr = fp[3]
+        vr = fprm[i, 3]
         if v >= vr:
-            return fp[0] + fp[2] * v
+            return fprm[i, 0] + fprm[i, 2] * v
         if v <= -vr:
-            return fp[1] + fp[2] * v
+            return fprm[i, 1] + fprm[i, 2] * v
         if v >= 0.0:
-            return (fp[0] + fp[2] * vr) * v / vr
-        return (fp[1] - fp[2] * vr) * (-v) / vr
+            return (fprm[i, 0] + fprm[i, 2] * vr) * v / vr
+        return (fprm[i, 1] - fprm[i, 2] * vr) * (-v) / vr
     # FR_STRIBECK, fp = [s_neg, c_neg, s_pos, c_pos, visc, vs1, vs2, psi]; eq. 5.10
-    psi = fp[7]
+    psi = fprm[i, 7]
     vv = v
     scale = 1.0
     if abs(v) < psi:  # inside the deadband: linear through zero to the boundary value
@@ -301,18 +413,18 @@ def _static_friction(code, fp, v):
         vv = psi if v >= 0.0 else -psi
         scale = abs(v) / psi
     av = abs(vv)
-    e1 = math.exp(-av / fp[5])
-    e2 = 1.0 - math.exp(-av / fp[6])
+    e1 = math.exp(-av / fprm[i, 5])
+    e2 = 1.0 - math.exp(-av / fprm[i, 6])
     if vv > 0.0:
-        f = fp[2] * e1 + fp[3] * e2 + fp[4] * vv
+        f = fprm[i, 2] * e1 + fprm[i, 3] * e2 + fprm[i, 4] * vv
     else:
-        f = fp[0] * e1 + fp[1] * e2 + fp[4] * vv
+        f = fprm[i, 0] * e1 + fprm[i, 1] * e2 + fprm[i, 4] * vv
     return f * scale
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _dyn_friction(code, fp, v, z):
-    """Dynamic friction: returns (force [N], dz/dt) for Dahl (5.11) and LuGre (5.12-5.15).
+@njit(**_HOT)
+def _dyn_friction_row(code, fprm, i, v, z):
+    """Dynamic friction of cable ``i``: (force [N], dz/dt), Dahl (5.11) or LuGre (5.12-5.15).
 
     Dahl, ``fp = [sigma, coulomb, exponent]``, state z = friction force F:
     ``dF/dt = sigma |1 - F/Fc sgn v|^i sgn(1 - F/Fc sgn v) v``.
@@ -322,21 +434,49 @@ def _dyn_friction(code, fp, v, z):
     """
     if code == FR_DAHL:
         sg = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
-        x = 1.0 - z / fp[1] * sg
+        x = 1.0 - z / fprm[i, 1] * sg
         sx = 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
-        dz = fp[0] * abs(x) ** fp[2] * sx * v
+        dz = fprm[i, 0] * abs(x) ** fprm[i, 2] * sx * v
         return z, dz
-    g = fp[3] + (fp[4] - fp[3]) * math.exp(-((v / fp[5]) ** 2))
-    dz = v - abs(v) * fp[0] * z / g
-    return fp[0] * z + fp[1] * dz + fp[2] * v, dz
+    g = fprm[i, 3] + (fprm[i, 4] - fprm[i, 3]) * math.exp(-((v / fprm[i, 5]) ** 2))
+    dz = v - abs(v) * fprm[i, 0] * z / g
+    return fprm[i, 0] * z + fprm[i, 1] * dz + fprm[i, 2] * v, dz
 
 
 @njit(cache=True, error_model="numpy")
+def _static_friction(code, fp, v):
+    """Static friction force of the plant [N] at length rate ``v`` (codes 1, 2; ``fp`` (N_FRP,))."""
+    return _static_friction_row(code, fp.reshape((1, fp.shape[0])), 0, v)
+
+
+@njit(cache=True, error_model="numpy")
+def _dyn_friction(code, fp, v, z):
+    """(force [N], dz/dt) of the dynamic friction models (codes 3, 4; ``fp`` (N_FRP,))."""
+    return _dyn_friction_row(code, fp.reshape((1, fp.shape[0])), 0, v, z)
+
+
+@njit(**_HOT)
 def deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
           fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t,
           dt_noise, W):
-    """Right-hand side of the augmented closed loop (see module docstring)."""
-    o = 0  # offset into the work array W (no allocation per call)
+    """Right-hand side of the augmented closed loop (see module docstring).
+
+    Writes ``dX/dt`` into ``dX`` (the entries of unused states are left as they are) and the
+    algebraic signals into ``alg``. ``W`` is scratch of length :func:`ws_size`.
+    """
+    _deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
+           fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t,
+           dt_noise, W)
+
+
+@njit(**_INLINE)
+def _deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
+           fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t,
+           dt_noise, W):
+    """Body of :func:`deriv`, inlined there and into the RK4 loop.
+
+    Intermediate vectors live in ``W`` at the offsets of :func:`_ws_offsets` (no views).
+    """
     ip = 0
     iv = d
     ie = 2 * d
@@ -345,154 +485,141 @@ def deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tma
     iz = iP + n * n
     iF = iz + n
     iPF = iF + 5 * n
+    (o_traj, o_pm, o_vm, o_e, o_ed, o_f, o_y, o_acc, o_m, o_ut, o_r, o_u,
+     o_lt) = _ws_offsets(n, d)
+    o_ld = o_lt + n       # plant length rates
+    o_l = o_ld + n        # measured lengths (encoder + model offset)
+    o_tau = o_l + n       # controller tensions
+    o_cmd = o_tau + n     # commands after friction compensation
+    o_ta = o_cmd + n      # actual tensions
+    o_fr = o_ta + n       # friction
+    o_w = o_fr + n        # estimator regressor
+    o_pw = o_w + n        # P w
+    o_phi = o_pw + n      # friction regressor (5)
+    o_pp = o_phi + 5      # P phi (5)
+    o_scr = o_pp + 5      # closed-form tau0 scratch
+    o_pd = o_traj
+    o_vd = o_traj + d
+    o_ad = o_traj + 2 * d
     mass = geo[G_MASS]
     kind = int(ctl[C_KIND])
     mmass = ctl[C_MASS]
 
-    pd = W[o:o + d]
-    o += d
-    vd = W[o:o + d]
-    o += d
-    ad = W[o:o + d]
-    o += d
-    _traj(t, tkind, tprm, twp, d, pd, vd, ad)
+    _traj(t, tkind, tprm, twp, d, W, o_traj)
 
     k = int(t / dt_noise + 1e-9)
     if k >= noise_p.shape[0]:
         k = noise_p.shape[0] - 1
-    pm = W[o:o + d]
-    o += d
-    vm = W[o:o + d]
-    o += d
-    e = W[o:o + d]
-    o += d
-    ed = W[o:o + d]
-    o += d
     for j in range(d):
-        pm[j] = X[ip + j] + noise_p[k, j]
-        vm[j] = X[iv + j] + noise_v[k, j]
-        e[j] = pm[j] - pd[j]
-        ed[j] = vm[j] - vd[j]
+        pmj = X[ip + j] + noise_p[k, j]
+        vmj = X[iv + j] + noise_v[k, j]
+        W[o_pm + j] = pmj
+        W[o_vm + j] = vmj
+        W[o_e + j] = pmj - W[o_pd + j]
+        W[o_ed + j] = vmj - W[o_vd + j]
 
     # ---- plant geometry ------------------------------------------------------------------
-    Ut = W[o:o + n * d].reshape((n, d))
-    o += n * d
-    Lt = W[o:o + n]
-    o += n
-    ld = W[o:o + n]
-    o += n
     for i in range(n):
         s = 0.0
         for j in range(d):
             r = anchors[i, j] - X[ip + j]
-            Ut[i, j] = r
+            W[o_ut + i * d + j] = r
             s += r * r
-        Lt[i] = math.sqrt(s)
+        li = math.sqrt(s)
+        W[o_lt + i] = li
         dot = 0.0
         for j in range(d):
-            Ut[i, j] /= Lt[i]
-            dot += Ut[i, j] * X[iv + j]
-        ld[i] = -dot
+            uij = W[o_ut + i * d + j] / li
+            W[o_ut + i * d + j] = uij
+            dot += uij * X[iv + j]
+        W[o_ld + i] = -dot
 
     # ---- controller (model anchors = current estimates) ---------------------------------
     # A^ = f(a^, p, l) (eq. 2.29): columns (a^_i - p) / l_i with the *measured* lengths l_i
     # (encoder + model offset), as the thesis' tau_0 (3.5, 3.9). Then A^ tau_0 = 0 exactly and
     # at any rest point of the anchor estimator the controller's force balance is the
     # measured one, so the regulation error vanishes even if the anchors are not exact.
-    R = W[o:o + n * d].reshape((n, d))
-    o += n * d
-    U = W[o:o + n * d].reshape((n, d))
-    o += n * d
-    L = W[o:o + n]
-    o += n
     for i in range(n):
-        L[i] = Lt[i] - off_true[i] + off_model[i]
+        li = W[o_lt + i] - off_true[i] + off_model[i]
+        W[o_l + i] = li
         for j in range(d):
-            R[i, j] = X[ia + i * d + j] - pm[j]
-            U[i, j] = R[i, j] / L[i]
-    F = W[o:o + d]
-    o += d
+            r = X[ia + i * d + j] - W[o_pm + j]
+            W[o_r + i * d + j] = r
+            W[o_u + i * d + j] = r / li
     for j in range(d):
-        ff = -mmass * ctl[C_G + j] + mmass * ad[j]
+        ej = W[o_e + j]
+        edj = W[o_ed + j]
+        ff = -mmass * ctl[C_G + j] + mmass * W[o_ad + j]
         if kind == PID:
-            ff += -ctl[C_KP] * e[j] - ctl[C_KV] * ed[j] - ctl[C_KI] * X[ie + j]
+            ff += -ctl[C_KP] * ej - ctl[C_KV] * edj - ctl[C_KI] * X[ie + j]
         elif kind == PDA:
-            ff += -ctl[C_KP] * e[j] - ctl[C_KV] * ed[j]
+            ff += -ctl[C_KP] * ej - ctl[C_KV] * edj
         elif kind == SMSATA:
             lam = ctl[C_LAM]
-            sj = ed[j] + lam * e[j]
+            sj = edj + lam * ej
             x = sj / ctl[C_EPS]
             sat = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
-            ff += mmass * (-lam * ed[j] - ctl[C_K1] * sat)
+            ff += mmass * (-lam * edj - ctl[C_K1] * sat)
         else:  # BA: (-K^2 e1 - 2K e2) M (+ M pdd_d, already in ff)
             kb = ctl[C_KB]
-            ff += mmass * (-kb * kb * e[j] - 2.0 * kb * ed[j])
-        F[j] = ff
-    M = W[o:o + d * d].reshape((d, d))
-    o += d * d
-    M[:] = 0.0
+            ff += mmass * (-kb * kb * ej - 2.0 * kb * edj)
+        W[o_f + j] = ff
     for j in range(d):
         for jj in range(d):
             acc = 0.0
             for i in range(n):
-                acc += U[i, j] * U[i, jj]
-            M[j, jj] = acc
-    y = W[o:o + d]
-    o += d
-    y[:] = 0.0
-    ok = _solve_sym(M, F, d, y)
-    tau = W[o:o + n]
-    o += n
-    _tau0(int(ctl[C_TAU0]), U, R, L, n, d, ctl, tmin, tmax, tau)
+                acc += W[o_u + i * d + j] * W[o_u + i * d + jj]
+            W[o_m + j * d + jj] = acc
+    for j in range(d):
+        W[o_y + j] = 0.0
+    ok = _solve_sym(W, o_m, o_f, o_y, d)
+    _tau0(int(ctl[C_TAU0]), W, o_u, o_r, o_l, n, d, ctl, tmin, tmax, o_tau, o_scr)
     nsat = 0
     for i in range(n):
+        ti = W[o_tau + i]
         if ok:
             for j in range(d):
-                tau[i] += U[i, j] * y[j]
-        if tau[i] < tmin[i]:
-            tau[i] = tmin[i]
+                ti += W[o_u + i * d + j] * W[o_y + j]
+        if ti < tmin[i]:
+            ti = tmin[i]
             nsat += 1
-        elif tau[i] > tmax[i]:
-            tau[i] = tmax[i]
+        elif ti > tmax[i]:
+            ti = tmax[i]
             nsat += 1
+        W[o_tau + i] = ti
 
     # ---- friction compensation: u = tau - f_hat(l_dot) ---------------------------------
     comp = ctl[C_COMP] > 0.5
-    phi = W[o:o + 5]
-    o += 5
-    u = W[o:o + n]
-    o += n
     for i in range(n):
-        u[i] = tau[i]
+        ui = W[o_tau + i]
         if comp:
             # the controller sees the measured length rate (encoder rate)
-            if _stribeck_phi(ld[i], fconst[i, 0], fconst[i, 1], fconst[i, 2], phi):
+            if _stribeck_phi(W[o_ld + i], fconst[i, 0], fconst[i, 1], fconst[i, 2], W, o_phi):
                 fh = 0.0
                 for q in range(5):
-                    fh += phi[q] * X[iF + 5 * i + q]
-                u[i] = tau[i] - fh
-        if u[i] < 0.0:
-            u[i] = 0.0
+                    fh += W[o_phi + q] * X[iF + 5 * i + q]
+                ui = W[o_tau + i] - fh
+        if ui < 0.0:
+            ui = 0.0
+        W[o_cmd + i] = ui
 
     # ---- plant friction and tensions -----------------------------------------------------
-    ta = W[o:o + n]
-    o += n
-    fr = W[o:o + n]
-    o += n
     nslack = 0
     for i in range(n):
         code = fcode[i]
+        ldi = W[o_ld + i]
+        ui = W[o_cmd + i]
         f = 0.0
         dX[iz + i] = 0.0
         if code == FR_COULOMB_VISCOUS or code == FR_STRIBECK:
-            f = _static_friction(code, fprm[i], ld[i])
+            f = _static_friction_row(code, fprm, i, ldi)
         elif code == FR_DAHL or code == FR_LUGRE:
-            f, dzz = _dyn_friction(code, fprm[i], ld[i], X[iz + i])
+            f, dzz = _dyn_friction_row(code, fprm, i, ldi, X[iz + i])
             dX[iz + i] = dzz
-        tw = u[i] + f
+        tw = ui + f
         if capstan[i] != 0.0:  # pulley (5.6): tension grows by e^{mu beta} against the motion
             vr = 1e-3
-            sg = ld[i] / vr
+            sg = ldi / vr
             if sg > 1.0:
                 sg = 1.0
             elif sg < -1.0:
@@ -501,59 +628,59 @@ def deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tma
         if tw <= 0.0:
             tw = 0.0
             nslack += 1
-        ta[i] = tw
-        fr[i] = tw - u[i]
-    acc = W[o:o + d]
-    o += d
+        W[o_ta + i] = tw
+        W[o_fr + i] = tw - ui
     for j in range(d):
         s = 0.0
         for i in range(n):
-            s += ta[i] * Ut[i, j]
-        acc[j] = s / mass + geo[G_G + j]
+            s += W[o_ta + i] * W[o_ut + i * d + j]
+        accj = s / mass + geo[G_G + j]
+        W[o_acc + j] = accj
         dX[ip + j] = X[iv + j]
-        dX[iv + j] = acc[j]
-        dX[ie + j] = e[j]
+        dX[iv + j] = accj
+        dX[ie + j] = W[o_e + j]
 
     # ---- anchor estimator (force balance: sum w_i a_i = p + m (a - g) / s) --------------
     for q in range(n * d + n * n):
         dX[ia + q] = 0.0
     ekind = int(est[E_KIND])
     if ekind != EST_NONE:
-        w = W[o:o + n]
-        o += n
         ssum = 0.0
         for i in range(n):
-            tm_ = ta[i] + noise_t[k, i]
-            w[i] = tm_ / L[i]
-            ssum += w[i]
+            tm_ = W[o_ta + i] + noise_t[k, i]
+            wi = tm_ / W[o_l + i]
+            W[o_w + i] = wi
+            ssum += wi
         if ssum > 1e-9:
             nrm = 0.0
             for i in range(n):
-                w[i] /= ssum
-                nrm += w[i] * w[i]
+                wi = W[o_w + i] / ssum
+                W[o_w + i] = wi
+                nrm += wi * wi
             ms2 = 1.0 + est[E_NORM] * nrm
-            Pw = W[o:o + n]
-            o += n
-            Pw[:] = 0.0
+            for i in range(n):
+                W[o_pw + i] = 0.0
             if ekind != EST_GRADIENT:
                 for i in range(n):
+                    pwi = 0.0
                     for jj in range(n):
-                        Pw[i] += X[iP + i * n + jj] * w[jj]
+                        pwi += X[iP + i * n + jj] * W[o_w + jj]
+                    W[o_pw + i] = pwi
             for j in range(d):
-                z = pm[j]
+                z = W[o_pm + j]
                 if est[E_DYNAMIC] > 0.5:
-                    z += mmass * (acc[j] - ctl[C_G + j]) / ssum
+                    z += mmass * (W[o_acc + j] - ctl[C_G + j]) / ssum
                 zh = 0.0
                 for i in range(n):
-                    zh += X[ia + i * d + j] * w[i]
+                    zh += X[ia + i * d + j] * W[o_w + i]
                 err = z - zh
                 for i in range(n):
                     if ekind == EST_RLS:
-                        dX[ia + i * d + j] = Pw[i] * err / ms2
+                        dX[ia + i * d + j] = W[o_pw + i] * err / ms2
                     elif ekind == EST_GRADIENT:
-                        dX[ia + i * d + j] = est[E_GAMMA] * w[i] * err / ms2
+                        dX[ia + i * d + j] = est[E_GAMMA] * W[o_w + i] * err / ms2
                     else:
-                        dX[ia + i * d + j] = Pw[i] * err / est[E_R]
+                        dX[ia + i * d + j] = W[o_pw + i] * err / est[E_R]
             if ekind == EST_RLS:
                 tr = 0.0
                 for i in range(n):
@@ -561,80 +688,235 @@ def deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tma
                 beta = est[E_BETA] if tr < est[E_PMAX] else 0.0
                 for i in range(n):
                     for jj in range(n):
-                        dX[iP + i * n + jj] = beta * X[iP + i * n + jj] - Pw[i] * Pw[jj] / ms2
+                        dX[iP + i * n + jj] = (beta * X[iP + i * n + jj]
+                                               - W[o_pw + i] * W[o_pw + jj] / ms2)
             elif ekind == EST_KALMAN:
                 for i in range(n):
                     for jj in range(n):
                         qq = est[E_Q] if i == jj else 0.0
-                        dX[iP + i * n + jj] = qq - Pw[i] * Pw[jj] / est[E_R]
+                        dX[iP + i * n + jj] = qq - W[o_pw + i] * W[o_pw + jj] / est[E_R]
 
     # ---- friction estimator (RLS per cable on the stribeck regressor, 5.20-5.28) --------
     if est[E_FEST] > 0.5:
         for q in range(30 * n):
             dX[iF + q] = 0.0
         for i in range(n):
-            if not _stribeck_phi(ld[i], fconst[i, 0], fconst[i, 1], fconst[i, 2], phi):
+            if not _stribeck_phi(W[o_ld + i], fconst[i, 0], fconst[i, 1], fconst[i, 2], W,
+                                 o_phi):
                 continue
-            zf = ta[i] + noise_t[k, i] - u[i]  # measured tension minus command
+            zf = W[o_ta + i] + noise_t[k, i] - W[o_cmd + i]  # measured tension minus command
             nrm = 0.0
             zh = 0.0
             for q in range(5):
-                nrm += phi[q] * phi[q]
-                zh += X[iF + 5 * i + q] * phi[q]
+                nrm += W[o_phi + q] * W[o_phi + q]
+                zh += X[iF + 5 * i + q] * W[o_phi + q]
             ms2 = 1.0 + est[E_FNORM] * nrm
             err = zf - zh
             base = iPF + 25 * i
-            Pp = W[o:o + 5]
-            o += 5
-            Pp[:] = 0.0
             tr = 0.0
             for q in range(5):
                 tr += X[base + 6 * q]
+                pp = 0.0
                 for r_ in range(5):
-                    Pp[q] += X[base + 5 * q + r_] * phi[r_]
+                    pp += X[base + 5 * q + r_] * W[o_phi + r_]
+                W[o_pp + q] = pp
             for q in range(5):
-                dX[iF + 5 * i + q] = Pp[q] * err / ms2
+                dX[iF + 5 * i + q] = W[o_pp + q] * err / ms2
             beta = est[E_FBETA] if tr < est[E_FPMAX] else 0.0
             for q in range(5):
                 for r_ in range(5):
-                    dX[base + 5 * q + r_] = beta * X[base + 5 * q + r_] - Pp[q] * Pp[r_] / ms2
+                    dX[base + 5 * q + r_] = (beta * X[base + 5 * q + r_]
+                                             - W[o_pp + q] * W[o_pp + r_] / ms2)
 
     # ---- algebraic record ----------------------------------------------------------------
     for i in range(n):
-        alg[i] = u[i]
-        alg[n + i] = ta[i]
-        alg[2 * n + i] = fr[i]
-        alg[3 * n + i] = Lt[i]
-        alg[4 * n + i] = ld[i]
+        alg[i] = W[o_cmd + i]
+        alg[n + i] = W[o_ta + i]
+        alg[2 * n + i] = W[o_fr + i]
+        alg[3 * n + i] = W[o_lt + i]
+        alg[4 * n + i] = W[o_ld + i]
     for j in range(d):
-        alg[5 * n + j] = acc[j]
-        alg[5 * n + d + N_ALG_FIXED + j] = pd[j]
+        alg[5 * n + j] = W[o_acc + j]
+        alg[5 * n + d + N_ALG_FIXED + j] = W[o_pd + j]
     alg[5 * n + d] = nslack
     alg[5 * n + d + 1] = nsat
 
 
+def _make_rk4_loop(n_const: int, d_const: int):
+    """The RK4 loop, compiled for ``n_const`` cables in ``d_const`` dimensions (0: any).
+
+    A factory rather than one function so that each shape gets its own compiled copy with
+    ``n``, ``d`` constant (numba freezes closure variables; the cache tells the copies apart
+    by them).
+    """
+
+    @njit(**_HOT)
+    def rk4_loop(X, nsteps, dt, n_arg, d_arg, anchors, off_true, off_model, geo, ctl, tmin,
+                 tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+                 noise_t, S, W, Xs, As, out):
+        """Classical RK4 with a fixed step from the state ``X`` (advanced in place).
+
+        One inlined copy of the right-hand side serves the four stages. ``S`` (4, len(X)) is
+        scratch: the stage state, the right-hand side, the running ``k1 + 2 k2 + 2 k3`` and
+        the algebraic signals (only the first ``nx`` states evolve). When ``Xs`` has a row per
+        step the state and the algebraic signals at the start of every step go to ``Xs``,
+        ``As`` (after a divergence the last ones are repeated). The contract metrics are always
+        accumulated into ``out`` (see :func:`run_rk4_metrics`).
+        """
+        n = n_const if n_const > 0 else n_arg
+        d = d_const if d_const > 0 else d_arg
+        store = Xs.shape[0] == nsteps + 1
+        nx = active_size(X.shape[0], n, d, est)
+        Xt = S[0]
+        k = S[1]
+        acc = S[2]
+        alg = S[3]
+        ipd = 5 * n + d + N_ALG_FIXED
+        na = 5 * n + 2 * d + N_ALG_FIXED
+        nfull = X.shape[0]
+        T = nsteps * dt
+        l2 = 0.0
+        first = 0.0
+        last = 0.0
+        work = 0.0
+        tmn = 1e300
+        tmx = -1e300
+        prev_e2 = 0.0
+        prev_w = 0.0
+        nslack = 0
+        done = False
+        for s in range(nsteps + 1):
+            t = s * dt
+            for q in range(nx):
+                Xt[q] = X[q]
+            for stage in range(4):
+                if stage == 0:
+                    ts = t
+                elif stage == 3:
+                    ts = t + dt
+                else:
+                    ts = t + 0.5 * dt
+                _deriv(ts, Xt, k, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
+                       est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+                       noise_t, dt, W)
+                if stage == 0:
+                    # signals at the start of the step: history and metrics
+                    if store:
+                        for q in range(nfull):
+                            Xs[s, q] = X[q]
+                        for q in range(na):
+                            As[s, q] = alg[q]
+                    e2 = 0.0
+                    for j in range(d):
+                        ee = X[j] - alg[ipd + j]
+                        e2 += ee * ee
+                    pw = 0.0
+                    for i in range(n):
+                        tv = alg[n + i]
+                        pw += abs(tv * alg[4 * n + i])
+                        if tv < tmn:
+                            tmn = tv
+                        if tv > tmx:
+                            tmx = tv
+                    if alg[5 * n + d] > 0.5:
+                        nslack += 1
+                    if s > 0:
+                        l2 += 0.5 * (e2 + prev_e2) * dt
+                        work += 0.5 * (pw + prev_w) * dt
+                    prev_e2 = e2
+                    prev_w = pw
+                    en = math.sqrt(e2)
+                    if t <= 5.0 + 1e-9 and en > first:
+                        first = en
+                    if t >= T - 5.0 - 1e-9 and en > last:
+                        last = en
+                    if s == nsteps:
+                        done = True
+                        break
+                    for q in range(nx):
+                        acc[q] = k[q]
+                        Xt[q] = X[q] + 0.5 * dt * k[q]
+                elif stage == 1:
+                    for q in range(nx):
+                        acc[q] += 2.0 * k[q]
+                        Xt[q] = X[q] + 0.5 * dt * k[q]
+                elif stage == 2:
+                    for q in range(nx):
+                        acc[q] += 2.0 * k[q]
+                        Xt[q] = X[q] + dt * k[q]
+                else:
+                    for q in range(nx):
+                        X[q] = X[q] + dt / 6.0 * (acc[q] + k[q])
+            if done:
+                break
+            if not math.isfinite(X[0]):
+                l2 = math.inf
+                if store:
+                    for r in range(s + 1, nsteps + 1):
+                        for q in range(nfull):
+                            Xs[r, q] = X[q]
+                        for q in range(na):
+                            As[r, q] = As[s, q]
+                break
+        fa = 0.0
+        ia = 3 * d
+        for i in range(n):
+            s2 = 0.0
+            for j in range(d):
+                dd = X[ia + i * d + j] - anchors[i, j]
+                s2 += dd * dd
+            if math.sqrt(s2) > fa:
+                fa = math.sqrt(s2)
+        out[0] = math.sqrt(l2)
+        out[1] = first
+        out[2] = last
+        out[3] = work
+        out[4] = tmn
+        out[5] = tmx
+        out[6] = fa
+        out[7] = nslack
+
+    return rk4_loop
+
+
+_rk4_loop_3x2 = _make_rk4_loop(3, 2)  # the thesis' planar 3-cable robot
+_rk4_loop_any = _make_rk4_loop(0, 0)
+
+
+@njit(**_HOT)
+def _rk4_run(X, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
+             fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, S, W,
+             Xs, As, out):
+    """The RK4 loop compiled for this shape (see :func:`_make_rk4_loop`)."""
+    if d == 2 and n == 3:
+        _rk4_loop_3x2(X, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
+                      est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+                      noise_t, S, W, Xs, As, out)
+    else:
+        _rk4_loop_any(X, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
+                      est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+                      noise_t, S, W, Xs, As, out)
+
+
 @njit(cache=True, error_model="numpy")
-def _rk4_rest(t, X, Xt, k1, k2, k3, k4, scratch, nx, n, d, anchors, off_true, off_model, geo,
-              ctl, tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
-              noise_v, noise_t, dt, W):
-    """Stages 2-4 of one RK4 step from ``k1`` = f(t, X); advances ``X`` in place."""
-    for q in range(nx):
-        Xt[q] = X[q] + 0.5 * dt * k1[q]
-    deriv(t + 0.5 * dt, Xt, k2, scratch, n, d, anchors, off_true, off_model, geo, ctl,
-          tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
-          noise_v, noise_t, dt, W)
-    for q in range(nx):
-        Xt[q] = X[q] + 0.5 * dt * k2[q]
-    deriv(t + 0.5 * dt, Xt, k3, scratch, n, d, anchors, off_true, off_model, geo, ctl,
-          tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
-          noise_v, noise_t, dt, W)
-    for q in range(nx):
-        Xt[q] = X[q] + dt * k3[q]
-    deriv(t + dt, Xt, k4, scratch, n, d, anchors, off_true, off_model, geo, ctl, tmin,
-          tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
-          noise_t, dt, W)
-    for q in range(nx):
-        X[q] = X[q] + dt / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+def _rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est, fcode,
+         fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, rows):
+    """Allocate the work arrays and run :func:`_rk4_run`; returns ``(Xs, As, metrics)``.
+
+    ``rows``: ``nsteps + 1`` to keep the history, 1 for metrics only.
+    """
+    na = 5 * n + 2 * d + N_ALG_FIXED
+    Xs = np.empty((rows, X0.shape[0]))
+    As = np.empty((rows, na))
+    X = X0.copy()
+    S = np.zeros((4, X0.shape[0]))  # stage state, k, running sum, algebraic signals
+    S[0] = X0
+    W = np.empty(ws_size(n, d))
+    out = np.empty(8)
+    _rk4_run(X, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
+             fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, S, W,
+             Xs, As, out)
+    return Xs, As, out
 
 
 @njit(cache=True, error_model="numpy")
@@ -645,34 +927,25 @@ def run_rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, 
     Returns ``(Xs (nsteps+1, nx), algs (nsteps+1, nalg))``: the state at every step and the
     algebraic signals evaluated at the start of every step (and at the final state).
     """
-    nx = active_size(X0.shape[0], n, d, est)
-    na = 5 * n + 2 * d + N_ALG_FIXED
-    Xs = np.empty((nsteps + 1, X0.shape[0]))
-    As = np.empty((nsteps + 1, na))
-    X = X0.copy()
-    k1 = np.zeros(X0.shape[0])
-    k2 = np.zeros(X0.shape[0])
-    k3 = np.zeros(X0.shape[0])
-    k4 = np.zeros(X0.shape[0])
-    Xt = X0.copy()
-    scratch = np.empty(na)
-    W = np.empty(ws_size(n, d))
-    for s in range(nsteps + 1):
-        t = s * dt
-        Xs[s] = X
-        deriv(t, X, k1, As[s], n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
-              fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, dt, W)
-        if s == nsteps:
-            break
-        _rk4_rest(t, X, Xt, k1, k2, k3, k4, scratch, nx, n, d, anchors, off_true, off_model,
-                  geo, ctl, tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp,
-                  noise_p, noise_v, noise_t, dt, W)
-        if not math.isfinite(X[0]):
-            for r in range(s + 1, nsteps + 1):
-                Xs[r] = X
-                As[r] = As[s]
-            break
+    Xs, As, _ = _rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
+                     est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+                     noise_t, nsteps + 1)
     return Xs, As
+
+
+@njit(cache=True, error_model="numpy")
+def run_rk4_metrics(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
+                    est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+                    noise_t):
+    """RK4 run that keeps no history, only the contract metrics (for Monte Carlo).
+
+    Returns ``[l2, max |e| first 5 s, max |e| last 5 s, actuator work, tension min, tension max,
+    final anchor error, slack samples]``, the same numbers :func:`_metrics_from` gives.
+    """
+    _, _, out = _rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
+                     est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+                     noise_t, 1)
+    return out
 
 
 @njit(cache=True, error_model="numpy")
@@ -703,94 +976,6 @@ def deriv_only(t, X, dt_noise, n, d, anchors, off_true, off_model, geo, ctl, tmi
     return dX
 
 
-@njit(cache=True, error_model="numpy")
-def run_rk4_metrics(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
-                    est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
-                    noise_t):
-    """RK4 run that keeps no history, only the contract metrics (for Monte Carlo).
-
-    Returns ``[l2, max |e| first 5 s, max |e| last 5 s, actuator work, tension min, tension max,
-    final anchor error, slack samples]``, the same numbers :func:`_metrics_from` gives.
-    """
-    nx = active_size(X0.shape[0], n, d, est)
-    na = 5 * n + 2 * d + N_ALG_FIXED
-    X = X0.copy()
-    k1 = np.zeros(X0.shape[0])
-    k2 = np.zeros(X0.shape[0])
-    k3 = np.zeros(X0.shape[0])
-    k4 = np.zeros(X0.shape[0])
-    Xt = X0.copy()
-    alg = np.empty(na)
-    scratch = np.empty(na)
-    W = np.empty(ws_size(n, d))
-    ipd = 5 * n + d + N_ALG_FIXED
-    T = nsteps * dt
-    l2 = 0.0
-    first = 0.0
-    last = 0.0
-    work = 0.0
-    tmn = 1e300
-    tmx = -1e300
-    prev_e2 = 0.0
-    prev_w = 0.0
-    nslack = 0
-    for s in range(nsteps + 1):
-        t = s * dt
-        deriv(t, X, k1, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
-              fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, dt, W)
-        e2 = 0.0
-        for j in range(d):
-            ee = X[j] - alg[ipd + j]
-            e2 += ee * ee
-        pw = 0.0
-        for i in range(n):
-            tv = alg[n + i]
-            pw += abs(tv * alg[4 * n + i])
-            if tv < tmn:
-                tmn = tv
-            if tv > tmx:
-                tmx = tv
-        if alg[5 * n + d] > 0.5:
-            nslack += 1
-        if s > 0:
-            l2 += 0.5 * (e2 + prev_e2) * dt
-            work += 0.5 * (pw + prev_w) * dt
-        prev_e2 = e2
-        prev_w = pw
-        en = math.sqrt(e2)
-        if t <= 5.0 + 1e-9 and en > first:
-            first = en
-        if t >= T - 5.0 - 1e-9 and en > last:
-            last = en
-        if s == nsteps:
-            break
-        _rk4_rest(t, X, Xt, k1, k2, k3, k4, scratch, nx, n, d, anchors, off_true, off_model,
-                  geo, ctl, tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp,
-                  noise_p, noise_v, noise_t, dt, W)
-        if not math.isfinite(X[0]):
-            l2 = math.inf
-            break
-    fa = 0.0
-    ia = 3 * d
-    for i in range(n):
-        s2 = 0.0
-        for j in range(d):
-            dd = X[ia + i * d + j] - anchors[i, j]
-            s2 += dd * dd
-        if math.sqrt(s2) > fa:
-            fa = math.sqrt(s2)
-    out = np.empty(8)
-    out[0] = math.sqrt(l2)
-    out[1] = first
-    out[2] = last
-    out[3] = work
-    out[4] = tmn
-    out[5] = tmx
-    out[6] = fa
-    out[7] = nslack
-    return out
-
-
 @njit(cache=True, parallel=True, error_model="numpy")
 def run_many(X0s, nsteps, dt, n, d, anchors_s, off_true, off_model, geo, ctl, tmin, tmax, est,
              fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t):
@@ -818,6 +1003,11 @@ def traj_many(T, kind, tp, wp, d):
     P = np.empty((N, d))
     V = np.empty((N, d))
     A = np.empty((N, d))
+    buf = np.empty(3 * d)
     for s in range(N):
-        _traj(T[s], kind, tp, wp, d, P[s], V[s], A[s])
+        _traj(T[s], kind, tp, wp, d, buf, 0)
+        for j in range(d):
+            P[s, j] = buf[j]
+            V[s, j] = buf[d + j]
+            A[s, j] = buf[2 * d + j]
     return P, V, A
