@@ -238,3 +238,30 @@ def test_calibrated_model_beats_nominal_in_closed_loop(p3, m3):
     assert s["improvement.final_error"] > 10
     assert s["nominal.final_anchor_error"] == pytest.approx(0.7906, abs=1e-3)
     assert list(v.to_frame().index)[0] == "l2_error"
+
+
+def test_specialised_rk4_loop_equals_the_generic_one(p3, m3):
+    # the thesis' 3-cable robot runs a loop compiled with n, d constant; any other shape the
+    # generic loop (which calls the right-hand side): both must give the same numbers
+    from cableid.simulation import _kernel as K
+    from cableid.simulation.core import Adaptation, _setup
+
+    s = _setup(p3, m3, "smsata", "rls", target=None, duration=2.0, dt=1e-3, friction=None,
+               compensation=False, friction_estimation=None, trajectory=Excitation(),
+               sensors=SensorNoise(), seed=0, gains=Gains(), adaptation=Adaptation(),
+               start=None, capstan=None, integrator="rk4")
+    runs = []
+    for loop in (K._rk4_loop_3x2, K._rk4_loop_any):
+        X = s.X0.copy()
+        S = np.zeros((4, X.size))
+        S[0] = X
+        Xs = np.empty((s.nsteps + 1, X.size))
+        As = np.empty((s.nsteps + 1, K.alg_size(s.n, s.d)))
+        out = np.empty(8)
+        loop(X, s.nsteps, s.dt, *s.args, S, np.empty(K.ws_size(s.n, s.d)), Xs, As, out)
+        runs.append((Xs, As, out))
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    Xs, As = K.run_rk4(s.X0, s.nsteps, s.dt, *s.args)
+    np.testing.assert_array_equal(Xs, runs[0][0])
+    np.testing.assert_array_equal(As, runs[0][1])

@@ -288,11 +288,6 @@ def _solve_sym(W, om, ob, ox, d):
 
 
 @njit(**_INLINE)
-def _cross2(ax, ay, bx, by):
-    return ax * by - ay * bx
-
-
-@njit(**_INLINE)
 def _tau0(mode, W, o_u, o_r, o_l, n, d, ctl, tmin, tmax, o_out, o_scr):
     """Internal (homogeneous) tensions: thesis eq. 3.5 / 3.9, or the closed-form midpoint.
 
@@ -306,9 +301,9 @@ def _tau0(mode, W, o_u, o_r, o_l, n, d, ctl, tmin, tmax, o_out, o_scr):
         r0x, r0y = W[o_r], W[o_r + 1]
         r1x, r1y = W[o_r + 2], W[o_r + 3]
         r2x, r2y = W[o_r + 4], W[o_r + 5]
-        c1 = _cross2(r1x, r1y, r2x, r2y)
-        c2 = _cross2(r2x, r2y, r0x, r0y)
-        c3 = _cross2(r0x, r0y, r1x, r1y)
+        c1 = r1x * r2y - r1y * r2x
+        c2 = r2x * r0y - r2y * r0x
+        c3 = r0x * r1y - r0y * r1x
         sg = 1.0 if c1 + c2 + c3 >= 0.0 else -1.0
         W[o_out] = sg * al * W[o_l] * c1
         W[o_out + 1] = sg * al * W[o_l + 1] * c2
@@ -321,11 +316,11 @@ def _tau0(mode, W, o_u, o_r, o_l, n, d, ctl, tmin, tmax, o_out, o_scr):
         r2x, r2y = W[o_r + 4], W[o_r + 5]
         r3x, r3y = W[o_r + 6], W[o_r + 7]
         l0, l1, l2, l3 = W[o_l], W[o_l + 1], W[o_l + 2], W[o_l + 3]
-        c34 = _cross2(r2x, r2y, r3x, r3y)
-        c14 = _cross2(r0x, r0y, r3x, r3y)
-        c24 = _cross2(r1x, r1y, r3x, r3y)
-        c13 = _cross2(r0x, r0y, r2x, r2y)
-        c23 = _cross2(r1x, r1y, r2x, r2y)
+        c34 = r2x * r3y - r2y * r3x
+        c14 = r0x * r3y - r0y * r3x
+        c24 = r1x * r3y - r1y * r3x
+        c13 = r0x * r2y - r0y * r2x
+        c23 = r1x * r2y - r1y * r2x
         W[o_out] = a1 * l0 * l1 * c34
         W[o_out + 1] = a2 * l0 * l1 * c34
         W[o_out + 2] = -a1 * l1 * l2 * c14 - a2 * l0 * l2 * c24
@@ -747,8 +742,10 @@ def _make_rk4_loop(n_const: int, d_const: int):
 
     A factory rather than one function so that each shape gets its own compiled copy with
     ``n``, ``d`` constant (numba freezes closure variables; the cache tells the copies apart
-    by them).
+    by them). A specialised loop inlines the right-hand side; the generic one calls
+    :func:`deriv` (slower by the calls, but one copy of the right-hand side less to compile).
     """
+    rhs = _deriv if n_const > 0 else deriv
 
     @njit(**_HOT)
     def rk4_loop(X, nsteps, dt, n_arg, d_arg, anchors, off_true, off_model, geo, ctl, tmin,
@@ -796,9 +793,9 @@ def _make_rk4_loop(n_const: int, d_const: int):
                     ts = t + dt
                 else:
                     ts = t + 0.5 * dt
-                _deriv(ts, Xt, k, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
-                       est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
-                       noise_t, dt, W)
+                rhs(ts, Xt, k, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
+                    est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+                    noise_t, dt, W)
                 if stage == 0:
                     # signals at the start of the step: history and metrics
                     if store:
@@ -883,11 +880,19 @@ _rk4_loop_3x2 = _make_rk4_loop(3, 2)  # the thesis' planar 3-cable robot
 _rk4_loop_any = _make_rk4_loop(0, 0)
 
 
-@njit(**_HOT)
-def _rk4_run(X, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
-             fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, S, W,
-             Xs, As, out):
-    """The RK4 loop compiled for this shape (see :func:`_make_rk4_loop`)."""
+@njit(cache=True, error_model="numpy")
+def _rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est, fcode,
+         fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, Xs, As):
+    """Run the RK4 loop compiled for this shape (:func:`_make_rk4_loop`) from ``X0``.
+
+    ``Xs`` (nsteps + 1, len(X0)), ``As`` (nsteps + 1, nalg) receive the history, or have one
+    row for a metrics-only run. Returns the metrics (8,).
+    """
+    X = X0.copy()
+    S = np.zeros((4, X0.shape[0]))  # stage state, k, running sum, algebraic signals
+    S[0] = X0
+    W = np.empty(ws_size(n, d))
+    out = np.empty(8)
     if d == 2 and n == 3:
         _rk4_loop_3x2(X, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
                       est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
@@ -896,27 +901,7 @@ def _rk4_run(X, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, 
         _rk4_loop_any(X, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
                       est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
                       noise_t, S, W, Xs, As, out)
-
-
-@njit(cache=True, error_model="numpy")
-def _rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est, fcode,
-         fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, rows):
-    """Allocate the work arrays and run :func:`_rk4_run`; returns ``(Xs, As, metrics)``.
-
-    ``rows``: ``nsteps + 1`` to keep the history, 1 for metrics only.
-    """
-    na = 5 * n + 2 * d + N_ALG_FIXED
-    Xs = np.empty((rows, X0.shape[0]))
-    As = np.empty((rows, na))
-    X = X0.copy()
-    S = np.zeros((4, X0.shape[0]))  # stage state, k, running sum, algebraic signals
-    S[0] = X0
-    W = np.empty(ws_size(n, d))
-    out = np.empty(8)
-    _rk4_run(X, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
-             fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, S, W,
-             Xs, As, out)
-    return Xs, As, out
+    return out
 
 
 @njit(cache=True, error_model="numpy")
@@ -927,9 +912,10 @@ def run_rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, 
     Returns ``(Xs (nsteps+1, nx), algs (nsteps+1, nalg))``: the state at every step and the
     algebraic signals evaluated at the start of every step (and at the final state).
     """
-    Xs, As, _ = _rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
-                     est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
-                     noise_t, nsteps + 1)
+    Xs = np.empty((nsteps + 1, X0.shape[0]))
+    As = np.empty((nsteps + 1, 5 * n + 2 * d + N_ALG_FIXED))
+    _rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est, fcode,
+         fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, Xs, As)
     return Xs, As
 
 
@@ -942,10 +928,11 @@ def run_rk4_metrics(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl
     Returns ``[l2, max |e| first 5 s, max |e| last 5 s, actuator work, tension min, tension max,
     final anchor error, slack samples]``, the same numbers :func:`_metrics_from` gives.
     """
-    _, _, out = _rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
-                     est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
-                     noise_t, 1)
-    return out
+    Xs = np.empty((1, X0.shape[0]))
+    As = np.empty((1, 5 * n + 2 * d + N_ALG_FIXED))
+    return _rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
+                fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, Xs,
+                As)
 
 
 @njit(cache=True, error_model="numpy")
