@@ -265,3 +265,44 @@ def test_specialised_rk4_loop_equals_the_generic_one(p3, m3):
     Xs, As = K.run_rk4(s.X0, s.nsteps, s.dt, *s.args)
     np.testing.assert_array_equal(Xs, runs[0][0])
     np.testing.assert_array_equal(As, runs[0][1])
+
+
+def test_monte_carlo_threads_do_not_change_results(p3):
+    a = monte_carlo(p3, "pda", "rls", n_runs=4, anchor_std=0.2, duration=2.0, seed=7)
+    b = monte_carlo(p3, "pda", "rls", n_runs=4, anchor_std=0.2, duration=2.0, seed=7, threads=1)
+    np.testing.assert_array_equal(a.metrics, b.metrics)
+    assert b.info["threads"] == 1 and a.info["threading_layer"] in ("tbb", "omp", "workqueue")
+    with pytest.raises(SimulationError, match="threads"):
+        monte_carlo(p3, n_runs=2, duration=1.0, threads=0)
+
+
+def test_monte_carlo_on_numbas_bundled_threading_layer_from_two_threads():
+    # a plain pip install may have neither TBB nor OpenMP: numba then uses its bundled
+    # workqueue layer, which aborts on concurrent parallel launches unless they are serialised
+    import subprocess
+    import sys
+
+    code = """
+import threading, numpy as np
+from conftest import make_robot, THESIS_3_ACTUAL
+from cableid.simulation import monte_carlo
+p3 = make_robot(THESIS_3_ACTUAL)
+out = {}
+def go(k):
+    out[k] = monte_carlo(p3, n_runs=4, anchor_std=0.2, duration=1.0, seed=3)
+ts = [threading.Thread(target=go, args=(k,)) for k in range(2)]
+[t.start() for t in ts]
+[t.join() for t in ts]
+assert np.array_equal(out[0].metrics, out[1].metrics)
+print(out[0].info["threading_layer"])
+"""
+    import os
+    from pathlib import Path
+
+    env = dict(os.environ, NUMBA_THREADING_LAYER="workqueue", NUMBA_NUM_THREADS="2")
+    here = Path(__file__).resolve().parent
+    env["PYTHONPATH"] = os.pathsep.join([str(here), env.get("PYTHONPATH", "")])
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         timeout=600, cwd=here.parent)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip() == "workqueue"

@@ -25,6 +25,7 @@ runs as (slow) Python.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -76,8 +77,8 @@ def _runtime_switch() -> dict[str, bool]:
 
 # compiled without numba's runtime (no allocation, no reference counting; see "how the hot path
 # is kept cheap" below)
-_HOT = {"cache": True, "error_model": "numpy", **_runtime_switch()}
-_INLINE = {"cache": True, "error_model": "numpy", "inline": "always"}
+_HOT: dict[str, Any] = {"cache": True, "error_model": "numpy", **_runtime_switch()}
+_INLINE: dict[str, Any] = {"cache": True, "error_model": "numpy", "inline": "always"}
 
 
 def state_size(n: int, d: int) -> int:

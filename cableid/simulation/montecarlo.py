@@ -2,11 +2,18 @@
 
 Each run starts the controller from anchors ``a_i + N(0, anchor_std^2)`` (per coordinate) on
 the same plant; all runs share gains, trajectory and plant friction. The runs execute in the
-compiled kernel's ``prange`` loop (one thread per core) and keep only their metrics.
+compiled kernel's ``prange`` loop (one thread per core by default) and keep only their
+metrics; each run gives exactly the numbers of the same :func:`~cableid.simulation.simulate`.
+
+Threads: numba picks its threading layer at the first parallel call (``tbb``, ``omp`` or its
+bundled ``workqueue``, the only one a plain ``pip install`` is sure to have). ``workqueue``
+aborts the process when two threads launch parallel kernels at once, so launches are
+serialised here (a launch uses every core anyway).
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,6 +27,8 @@ from cableid.robot import Robot
 from cableid.simulation import _kernel as K
 from cableid.simulation.core import Adaptation, _check_estimator, _setup
 from cableid.simulation.sensors import SensorNoise
+
+_LAUNCH = threading.Lock()  # one parallel kernel at a time (see the module docstring)
 
 METRIC_COLUMNS = ("l2_error", "max_error_first_5s", "max_error_last_5s", "energy",
                   "tension_min", "tension_max", "final_anchor_error", "slack_samples")
@@ -53,7 +62,7 @@ def monte_carlo(plant: Robot, controller: str = "pda", estimator: str | None = "
                 n_runs: int = 1000, anchor_std: float = 0.25, duration: float = 40.0,
                 dt: float = 1e-3, target: Any = None, seed: int = 0,
                 gains: Gains | None = None, adaptation: Adaptation | None = None,
-                **kwargs: Any) -> MonteCarloResult:
+                threads: int | None = None, **kwargs: Any) -> MonteCarloResult:
     """Run ``n_runs`` closed loops whose controllers start from randomly perturbed anchors.
 
     Parameters
@@ -66,13 +75,22 @@ def monte_carlo(plant: Robot, controller: str = "pda", estimator: str | None = "
         Number of runs R.
     anchor_std : float
         Standard deviation of the anchor error per coordinate [m].
+    threads : int, optional
+        Threads of the compiled loop (default: numba's, one per core).
     duration, dt, target, gains, adaptation, **kwargs
         As :func:`~cableid.simulation.simulate` (kwargs: friction, trajectory, ...).
+
+    Returns
+    -------
+    MonteCarloResult
+        ``info`` also holds ``threads`` and numba's ``threading_layer``.
     """
     if not isinstance(n_runs, int) or n_runs < 1:
         raise SimulationError(f"n_runs must be a positive integer, got {n_runs!r}")
     if not anchor_std >= 0:
         raise SimulationError(f"anchor_std must be >= 0, got {anchor_std}")
+    if threads is not None and (not isinstance(threads, int) or threads < 1):
+        raise SimulationError(f"threads must be a positive integer, got {threads!r}")
     ctrl = check_controller(controller)
     est = _check_estimator(estimator, ctrl)
     rng = np.random.default_rng(seed)
@@ -96,11 +114,39 @@ def monte_carlo(plant: Robot, controller: str = "pda", estimator: str | None = "
     anchors_s = np.broadcast_to(plant.anchors, (n_runs, n, d)).copy()
     args = list(s.args)
     args[2] = anchors_s
-    t0 = time.perf_counter()
-    metrics = K.run_many(X0s, s.nsteps, s.dt, *args)
-    wall = time.perf_counter() - t0
-    return MonteCarloResult(metrics, errs, ctrl, est, wall, dict(s.info, n_runs=n_runs,
-                                                                anchor_std=anchor_std))
+    with _LAUNCH:
+        used, layer = _threads(threads)
+        t0 = time.perf_counter()
+        metrics = K.run_many(X0s, s.nsteps, s.dt, *args)
+        wall = time.perf_counter() - t0
+        if layer is None:
+            layer = _threading_layer()
+        if threads is not None:
+            _threads(used)  # restore
+    return MonteCarloResult(metrics, errs, ctrl, est, wall, dict(
+        s.info, n_runs=n_runs, anchor_std=anchor_std, threads=threads or used,
+        threading_layer=layer))
+
+
+def _threads(n: int | None) -> tuple[int, str | None]:
+    """Set numba's thread count for this thread (None: leave it); returns the previous one."""
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - the kernel then runs as Python
+        return 1, "none"
+    old = numba.get_num_threads()
+    if n is not None:
+        numba.set_num_threads(min(n, int(getattr(numba.config, "NUMBA_NUM_THREADS", n))))
+    return old, None
+
+
+def _threading_layer() -> str:
+    try:
+        import numba
+
+        return str(numba.threading_layer())
+    except (ImportError, ValueError):  # pragma: no cover - no parallel launch happened
+        return "none"
 
 
 __all__ = ["METRIC_COLUMNS", "MonteCarloResult", "monte_carlo"]
