@@ -13,13 +13,14 @@ import numpy as np
 _COLOURS = {"nominal": "tab:red", "calibrated": "tab:green", "truth": "black"}
 
 
-def _figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (7.0, 4.0)):  # type: ignore[no-untyped-def]
+def _figure(nrows: int = 1, ncols: int = 1, size: tuple[float, float] = (7.0, 4.0),  # type: ignore[no-untyped-def]
+            layout: str | None = "constrained"):
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(nrows, ncols, figsize=size, squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(nrows, ncols, figsize=size, squeeze=False, layout=layout)
     return plt, fig, axes
 
 
@@ -160,8 +161,17 @@ def validation_plot(path: Path, traces: Mapping[str, tuple[np.ndarray, np.ndarra
 
 def batch_plot(path: Path, runs: Sequence[str], before: Sequence[float],
                after: Sequence[float], *, ylabel: str, title: str = "") -> Path:
-    """Per-run bars of a metric before (nominal) and after (calibrated) calibration."""
-    plt, fig, ax = _figure(size=(max(6.0, 0.6 * len(runs) + 2), 4.0))
+    """Per-run bars of a metric before (nominal) and after (calibrated) calibration.
+
+    Margins are fixed from the figure size and the longest run name (constrained layout
+    would double the time of this plot, which the batch waits for at its end).
+    """
+    width, height = max(6.0, 0.6 * len(runs) + 2), 4.0
+    longest = max((len(r) for r in runs), default=0)
+    plt, fig, ax = _figure(size=(width, height + 0.03 * longest), layout=None)
+    fig.subplots_adjust(left=0.9 / width, right=1 - 0.2 / width,
+                        top=1 - 0.4 / fig.get_figheight(),
+                        bottom=(0.45 + 0.03 * longest) / fig.get_figheight())
     ax = ax[0, 0]
     x = np.arange(len(runs))
     ax.bar(x - 0.2, before, 0.4, label="nominal", color=_COLOURS["nominal"])
