@@ -1,12 +1,15 @@
 """Simulator figures: thesis Tables 4.2 / 4.4, ch. 5 friction compensation, speed.
 
-Run: ``python benchmarks/bench_simulation.py [--quick]`` (``make bench`` runs it). Prints
-Markdown tables; the measured figures are copied into ``docs/simulation.md``.
+Run: ``python benchmarks/bench_simulation.py [--quick] [--speed]`` (``make bench`` runs it;
+``--quick``: 100 Monte Carlo runs instead of 1000, ``--speed``: only the speed table). Prints
+Markdown tables; the measured figures are copied into ``docs/simulation.md``. CPU times are
+this process's (all threads); on a shared machine they are steadier than wall times.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 
@@ -93,31 +96,55 @@ def friction() -> None:
                 print(f"  c{i + 1}: {np.round(th[i], 2).tolist()}")
 
 
+def _best(f, repeat: int = 3) -> tuple[float, float]:
+    """(best wall s, best CPU s of this process) of ``repeat`` calls of ``f``."""
+    walls, cpus = [], []
+    for _ in range(repeat):
+        w, c = time.perf_counter(), time.process_time()
+        f()
+        walls.append(time.perf_counter() - w)
+        cpus.append(time.process_time() - c)
+    return min(walls), min(cpus)
+
+
 def speed(quick: bool) -> None:
     plant3, model3 = robot(A3, 200.0), robot(I3, 200.0)
     plant4, model4 = robot(A4, 50.0), robot(I4, 50.0)
-    simulate(plant3, model3, "pda", duration=1.0)
-    ts = []
-    for _ in range(3):
-        t = time.perf_counter()
-        simulate(plant3, model3, "pda", "rls")
-        ts.append(time.perf_counter() - t)
-    t = time.perf_counter()
-    for p, m in ((plant3, model3), (plant4, model4)):
-        for c in ("pid", "pda", "smsata", "ba"):
-            simulate(p, m, c, "rls").summary()
-    t8 = time.perf_counter() - t
-    print("\n### Speed (40 s at 1 ms, RK4)\n")
-    print("| task | wall time s |")
-    print("|---|---|")
-    print(f"| one run (PDA + RLS, 3 cables; best of 3) | {min(ts):.3f} |")
-    print(f"| 4 controllers x 2 robots | {t8:.2f} |")
-    monte_carlo(plant3, "pda", "rls", n_runs=2, duration=1.0)
+    for p, m in ((plant3, model3), (plant4, model4)):  # compile (or load the cache)
+        simulate(p, m, "pda", duration=0.01)
+    monte_carlo(plant3, "pda", "rls", n_runs=2, duration=0.01)
+    load = os.getloadavg()
+    w1, c1 = _best(lambda: simulate(plant3, model3, "pda", "rls"))
+    w4, c4 = _best(lambda: simulate(plant4, model4, "pda", "rls"))
+
+    def comparison() -> None:
+        for p, m in ((plant3, model3), (plant4, model4)):
+            for c in ("pid", "pda", "smsata", "ba"):
+                simulate(p, m, c, "rls").summary()
+
+    w8, c8 = _best(comparison, 1)
+    # CPU per Monte Carlo run: one thread, so process time is the run's own cost
+    wm, cm = _best(lambda: monte_carlo(plant3, "pda", "rls", n_runs=20, anchor_std=0.25,
+                                       seed=1, threads=1))
     R = 100 if quick else 1000
-    t = time.perf_counter()
+    w, c = time.perf_counter(), time.process_time()
     mc = monte_carlo(plant3, "pda", "rls", n_runs=R, anchor_std=0.25, seed=1)
-    tm = time.perf_counter() - t
-    print(f"| Monte Carlo, {R} runs (PDA + RLS, anchor std 0.25 m, 2 threads) | {tm:.1f} |")
+    tm, cpu_mc = time.perf_counter() - w, time.process_time() - c
+    wd, cd = _best(lambda: simulate(plant3, model3, "ba", "gradient", duration=4.0,
+                                    integrator="dopri"), 1)
+    print(f"\n### Speed (40 s at 1 ms, RK4; load average {load[0]:.1f} before, "
+          f"{os.getloadavg()[0]:.1f} after, {os.cpu_count()} cores)\n")
+    print("| task | wall time s | CPU time s |")
+    print("|---|---|---|")
+    print(f"| one run (PDA + RLS, 3 cables, full history; best of 3) | {w1:.3f} | {c1:.3f} |")
+    print(f"| one run (PDA + RLS, 4 cables, full history; best of 3) | {w4:.3f} | {c4:.3f} |")
+    print(f"| 4 controllers x 2 robots | {w8:.2f} | {c8:.2f} |")
+    print(f"| Monte Carlo, per run (3 cables, metrics only, 1 thread; best of 3 x 20 runs) | "
+          f"{wm / 20:.4f} | {cm / 20:.4f} |")
+    print(f"| Monte Carlo, {R} runs (PDA + RLS, anchor std 0.25 m, "
+          f"{mc.info['threads']} threads, {mc.info['threading_layer']}) | {tm:.1f} | "
+          f"{cpu_mc:.1f} |")
+    print(f"| Dormand-Prince, 4 s (BA + gradient) | {wd:.2f} | {cd:.2f} |")
     df = mc.to_frame()
     print("\nMonte Carlo: median / 95th percentile of max |e| in the last 5 s: "
           f"{df['max_error_last_5s'].median():.4f} / {df['max_error_last_5s'].quantile(0.95):.4f}"
@@ -128,8 +155,9 @@ def speed(quick: bool) -> None:
 
 def main() -> int:
     quick = "--quick" in sys.argv
-    tables()
-    friction()
+    if "--speed" not in sys.argv:
+        tables()
+        friction()
     speed(quick)
     return 0
 

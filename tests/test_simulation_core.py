@@ -306,3 +306,23 @@ print(out[0].info["threading_layer"])
                          timeout=600, cwd=here.parent)
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout.strip() == "workqueue"
+
+
+def test_compiled_dormand_prince_is_scipys_rk45(p3, m3):
+    # same algorithm as solve_ivp(method="RK45"): equal up to rounding
+    from scipy.integrate import solve_ivp
+
+    from cableid.simulation import _kernel as K
+    from cableid.simulation.core import Adaptation, _setup
+
+    s = _setup(p3, m3, "ba", "rls", target=None, duration=2.0, dt=1e-3, friction=None,
+               compensation=False, friction_estimation=None, trajectory=None,
+               sensors=SensorNoise(), seed=0, gains=Gains(), adaptation=Adaptation(),
+               start=None, capstan=None, integrator="dopri")
+    T = np.arange(s.nsteps + 1) * s.dt
+    sol = solve_ivp(lambda t, X: K.deriv_only(t, X, s.dt, *s.args), (0.0, T[-1]), s.X0,
+                    method="RK45", t_eval=T, rtol=1e-6, atol=1e-8)
+    Xs, status = K.run_dopri(s.X0, T, 1e-6, 1e-8, s.dt, *s.args)
+    assert status == 0
+    np.testing.assert_allclose(Xs[:, :2], sol.y.T[:, :2], atol=1e-9)
+    np.testing.assert_allclose(Xs, sol.y.T, rtol=1e-6, atol=1e-8)

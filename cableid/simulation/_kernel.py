@@ -964,6 +964,165 @@ def deriv_only(t, X, dt_noise, n, d, anchors, off_true, off_model, geo, ctl, tmi
     return dX
 
 
+# Dormand-Prince 5(4) exactly as scipy's RK45 (tableau, error weights, dense output matrix)
+_DP_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0])
+_DP_A = np.array([
+    [0.0, 0.0, 0.0, 0.0, 0.0],
+    [1 / 5, 0.0, 0.0, 0.0, 0.0],
+    [3 / 40, 9 / 40, 0.0, 0.0, 0.0],
+    [44 / 45, -56 / 15, 32 / 9, 0.0, 0.0],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729, 0.0],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656]])
+_DP_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
+_DP_E = np.array([-71 / 57600, 0.0, 71 / 16695, -71 / 1920, 17253 / 339200, -22 / 525, 1 / 40])
+_DP_P = np.array([
+    [1.0, -8048581381 / 2820520608, 8663915743 / 2820520608, -12715105075 / 11282082432],
+    [0.0, 0.0, 0.0, 0.0],
+    [0.0, 131558114200 / 32700410799, -68118460800 / 10900136933,
+     87487479700 / 32700410799],
+    [0.0, -1754552775 / 470086768, 14199869525 / 1410260304, -10690763975 / 1880347072],
+    [0.0, 127303824393 / 49829197408, -318862633887 / 49829197408,
+     701980252875 / 199316789632],
+    [0.0, -282668133 / 205662961, 2019193451 / 616988883, -1453857185 / 822651844],
+    [0.0, 40617522 / 29380423, -110615467 / 29380423, 69997945 / 29380423]])
+
+
+@njit(cache=True, error_model="numpy")
+def run_dopri(X0, T, rtol, atol, dt_noise, n, d, anchors, off_true, off_model, geo, ctl, tmin,
+              tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+              noise_t):
+    """Dormand-Prince 5(4) with scipy's RK45 step control, compiled around :func:`deriv`.
+
+    The same algorithm as ``scipy.integrate.solve_ivp(method="RK45", t_eval=T, rtol, atol)``
+    (initial step, error norm, step factors, quartic dense output at ``T``), without a
+    Python call per evaluation. ``T`` ascending from the start time. Returns
+    ``(Xs (len(T), len(X0)), status)``: 0 on success, -1 when the step became too small (the
+    rows not reached are left as they are).
+    """
+    N = X0.shape[0]
+    NT = T.shape[0]
+    na = 5 * n + 2 * d + N_ALG_FIXED
+    Xs = np.zeros((NT, N))
+    Kst = np.zeros((7, N))  # stages; entries of states that do not evolve stay zero
+    y = X0.copy()
+    ynew = X0.copy()
+    yt = X0.copy()
+    f1 = np.zeros(N)
+    fcur = np.zeros(N)  # f(t, y)
+    alg = np.empty(na)
+    W = np.empty(ws_size(n, d))
+    t = T[0]
+    tb = T[NT - 1]
+    deriv(t, y, fcur, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
+          fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t,
+          dt_noise, W)
+    interval = abs(tb - t)
+    if interval == 0.0:
+        for r in range(NT):
+            Xs[r] = y
+        return Xs, 0
+    # initial step (scipy's select_initial_step, order 4)
+    d0 = 0.0
+    d1 = 0.0
+    for q in range(N):
+        sc = atol + abs(y[q]) * rtol
+        d0 += (y[q] / sc) ** 2
+        d1 += (fcur[q] / sc) ** 2
+    d0 = math.sqrt(d0 / N)
+    d1 = math.sqrt(d1 / N)
+    h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+    h0 = min(h0, interval)
+    for q in range(N):
+        yt[q] = y[q] + h0 * fcur[q]
+    deriv(t + h0, yt, f1, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
+          fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t,
+          dt_noise, W)
+    d2 = 0.0
+    for q in range(N):
+        sc = atol + abs(y[q]) * rtol
+        d2 += ((f1[q] - fcur[q]) / sc) ** 2
+    d2 = math.sqrt(d2 / N) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / 5.0)
+    h_abs = min(100.0 * h0, h1, interval)
+    ie = 0
+    while True:
+        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+        if h_abs < min_step:
+            h_abs = min_step
+        accepted = False
+        rejected = False
+        h = 0.0
+        t_new = t
+        while not accepted:
+            if h_abs < min_step:
+                return Xs, -1
+            t_new = t + h_abs
+            if t_new > tb:
+                t_new = tb
+            h = t_new - t
+            h_abs = abs(h)
+            for q in range(N):
+                Kst[0, q] = fcur[q]
+            for s in range(1, 6):
+                for q in range(N):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += Kst[j, q] * _DP_A[s, j]
+                    yt[q] = y[q] + acc * h
+                deriv(t + _DP_C[s] * h, yt, Kst[s], alg, n, d, anchors, off_true, off_model,
+                      geo, ctl, tmin, tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp,
+                      noise_p, noise_v, noise_t, dt_noise, W)
+            for q in range(N):
+                acc = 0.0
+                for j in range(6):
+                    acc += h * Kst[j, q] * _DP_B[j]
+                ynew[q] = y[q] + acc
+            deriv(t + h, ynew, f1, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin,
+                  tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
+                  noise_t, dt_noise, W)
+            en = 0.0
+            for q in range(N):
+                Kst[6, q] = f1[q]
+                err = 0.0
+                for j in range(7):
+                    err += Kst[j, q] * _DP_E[j]
+                sc = atol + max(abs(y[q]), abs(ynew[q])) * rtol
+                en += (err * h / sc) ** 2
+            en = math.sqrt(en / N)
+            if en < 1.0:
+                factor = 10.0 if en == 0.0 else min(10.0, 0.9 * en ** -0.2)
+                if rejected:
+                    factor = min(1.0, factor)
+                h_abs *= factor
+                accepted = True
+            else:
+                h_abs *= max(0.2, 0.9 * en ** -0.2)
+                rejected = True
+        # dense output (scipy's RkDenseOutput) at the requested times in (t, t_new]
+        while ie < NT and T[ie] <= t_new:
+            x = (T[ie] - t) / h
+            x2 = x * x
+            x3 = x2 * x
+            x4 = x3 * x
+            for q in range(N):
+                acc = 0.0
+                for j in range(7):
+                    acc += Kst[j, q] * (_DP_P[j, 0] * x + _DP_P[j, 1] * x2 + _DP_P[j, 2] * x3
+                                        + _DP_P[j, 3] * x4)
+                Xs[ie, q] = y[q] + h * acc
+            ie += 1
+        t = t_new
+        for q in range(N):
+            y[q] = ynew[q]
+            fcur[q] = f1[q]
+        if t >= tb:
+            break
+    return Xs, 0
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def run_many(X0s, nsteps, dt, n, d, anchors_s, off_true, off_model, geo, ctl, tmin, tmax, est,
              fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t):

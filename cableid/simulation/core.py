@@ -437,20 +437,14 @@ def _integrate(s: _Setup, integrator: str, rtol: float) -> tuple[np.ndarray, np.
     if integrator == "rk4":
         Xs, As = K.run_rk4(s.X0, s.nsteps, s.dt, *s.args)
         return np.arange(s.nsteps + 1) * s.dt, Xs, As
-    from scipy.integrate import solve_ivp
-
+    # scipy's RK45 algorithm (solve_ivp(method="RK45", t_eval=T, rtol, atol=rtol/100)),
+    # compiled around the kernel instead of calling it from Python per evaluation
     T = np.arange(s.nsteps + 1) * s.dt
-    args = s.args
-
-    def fun(t: float, X: np.ndarray) -> np.ndarray:
-        return K.deriv_only(t, X, s.dt, *args)
-
-    sol = solve_ivp(fun, (0.0, T[-1]), s.X0, method="RK45", t_eval=T, rtol=rtol,
-                    atol=rtol * 1e-2)
-    if not sol.success or sol.y.shape[1] != T.size:
-        raise SimulationError(f"Dormand-Prince integration failed: {sol.message}")
-    Xs = np.ascontiguousarray(sol.y.T)
-    As = K.eval_alg(T, Xs, s.dt, *args)
+    Xs, status = K.run_dopri(s.X0, T, rtol, rtol * 1e-2, s.dt, *s.args)
+    if status != 0:
+        raise SimulationError("Dormand-Prince integration failed: required step size is less "
+                              "than spacing between numbers")
+    As = K.eval_alg(T, Xs, s.dt, *s.args)
     return T, Xs, As
 
 
@@ -498,7 +492,8 @@ def simulate(plant: Robot, model: Robot, controller: str = "pda", estimator: str
     capstan : Capstan or list, optional
         Pulley friction (thesis eq. 5.6).
     integrator : {"rk4", "dopri"}
-        Fixed-step RK4 (thesis ch. 4) or scipy's Dormand-Prince RK45 (thesis ch. 5).
+        Fixed-step RK4 (thesis ch. 4) or Dormand-Prince RK45 (thesis ch. 5; scipy's RK45 algorithm,
+        compiled).
     rtol : float
         Relative tolerance of Dormand-Prince.
 
