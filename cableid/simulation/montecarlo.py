@@ -3,7 +3,8 @@
 Each run starts the controller from anchors ``a_i + N(0, anchor_std^2)`` (per coordinate) on
 the same plant; all runs share gains, trajectory and plant friction. The runs execute in the
 compiled kernel's ``prange`` loop (one thread per core by default) and keep only their
-metrics; each run gives exactly the numbers of the same :func:`~cableid.simulation.simulate`.
+metrics; each run gives the numbers of the same :func:`~cableid.simulation.simulate` (the
+same compiled loop; the metrics are summed in the kernel instead of numpy).
 
 Threads: numba picks its threading layer at the first parallel call (``tbb``, ``omp`` or its
 bundled ``workqueue``, the only one a plain ``pip install`` is sure to have). ``workqueue``
