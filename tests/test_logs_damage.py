@@ -107,6 +107,32 @@ def test_velocity_empty_in_some_messages(tmp_path, empty_every):
         assert any("not used" in line for line in back.report.lines())
 
 
+def test_all_nan_effort_is_damage_not_an_empty_array(tmp_path):
+    # a load-cell dropout writes NaN for every cable: dropped and counted (CONTRACT), not
+    # mistaken for a message without effort
+    run = make_run(command=False)
+    msgs = joint_msgs(run, "cable_state")
+    msgs[7][1]["effort"] = [float("nan")] * 4
+    msgs[9][1]["effort"] = []  # this one has no effort: kept, filled
+    back = read_run(write_mcap_json(tmp_path / "e.mcap", run, joint_override=msgs), ROBOT4)
+    rep = back.report.streams["cable_state"]
+    assert rep.nonfinite == 1 and rep.filled == {"effort": 1}
+    assert back.length.shape == (499, 4)
+
+
+def test_velocity_empty_in_some_ros2_messages(tmp_path):
+    run = make_run(command=False)
+    items = _items(run)
+    cable = [k for k, it in enumerate(items) if it[0] == "/cables/state"]
+    for k in cable[10:20]:
+        items[k][2]["velocity"] = []
+    items[cable[30]][2]["velocity"] = [float("nan")] * 4  # present but NaN: damage
+    back = read_run(_write_ros2_messages(tmp_path / "v.mcap", items), ROBOT4)
+    rep = back.report.streams["cable_state"]
+    assert rep.filled == {"velocity": 10} and rep.nonfinite == 1
+    assert back.length.shape == (499, 4) and np.isfinite(back.velocity).all()
+
+
 def test_out_of_order_and_duplicate_stamps(tmp_path):
     run = make_run(command=False)
     items = _items(run)

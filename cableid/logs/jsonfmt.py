@@ -146,14 +146,16 @@ def _stamp(sec: list, nsec: list, topic: str, name: str) -> np.ndarray:
 
 def joint_state_columns(
     msgs: list, topic: str
-) -> list[tuple[np.ndarray, tuple[str, ...], np.ndarray, tuple[np.ndarray | None, ...]]]:
+) -> list[tuple[np.ndarray, tuple[str, ...], np.ndarray, tuple[np.ndarray | None, ...],
+                tuple[np.ndarray | None, ...]]]:
     """Columns of ``cableid.JointState`` dicts, one group per distinct ``name`` list.
 
     Returns
     -------
-    list of (rows, names, stamp_ns, (position, velocity, effort))
+    list of (rows, names, stamp_ns, (position, velocity, effort), absent)
         ``rows`` index ``msgs``; each array is (m, n), or None when empty in every message of
-        the group (rows that lack an array another row has are NaN).
+        the group (rows that lack an array another row has are NaN, and ``absent[j]`` (m,) bool
+        marks them; None when no row lacks it).
     """
     try:
         stamps = [m["header"]["stamp"] for m in msgs]
@@ -182,14 +184,22 @@ def joint_state_columns(
         sub = [msgs[k] for k in rows_list] if len(groups) > 1 else msgs
         pos = [position[k] for k in rows_list] if len(groups) > 1 else position
         arrays: list[np.ndarray | None] = [_array(pos, n, topic, "position")]
+        absent: list[np.ndarray | None] = [None]
         for fname in ("velocity", "effort"):
             try:
                 values = list(map(_GETTERS[fname], sub))
                 set(map(len, values))
             except (KeyError, TypeError):  # absent or null in some message
                 values = [m.get(fname) or () for m in sub]
-            arrays.append(_array(values, n, topic, fname))
-        out.append((rows, key, stamp[rows], tuple(arrays)))
+            arr = _array(values, n, topic, fname)
+            arrays.append(arr)
+            empty = None
+            if arr is not None:
+                lens = np.fromiter(map(len, values), dtype=np.intp, count=len(values))
+                if lens.min() == 0:
+                    empty = lens == 0
+            absent.append(empty)
+        out.append((rows, key, stamp[rows], tuple(arrays), tuple(absent)))
     return out
 
 

@@ -99,8 +99,11 @@ class _Accumulator:
         self.encodings: set[str] = set()
         self.stamps: list[np.ndarray] = []
         self.parts: list[list[np.ndarray | None]] = []  # pose: [xyz]; joint: [pos, vel, eff]
+        # joint: per part, rows whose message left the array empty (None: none did)
+        self.absent: list[list[np.ndarray | None]] = []
 
-    def add(self, stamp: np.ndarray, log_time: np.ndarray, arrays: list[np.ndarray | None]):
+    def add(self, stamp: np.ndarray, log_time: np.ndarray, arrays: list[np.ndarray | None],
+            absent: list[np.ndarray | None] | None = None):
         zero = stamp == 0
         if zero.any():
             self.log_time_stamps += int(zero.sum())
@@ -108,6 +111,15 @@ class _Accumulator:
         self.messages += stamp.size
         self.stamps.append(stamp)
         self.parts.append(arrays)
+        self.absent.append(absent if absent is not None else [None] * len(arrays))
+
+    def absent_column(self, j: int) -> np.ndarray:
+        """(rows,) bool: samples whose message left array ``j`` empty (not NaN values)."""
+        out: list[np.ndarray] = []
+        for s, a in zip(self.stamps, self.absent, strict=True):
+            mask = a[j]
+            out.append(np.zeros(s.size, dtype=bool) if mask is None else mask)
+        return np.concatenate(out) if out else np.zeros(0, dtype=bool)
 
     def full_column(self, j: int, width: int) -> np.ndarray:
         """Like :meth:`column`, NaN where no part has the array."""
@@ -118,6 +130,9 @@ class _Accumulator:
 
     def column(self, j: int, width: int) -> np.ndarray | None:
         """Array ``j`` of all parts, concatenated; the parts are released (call once per j)."""
+        for part, absent, s in zip(self.parts, self.absent, self.stamps, strict=True):
+            if part[j] is None:
+                absent[j] = np.ones(s.size, dtype=bool)
         parts = [p[j] for p in self.parts]
         for part in self.parts:
             part[j] = None  # memory: the parts go as soon as the column is built
@@ -249,14 +264,25 @@ class _Collector:
         self._perm[names] = perm
         return perm
 
-    def _joint_arrays(self, acc, k, groups) -> list[np.ndarray | None]:
-        """Fill (k, n) arrays in robot order from decoded groups of (rows, names, arrays)."""
+    def _joint_arrays(self, acc, k, groups) -> tuple[list[np.ndarray | None],
+                                                     list[np.ndarray | None]]:
+        """Fill (k, n) arrays in robot order from decoded groups of (rows, names, arrays).
+
+        Also returns, per array, the rows whose message left it empty (None: none did).
+        """
         n = len(self.cable_names) if self.cable_names is not None else None
         out: list[np.ndarray | None] = [None, None, None]
-        for rows, names, arrays in groups:
+        absent: list[np.ndarray | None] = [None, None, None]
+        for rows, names, arrays, *extra in groups:
             perm = self._permutation(names, acc.topic)
             n = perm.size
+            empty_rows = extra[0] if extra else (None,) * len(arrays)
             for j, arr in enumerate(arrays):
+                if arr is None or empty_rows[j] is not None:
+                    if absent[j] is None:
+                        absent[j] = np.zeros(k, dtype=bool)
+                    where = rows if arr is None else rows[empty_rows[j]]
+                    absent[j][where] = True  # type: ignore[index]
                 if arr is None:
                     continue
                 if arr.shape[1] != len(names):
@@ -266,7 +292,7 @@ class _Collector:
                 if out[j] is None:
                     out[j] = np.full((k, n), np.nan)
                 out[j][rows] = arr[:, perm]  # type: ignore[index]
-        return out
+        return out, absent
 
     def _cdr_joint(self, acc: _Accumulator, buf, lt, off, sz) -> None:
         k = lt.size
@@ -275,17 +301,17 @@ class _Collector:
         for d in cdr.decode_joint_state_batch(buf, off, sz):
             stamp[d.rows] = d.stamp_ns
             groups.append((d.rows, d.layout.names, d.values))  # type: ignore[union-attr]
-        acc.add(stamp, lt, self._joint_arrays(acc, k, groups))
+        acc.add(stamp, lt, *self._joint_arrays(acc, k, groups))
 
     def _json_joint(self, acc: _Accumulator, buf, lt, off, sz) -> None:
         msgs = jsonfmt.loads_batch(buf, off, sz, acc.topic)
         k = len(msgs)
         stamp = np.empty(k, dtype=np.int64)
         groups = []
-        for rows, names, st, arrays in jsonfmt.joint_state_columns(msgs, acc.topic):
+        for rows, names, st, arrays, absent in jsonfmt.joint_state_columns(msgs, acc.topic):
             stamp[rows] = st
-            groups.append((rows, names, arrays))
-        acc.add(stamp, lt, self._joint_arrays(acc, k, groups))
+            groups.append((rows, names, arrays, absent))
+        acc.add(stamp, lt, *self._joint_arrays(acc, k, groups))
 
 
 @dataclass
@@ -302,20 +328,21 @@ class Scan:
 
 
 def _optional_arrays(stamp: np.ndarray, velocity: np.ndarray | None,
-                     effort: np.ndarray | None) -> tuple[np.ndarray | None, np.ndarray | None,
-                                                         dict[str, int], tuple[str, ...]]:
+                     effort: np.ndarray | None, absent: tuple[np.ndarray, np.ndarray]
+                     ) -> tuple[np.ndarray | None, np.ndarray | None, dict[str, int],
+                                tuple[str, ...]]:
     """Cable-state ``velocity`` / ``effort`` that some messages left empty (CONTRACT: "may be
-    empty"): a sample whose array is empty (all NaN) is not damaged, its position stands. The
-    gaps are filled by linear interpolation in time; an array empty in over half of the
-    messages is dropped. Single NaN values stay NaN (damage, dropped by the caller)."""
+    empty"): a sample whose message has no such array (``absent``, (N,) bool each) is not
+    damaged, its position stands. The gaps are filled by linear interpolation in time; an array
+    empty in over half of the messages is dropped. NaN values in a present array stay NaN
+    (damage: the caller drops and counts those samples)."""
     filled: dict[str, int] = {}
     dropped: list[str] = []
     out: list[np.ndarray | None] = []
-    for name, arr in (("velocity", velocity), ("effort", effort)):
+    for name, arr, empty in (("velocity", velocity, absent[0]), ("effort", effort, absent[1])):
         if arr is None:
             out.append(None)
             continue
-        empty = np.isnan(arr).all(axis=1)
         k = int(empty.sum())
         if k == 0:
             out.append(arr)
@@ -358,7 +385,8 @@ def _clean(acc: _Accumulator, dimension: int, n: int) -> StreamData:
                 raise LogError(f"topic {acc.topic}: field position (encoder cable length) is "
                                "empty in every message")
             values = position
-            velocity, effort, filled, dropped = _optional_arrays(stamp, velocity, effort)
+            velocity, effort, filled, dropped = _optional_arrays(
+                stamp, velocity, effort, (acc.absent_column(1), acc.absent_column(2)))
             finite = np.isfinite(values).all(axis=1)
             for extra in (velocity, effort):
                 if extra is not None:
