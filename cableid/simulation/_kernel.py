@@ -746,7 +746,10 @@ def _make_rk4_loop(n_const: int, d_const: int):
     by them). A specialised loop inlines the right-hand side; the generic one calls
     :func:`deriv` (slower by the calls, but one copy of the right-hand side less to compile).
     """
-    rhs = _deriv if n_const > 0 else deriv
+    # closure variables must pickle the same in every process (numba's cache key includes
+    # them): plain ints and a bool, not the dispatchers; the branch below is pruned at compile
+    # time on the frozen ``specialised``
+    specialised = n_const > 0
 
     @njit(**_HOT)
     def rk4_loop(X, nsteps, dt, n_arg, d_arg, anchors, off_true, off_model, geo, ctl, tmin,
@@ -794,9 +797,14 @@ def _make_rk4_loop(n_const: int, d_const: int):
                     ts = t + dt
                 else:
                     ts = t + 0.5 * dt
-                rhs(ts, Xt, k, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax,
-                    est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v,
-                    noise_t, dt, W)
+                if specialised:
+                    _deriv(ts, Xt, k, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin,
+                           tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
+                           noise_v, noise_t, dt, W)
+                else:
+                    deriv(ts, Xt, k, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin,
+                          tmax, est, fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p,
+                          noise_v, noise_t, dt, W)
                 if stage == 0:
                     # signals at the start of the step: history and metrics
                     if store:
