@@ -17,7 +17,7 @@ Batch paths. :meth:`fit` runs the per-sample recursion compiled by numba (O(p^2)
 (N, p, p) temporaries, several million samples/s for p <= 12). Without numba, and for short
 runs while numba is not yet imported (its start-up costs about a second; see
 :data:`_ENGINE`), it takes numpy paths vectorised over chunks of the run: the information form
-for RLS, a pairwise scan for the gradient law, the information-form block fold (or the filterpy
+for RLS, a pairwise scan for the gradient law, a square-root (QR) block fold (or the filterpy
 loop) for the Kalman filter. Both paths are tested against looping :meth:`update` and against
 each other.
 

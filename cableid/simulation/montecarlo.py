@@ -116,16 +116,19 @@ def monte_carlo(plant: Robot, controller: str = "pda", estimator: str | None = "
     args = list(s.args)
     args[2] = anchors_s
     with _LAUNCH:
-        used, layer = _threads(threads)
-        t0 = time.perf_counter()
-        metrics = K.run_many(X0s, s.nsteps, s.dt, *args)
-        wall = time.perf_counter() - t0
+        before, layer = _threads(threads)
+        running = _threads(None)[0]  # what numba actually runs with (capped)
+        try:
+            t0 = time.perf_counter()
+            metrics = K.run_many(X0s, s.nsteps, s.dt, *args)
+            wall = time.perf_counter() - t0
+        finally:
+            if threads is not None:
+                _threads(before)  # restore, also when the run raises
         if layer is None:
             layer = _threading_layer()
-        if threads is not None:
-            _threads(used)  # restore
     return MonteCarloResult(metrics, errs, ctrl, est, wall, dict(
-        s.info, n_runs=n_runs, anchor_std=anchor_std, threads=threads or used,
+        s.info, n_runs=n_runs, anchor_std=anchor_std, threads=running,
         threading_layer=layer))
 
 
