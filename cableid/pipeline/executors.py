@@ -165,7 +165,29 @@ def _call(fn: Callable[..., Any], kwargs: dict[str, Any]) -> Any:
     return fn(**kwargs)
 
 
-class ProcessExecutor:
+class _WorkerSession:
+    """Worker lifetime of the pool and Dask executors: inside ``with`` the workers stay up
+    between calls (the batch report's plots reuse them); outside, each call closes them."""
+
+    _entered = False
+
+    def close(self) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        self._entered = True
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._entered = False
+        self.close()
+
+    def _close_unless_entered(self) -> None:
+        if not self._entered:
+            self.close()
+
+
+class ProcessExecutor(_WorkerSession):
     """A local pool of worker processes (``concurrent.futures``, ``spawn`` start method).
 
     Use it as a context manager to keep the pool for :meth:`map` after :meth:`imap` (the batch
@@ -189,15 +211,6 @@ class ProcessExecutor:
         self.timings: ExecutorTimings | None = None
         self._pool: ProcessPoolExecutor | None = None
         self._size = 0
-        self._entered = False
-
-    def __enter__(self) -> ProcessExecutor:
-        self._entered = True
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._entered = False
-        self.close()
 
     def _get_pool(self, n: int) -> ProcessPoolExecutor:
         if self._pool is not None and self._size != n:
@@ -263,8 +276,7 @@ class ProcessExecutor:
                         "the worker process died while running this task"))
                 pending, isolated = broken, isolated or bool(broken)
         finally:
-            if not self._entered:
-                self.close()
+            self._close_unless_entered()
 
     def map(self, fn: Callable[..., Any], kwargs: Sequence[dict[str, Any]]) -> list[Any]:
         """``[fn(**kw) for kw in kwargs]`` on the pool's workers (the open pool if any)."""
@@ -274,8 +286,7 @@ class ProcessExecutor:
         try:
             return [f.result() for f in futures]
         finally:
-            if not self._entered:
-                self.close()
+            self._close_unless_entered()
 
 
 DASK_LOCAL_CONFIG: dict[str, Any] = {
@@ -290,7 +301,7 @@ process constantly and compete with the task for the GIL: measured, they cost a 
 more CPU than in a process-pool worker; with these settings 2 %."""
 
 
-class DaskExecutor:
+class DaskExecutor(_WorkerSession):
     """Run the tasks on a Dask ``distributed`` cluster.
 
     Parameters
@@ -319,15 +330,6 @@ class DaskExecutor:
         self.timings: ExecutorTimings | None = None
         self._stack: contextlib.ExitStack | None = None
         self._client: Any = None
-        self._entered = False
-
-    def __enter__(self) -> DaskExecutor:
-        self._entered = True
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._entered = False
-        self.close()
 
     def close(self) -> None:
         """Disconnect; close the ``LocalCluster`` if this executor started it."""
@@ -404,8 +406,7 @@ class DaskExecutor:
                     timings.main_cpu = time.process_time() - cpu0
                     yield i, result
         finally:
-            if not self._entered:
-                self.close()
+            self._close_unless_entered()
 
     def map(self, fn: Callable[..., Any], kwargs: Sequence[dict[str, Any]]) -> list[Any]:
         """``[fn(**kw) for kw in kwargs]`` on the cluster's workers."""
@@ -414,8 +415,7 @@ class DaskExecutor:
             futures = client.map(_call, [fn] * len(kwargs), list(kwargs), pure=False)
             return list(client.gather(futures))
         finally:
-            if not self._entered:
-                self.close()
+            self._close_unless_entered()
 
 
 def _check_reachable(address: str) -> None:
