@@ -36,6 +36,7 @@ from cableid.identification import identify  # noqa: E402
 from cableid.identification.data import window_mean  # noqa: E402
 from cableid.identification.models import (  # noqa: E402
     Layout,
+    cable_stiffness,
     cable_units,
     force_jacobian,
     whitening,
@@ -91,7 +92,7 @@ def crb(truth, run, noise: Noise, duration: float, force: bool = True) -> np.nda
     n, d = truth.n_cables, truth.dimension
     p, _, a = trajectory_states(truth, run.pose_t, duration=duration, seed=0)
     N = p.shape[0]
-    u, lengths = cable_units(truth.anchors, p)
+    u, _ = cable_units(truth.anchors, p)
     sp, se = noise.pose, noise.encoder * np.sqrt(2 / 3)
     # rows: camera (d), lengths (n), force (d); columns: theta (P) and p_k (d)
     A = [np.zeros((N, d, P))]
@@ -113,8 +114,7 @@ def crb(truth, run, noise: Noise, duration: float, force: bool = True) -> np.nda
         cov = noise.tension**2 / per * np.einsum("kid,kie->kde", u, u)
         W = whitening(cov)  # (N, d, d)
         Ja = force_jacobian(truth.anchors, p, tau, np.eye(d), lay)  # (N, d, P)
-        proj = np.eye(d)[None, None] - u[..., :, None] * u[..., None, :]
-        K = np.einsum("ki,kide->kde", tau / lengths, proj)
+        K = cable_stiffness(truth.anchors, p, tau)  # d(residual)/dp = -K
         A.append(np.einsum("kef,kfp->kep", W, Ja))
         B.append(-np.einsum("kef,kfg->keg", W, K))
     A = np.concatenate(A, axis=1)

@@ -41,9 +41,6 @@ kinematic fit plus friction from the dynamics (commands without load cells)."""
 
 OFFLINE = ("kinematic", "force", "joint")
 
-LENGTH_POSITIONS = True
-"""The force model takes the platform position from the lengths when the run has them."""
-
 FORCE_GAIN = 0.5
 """``auto`` fuses the force model with the lengths only if it shrinks some anchor/offset
 standard deviation by at least this fraction."""
@@ -255,7 +252,7 @@ def identify(
             blocks[-1].t = data.t[ok]
         fo = data.force_ok
         enc_f = None
-        if use_kin and LENGTH_POSITIONS:
+        if use_kin:
             # cable directions from the positions the lengths give (see ForceBlock)
             assert data.encoder is not None
             fo = fo & data.encoder_ok

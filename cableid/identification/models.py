@@ -186,6 +186,37 @@ def force_residuals(anchors: np.ndarray, p: np.ndarray, p_ddot: np.ndarray, tens
     return np.einsum("kid,ki->kd", u, tension) - mass * (p_ddot - gravity)
 
 
+def _tension_projections(u: np.ndarray, lengths: np.ndarray, tension: np.ndarray) -> np.ndarray:
+    """``tau_i (I - u_i u_i^T) / l_i`` per sample and cable, (N, n, d, d): the derivative of
+    ``tau_i u_i`` by the anchor ``a_i`` (and minus that by the platform position)."""
+    d = u.shape[-1]
+    proj = np.eye(d)[None, None] - u[..., :, None] * u[..., None, :]
+    return proj * (tension / lengths)[..., None, None]
+
+
+def cable_stiffness(anchors: np.ndarray, p: np.ndarray, tension: np.ndarray) -> np.ndarray:
+    """``K = sum_i tau_i (I - u_i u_i^T) / l_i`` [N/m], (N, d, d): the force balance's
+    residual changes by ``-K dp`` when the platform moves by ``dp`` at fixed tensions."""
+    u, lengths = cable_units(anchors, p)
+    return _tension_projections(u, lengths, tension).sum(axis=1)
+
+
+def _force_jacobian_terms(anchors: np.ndarray, p: np.ndarray, tension: np.ndarray,
+                          Wf: np.ndarray, layout: Layout, friction_phi: np.ndarray | None
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`force_jacobian`, plus the unit vectors (N, n, d) and the tension projections
+    (N, n, d, d) it was built from."""
+    u, lengths = cable_units(anchors, p)
+    N, n, d = u.shape
+    Ja = _tension_projections(u, lengths, tension)  # (N, n, d(out), d(param))
+    J = np.zeros((N, d, layout.size))
+    J[:, :, : layout.n_anchor] = np.einsum("ef,kifj->keij", Wf, Ja).reshape(N, d, n * d)
+    if layout.friction and friction_phi is not None:
+        Jf = u[..., :, None] * friction_phi[..., None, :]  # (N, n, d, 5)
+        J[:, :, layout.friction_slice] = np.einsum("ef,kifm->keim", Wf, Jf).reshape(N, d, 5 * n)
+    return J, u, Ja
+
+
 def force_jacobian(anchors: np.ndarray, p: np.ndarray, tension: np.ndarray, Wf: np.ndarray,
                    layout: Layout, friction_phi: np.ndarray | None = None) -> np.ndarray:
     """Whitened Jacobian of the force residuals, shape (N, d, layout.size).
@@ -193,16 +224,7 @@ def force_jacobian(anchors: np.ndarray, p: np.ndarray, tension: np.ndarray, Wf: 
     ``d r / d a_i = tau_i (I - u_i u_i^T) / l_i``; with friction from the dynamics
     ``d r / d theta_fi = u_i phi_i^T`` (``friction_phi`` (N, n, 5)). ``Wf`` (d, d) whitens.
     """
-    u, lengths = cable_units(anchors, p)
-    N, n, d = u.shape
-    proj = np.eye(d)[None, None] - u[..., :, None] * u[..., None, :]  # (N, n, d, d)
-    Ja = proj * (tension / lengths)[..., None, None]  # (N, n, d(out), d(param))
-    J = np.zeros((N, d, layout.size))
-    J[:, :, : layout.n_anchor] = np.einsum("ef,kifj->keij", Wf, Ja).reshape(N, d, n * d)
-    if layout.friction and friction_phi is not None:
-        Jf = u[..., :, None] * friction_phi[..., None, :]  # (N, n, d, 5)
-        J[:, :, layout.friction_slice] = np.einsum("ef,kifm->keim", Wf, Jf).reshape(N, d, 5 * n)
-    return J
+    return _force_jacobian_terms(anchors, p, tension, Wf, layout, friction_phi)[0]
 
 
 def length_positions(anchors: np.ndarray, offsets: np.ndarray, encoder: np.ndarray,
@@ -244,11 +266,9 @@ def length_position_jacobian(anchors: np.ndarray, p: np.ndarray, tension: np.nda
     ``dp*/dtheta = (U^T U)^-1 U^T d r_kin/d theta`` (``d r_kin,i / d a_i = u_i^T``,
     ``d r_kin,i / d o_i = -1``).
     """
-    J = force_jacobian(anchors, p, tension, Wf, layout, friction_phi)
-    u, lengths = cable_units(anchors, p)
+    J, u, Ja = _force_jacobian_terms(anchors, p, tension, Wf, layout, friction_phi)
     N, n, d = u.shape
-    proj = np.eye(d)[None, None] - u[..., :, None] * u[..., None, :]
-    K = np.einsum("ki,kide->kde", tension / lengths, proj)  # (N, d, d)
+    K = Ja.sum(axis=1)  # cable_stiffness, (N, d, d)
     UtU = np.einsum("kid,kie->kde", u, u)
     M = np.linalg.solve(UtU, np.transpose(u, (0, 2, 1)))  # (N, d, n)
     WK = np.einsum("ef,kfg->keg", Wf, K)  # (N, d, d)
@@ -307,6 +327,7 @@ __all__ = [
     "AXES",
     "Layout",
     "autocorrelation_time",
+    "cable_stiffness",
     "cable_units",
     "force_jacobian",
     "force_residuals",
