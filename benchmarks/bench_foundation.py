@@ -19,10 +19,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from cableid.kinematics import structure_matrix  # noqa: E402
-from cableid.robot import load_robot  # noqa: E402
-from cableid.tension import distribute, homogeneous_4cable  # noqa: E402
-from cableid.workspace import workspace_command  # noqa: E402
+from cableid.io.robotfile import load_robot  # noqa: E402
+from cableid.model.kinematics import structure_matrix  # noqa: E402
+from cableid.model.tension import distribute, homogeneous_4cable  # noqa: E402
+from cableid.model.workspace import workspace_command  # noqa: E402
 
 DOC = REPO / "docs" / "foundation.md"
 START, END = "<!-- bench:start -->", "<!-- bench:end -->"

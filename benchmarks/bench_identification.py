@@ -42,8 +42,8 @@ from cableid.identification.models import (  # noqa: E402
     whitening,
 )
 from cableid.identification.result import nominal_theta  # noqa: E402
-from cableid.robot import StribeckFriction  # noqa: E402
-from cableid.synthetic import Noise, synthetic_run, trajectory_states  # noqa: E402
+from cableid.model.robot import StribeckFriction  # noqa: E402
+from cableid.simulation.synthetic import Noise, synthetic_run, trajectory_states  # noqa: E402
 
 FR = StribeckFriction(static_neg=-3.0, coulomb_neg=-5.0, static_pos=3.0, coulomb_pos=5.0,
                       viscous=20.0, stribeck_velocity_1=0.01, stribeck_velocity_2=0.05,
@@ -106,7 +106,7 @@ def crb(truth, run, noise: Noise, duration: float, force: bool = True) -> np.nda
     if run.tension is not None and force:
         dtp = float(np.median(np.diff(run.pose_t)))
         pc, _, ac = trajectory_states(truth, run.cable_t, duration=duration, seed=0)
-        from cableid.synthetic import realising_tensions
+        from cableid.simulation.synthetic import realising_tensions
 
         tau, _ = window_mean(run.cable_t, realising_tensions(truth, pc, ac), run.pose_t,
                              dtp / 2)
@@ -213,8 +213,8 @@ def friction(seeds: int) -> dict:
 def thesis() -> dict:
     """Thesis Sec. 3.5: excitation eq. 3.38 with Table 3.1, robots of Tables 3.2 / 3.3."""
     from cableid.estimators import RLS, NormalisedGradient
-    from cableid.kinematics import structure_matrix
-    from cableid.parametric import force_balance_regressor
+    from cableid.model.kinematics import structure_matrix
+    from cableid.model.parametric import force_balance_regressor
 
     print("== thesis comparison (Sec. 3.5): convergence time of RLS vs gradient")
     out = {}
@@ -272,7 +272,7 @@ def speed() -> dict:
     """10-minute, 1 kHz log: identify vs decoding with the mcap library and json.loads."""
     from mcap.reader import make_reader
 
-    from cableid.logs import write_run
+    from cableid.io import write_run
 
     print("== speed (10-minute log, pose 100 Hz, cables 1 kHz, JSON encoding)")
     truth = robots()[1][1]
@@ -280,7 +280,7 @@ def speed() -> dict:
     d = Path(tempfile.mkdtemp())
     run = synthetic_run(truth, duration=600.0, seed=1)
     log = write_run(d / "long.mcap", run, truth, encoding="json")
-    from cableid.robot import save_robot
+    from cableid.io.robotfile import save_robot
 
     robot = save_robot(nominal, d / "nominal.toml")
     t = time.perf_counter()

@@ -4,7 +4,7 @@ The log has cable state and command at 1 kHz and pose at 100 Hz (about 1.26 mill
 messages), written once per encoding by cableid's writer. Every reader runs in a fresh
 subprocess so that its peak RSS (``ru_maxrss``) is its own:
 
-- ``cableid`` — :func:`cableid.logs.read_run` (whole pipeline: decode, name matching, cleaning);
+- ``cableid`` — :func:`cableid.io.read_run` (whole pipeline: decode, name matching, cleaning);
 - ``mcap+json`` — ``mcap``'s reader with ``json.loads`` per message (plain-library baseline);
 - ``mcap_ros2`` — ``mcap``'s reader with ``mcap_ros2``'s decoder (plain-library baseline);
 - ``rosbags`` — ``mcap``'s reader with rosbags' ``deserialize_cdr``.
@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 
 
 def _robot():
-    from cableid.robot import Cable, Robot
+    from cableid.model.robot import Cable, Robot
 
     anchors = [[-15.0, -14.0], [17.0, -13.0], [12.0, 14.0], [-13.0, 16.0]]
     cables = tuple(Cable(name=f"c{i + 1}", anchor=np.array(a), length_offset=0.0,
@@ -42,7 +42,7 @@ def _robot():
 
 
 def make_run(minutes: float):
-    from cableid.logs import Run
+    from cableid.io import Run
 
     rng = np.random.default_rng(0)
     robot = _robot()
@@ -70,7 +70,7 @@ def measure(kind: str, path: str) -> dict:
     base = _vm("VmHWM")
     n = 0
     if kind == "cableid":
-        from cableid.logs import read_run
+        from cableid.io import read_run
 
         robot = _robot()
         t = time.perf_counter()
@@ -123,7 +123,7 @@ def main() -> int:
     if args.measure:
         print(json.dumps(measure(*args.measure)))
         return 0
-    from cableid.logs import write_run
+    from cableid.io import write_run
 
     robot, sim = make_run(40 / 60)  # a simulated run: 40 s at 1 kHz
     with tempfile.TemporaryDirectory() as tmp:

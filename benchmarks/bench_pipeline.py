@@ -65,9 +65,9 @@ friction_estimation = false"""
 
 def make_logs(folder: Path, n_logs: int, duration: float) -> None:
     """Write ``n_logs`` simulated logs, cycling over the three robots and both encodings."""
-    from cableid.logs import write_run
-    from cableid.robot import load_robot
-    from cableid.synthetic import synthetic_run
+    from cableid.io import write_run
+    from cableid.io.robotfile import load_robot
+    from cableid.simulation.synthetic import synthetic_run
 
     for k in range(n_logs):
         truth_name, _, traj = ROBOTS[k % len(ROBOTS)]

@@ -15,9 +15,9 @@ import time
 
 import numpy as np
 
-from cableid.controllers import Gains
-from cableid.robot import Cable, Robot, StribeckFriction
+from cableid.model.robot import Cable, Robot, StribeckFriction
 from cableid.simulation import StopGo, monte_carlo, simulate
+from cableid.simulation.controllers import Gains
 
 A3 = [[-15.0, -14.0], [17.0, -13.0], [0.5, 14.0]]
 I3 = [[-14.25, -13.75], [16.5, -12.75], [0.75, 14.25]]

@@ -2,15 +2,15 @@
 
 The package is laid out by concept:
 
-- :mod:`cableid.robot` — robot model and TOML robot files
-- :mod:`cableid.kinematics` — cable vectors, lengths, structure matrix
-- :mod:`cableid.tension` — tension distribution (homogeneous solutions, QP, closed form)
-- :mod:`cableid.workspace` — wrench-feasible workspace
-- :mod:`cableid.friction` — winch friction models
-- :mod:`cableid.logs` — MCAP log reading and writing
+- :mod:`cableid.model.robot` — robot model and TOML robot files
+- :mod:`cableid.model.kinematics` — cable vectors, lengths, structure matrix
+- :mod:`cableid.model.tension` — tension distribution (homogeneous solutions, QP, closed form)
+- :mod:`cableid.model.workspace` — wrench-feasible workspace
+- :mod:`cableid.model.friction` — winch friction models
+- :mod:`cableid.io` — MCAP log reading and writing
 - :mod:`cableid.estimators` — recursive estimators (RLS, gradient, Kalman, UKF)
 - :mod:`cableid.identification` — anchors, length offsets and friction from runs
-- :mod:`cableid.controllers` — PID, PDA, SMSatA, backstepping
+- :mod:`cableid.simulation.controllers` — PID, PDA, SMSatA, backstepping
 - :mod:`cableid.simulation` — closed-loop simulator
 - :mod:`cableid.pipeline` — batch pipelines and executors
 - :mod:`cableid.cli` — the ``cableid`` command line

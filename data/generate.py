@@ -1,6 +1,6 @@
 """Write the bundled logs ``data/logs/*.mcap`` from the simulator (run: ``make data``).
 
-Each log is a simulated logging run (:func:`cableid.synthetic.synthetic_run`) of one of the
+Each log is a simulated logging run (:func:`cableid.simulation.synthetic.synthetic_run`) of one of the
 "actual" robots in ``data/robots/`` — the truth — with sensor noise and camera outliers, so a
 calibration from the matching nominal/initial robot file can be checked against known values:
 
@@ -60,9 +60,9 @@ LOGS = (
 
 def generate(out: Path, specs: tuple[LogSpec, ...] = LOGS) -> list[Path]:
     """Simulate and write every log of ``specs`` into ``out``; returns the paths."""
-    from cableid.logs import write_run
-    from cableid.robot import load_robot
-    from cableid.synthetic import synthetic_run
+    from cableid.io import write_run
+    from cableid.io.robotfile import load_robot
+    from cableid.simulation.synthetic import synthetic_run
 
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -83,8 +83,8 @@ def generate(out: Path, specs: tuple[LogSpec, ...] = LOGS) -> list[Path]:
 
 def check(out: Path, specs: tuple[LogSpec, ...] = LOGS) -> int:
     """Read every log back; returns the number of problems found (printed)."""
-    from cableid.logs import read_run
-    from cableid.robot import load_robot
+    from cableid.io import read_run
+    from cableid.io.robotfile import load_robot
 
     problems = 0
     for s in specs:

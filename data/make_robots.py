@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cableid.robot import Cable, Robot, StribeckFriction, save_robot
+from cableid.io.robotfile import save_robot
+from cableid.model.robot import Cable, Robot, StribeckFriction
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "robots"

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cableid.robot import Cable, Robot
+from cableid.model.robot import Cable, Robot
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -10,7 +10,8 @@ from conftest import THESIS_3_ACTUAL, THESIS_3_INITIAL, THESIS_4_ACTUAL, THESIS_
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cableid.controllers import (
+from cableid.model.tension import homogeneous_3cable, homogeneous_4cable
+from cableid.simulation.controllers import (
     ControllerError,
     Gains,
     check_controller,
@@ -19,7 +20,6 @@ from cableid.controllers import (
     internal_tensions,
     thesis_ba_gain,
 )
-from cableid.tension import homogeneous_3cable, homogeneous_4cable
 
 E = np.array([-6.0, 10.0])  # error at the start of the thesis run (origin - target)
 

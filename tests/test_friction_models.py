@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cableid.friction import (
+from cableid.model.friction import (
     Capstan,
     CoulombViscous,
     Dahl,
@@ -19,7 +19,7 @@ from cableid.friction import (
     stribeck_force,
     stribeck_plant_force,
 )
-from cableid.robot import StribeckFriction
+from cableid.model.robot import StribeckFriction
 from cableid.simulation import _kernel as K
 
 STRIBECK = StribeckFriction(static_neg=-3.0, coulomb_neg=-5.0, static_pos=3.0, coulomb_pos=5.0,

@@ -32,8 +32,8 @@ from cableid.identification.smoothing import (
     smooth_pose,
     steady_state_smooth,
 )
-from cableid.robot import StribeckFriction
-from cableid.synthetic import NO_NOISE, Noise, synthetic_run, trajectory_states
+from cableid.model.robot import StribeckFriction
+from cableid.simulation.synthetic import NO_NOISE, Noise, synthetic_run, trajectory_states
 
 FR = StribeckFriction(static_neg=-3.0, coulomb_neg=-5.0, static_pos=3.0, coulomb_pos=5.0,
                       viscous=20.0, stribeck_velocity_1=0.01, stribeck_velocity_2=0.05,
@@ -317,7 +317,7 @@ def test_ukf_interface_matches_update_loop(robot3):
 def test_linear_friction_closed_form():
     rng = np.random.default_rng(7)
     v = rng.uniform(-1, 1, (5000, 1))
-    from cableid.friction import stribeck_regressor
+    from cableid.model.friction import stribeck_regressor
 
     phi, valid = stribeck_regressor(v, 0.01, 0.05, 0.002)
     theta = np.array([-3.0, -5.0, 3.0, 5.0, 20.0])

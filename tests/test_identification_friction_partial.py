@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from cableid.friction import stribeck_regressor
 from cableid.identification.offline import fit_linear_friction
-from cableid.robot import StribeckFriction
+from cableid.model.friction import stribeck_regressor
+from cableid.model.robot import StribeckFriction
 
 
 def test_one_directional_cable_fits_its_side_and_keeps_the_other():

@@ -11,7 +11,7 @@ from conftest import THESIS_4_ACTUAL, THESIS_4_INITIAL, make_robot
 import cableid.estimators as estimators_module
 from cableid.identification.data import align
 from cableid.identification.recursive import run_recursive
-from cableid.synthetic import synthetic_run
+from cableid.simulation.synthetic import synthetic_run
 
 
 @pytest.fixture(scope="module")

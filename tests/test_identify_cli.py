@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 from conftest import THESIS_4_ACTUAL, THESIS_4_INITIAL, assert_clean_error, make_robot, run_cli
 
-from cableid.logs import write_run
-from cableid.robot import StribeckFriction, load_robot, save_robot
-from cableid.synthetic import synthetic_run
+from cableid.io import write_run
+from cableid.io.robotfile import load_robot, save_robot
+from cableid.model.robot import StribeckFriction
+from cableid.simulation.synthetic import synthetic_run
 
 FR = StribeckFriction(static_neg=-3.0, coulomb_neg=-5.0, static_pos=3.0, coulomb_pos=5.0,
                       viscous=20.0, stribeck_velocity_1=0.01, stribeck_velocity_2=0.05,

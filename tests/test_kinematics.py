@@ -8,7 +8,7 @@ from conftest import THESIS_3_ACTUAL, THESIS_4_ACTUAL
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cableid.kinematics import (
+from cableid.model.kinematics import (
     cable_lengths,
     cable_vectors,
     jacobian,

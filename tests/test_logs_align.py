@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cableid.logs.align import gaps, interpolate
+from cableid.io.align import gaps, interpolate
 
 
 def test_linear_signal_is_reproduced_exactly():

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cableid.logs import cdr
-from cableid.logs.mcapfile import walk
+from cableid.io import cdr
+from cableid.io.mcapfile import walk
 
 
 def _ros_time(ns):
@@ -77,7 +77,7 @@ def test_decoder_matches_mcap_ros2_field_by_field(tmp_path):
                                [None if v is None else v[j] for v in d.values])
             got[topic].extend(rows)
 
-    from cableid.logs.mcapfile import WalkResult
+    from cableid.io.mcapfile import WalkResult
 
     res = WalkResult()
     walk(path, on_batch, res)

@@ -7,8 +7,8 @@ import pytest
 from conftest import assert_clean_error, make_robot, run_cli
 from test_logs_helpers import make_run, pose_msgs, write_mcap_json
 
-from cableid.logs import Run, log_info_text, write_run
-from cableid.robot import save_robot
+from cableid.io import Run, log_info_text, write_run
+from cableid.io.robotfile import save_robot
 
 ROBOT4 = make_robot([[-15.0, -14.0], [17.0, -13.0], [12.0, 14.0], [-13.0, 16.0]])
 
@@ -61,7 +61,7 @@ def test_info_truncated_log_is_usable(files):
 
 def test_info_with_topic_map(files):
     tmp, robot, _ = files
-    from cableid.logs import TopicMap
+    from cableid.io import TopicMap
 
     tm = TopicMap("/mocap/platform", "/winch/joint_states", "/winch/command")
     log = write_run(tmp / "m.mcap", make_run(), topics=tm)

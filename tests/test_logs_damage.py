@@ -20,7 +20,7 @@ from test_logs_helpers import (
 )
 
 from cableid.errors import CableNameError, LogError, MissingStreamError, NotMcapError
-from cableid.logs import read_run, write_run
+from cableid.io import read_run, write_run
 
 ROBOT4 = make_robot([[-15.0, -14.0], [17.0, -13.0], [12.0, 14.0], [-13.0, 16.0]])
 
@@ -29,7 +29,7 @@ def _write_ros2_messages(path, items):
     """items: (topic, kind, msg dict, log_time) written in the given order with mcap_ros2."""
     from mcap_ros2.writer import Writer
 
-    from cableid.logs import cdr
+    from cableid.io import cdr
 
     with open(path, "wb") as fh:
         w = Writer(fh)
@@ -236,7 +236,7 @@ def test_not_mcap_and_empty(tmp_path):
 def test_missing_topic_lists_topics_found(tmp_path):
     run = make_run()
     path = write_run(tmp_path / "x.mcap", run)
-    from cableid.logs import TopicMap
+    from cableid.io import TopicMap
 
     with pytest.raises(MissingStreamError, match=r"/mocap.*topics found: /cables/command, "
                                                  r"/cables/state, /platform/pose"):

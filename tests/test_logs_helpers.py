@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cableid.logs import Run
-from cableid.logs.cdr import JOINT_STATE_MSGDEF, POSE_STAMPED_MSGDEF
-from cableid.logs.jsonfmt import JOINT_STATE_SCHEMA, POSE_IN_FRAME_SCHEMA
+from cableid.io import Run
+from cableid.io.cdr import JOINT_STATE_MSGDEF, POSE_STAMPED_MSGDEF
+from cableid.io.jsonfmt import JOINT_STATE_SCHEMA, POSE_IN_FRAME_SCHEMA
 
 T0 = 1_700_000_000_123_456_789  # epoch ns: large, as real logs are
 

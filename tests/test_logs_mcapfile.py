@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from test_logs_helpers import make_run, write_mcap_ros2
 
-from cableid.logs import write_run
-from cableid.logs.mcapfile import (
+from cableid.io import write_run
+from cableid.io.mcapfile import (
     WalkResult,
     _indexed_positions,
     _message_indexes,
@@ -19,7 +19,7 @@ def _first_chunk(path):
     """(decompressed records, indexed offsets) of the first chunk of a file."""
     import zstandard
 
-    from cableid.logs.mcapfile import _REC, OP_CHUNK, _chunk_head
+    from cableid.io.mcapfile import _REC, OP_CHUNK, _chunk_head
 
     data = path.read_bytes()
     pos = 8

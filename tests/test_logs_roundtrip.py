@@ -13,8 +13,8 @@ from test_logs_helpers import (
     write_mcap_ros2,
 )
 
-from cableid.logs import Run, TopicMap, load_topic_map, read_run, write_run
-from cableid.logs.mcapfile import walk
+from cableid.io import Run, TopicMap, load_topic_map, read_run, write_run
+from cableid.io.mcapfile import walk
 
 ROBOT4 = make_robot([[-15.0, -14.0], [17.0, -13.0], [12.0, 14.0], [-13.0, 16.0]])
 
@@ -90,7 +90,7 @@ def test_times_relative_to_earliest_stamp(tmp_path):
 def test_writer_stores_robot_attachment_and_metadata(tmp_path):
     import tomllib
 
-    from cableid.robot import robot_from_dict
+    from cableid.io.robotfile import robot_from_dict
 
     run = make_run()
     path = write_run(tmp_path / "a.mcap", run, ROBOT4, metadata={"controller": "pda", "k": 3})
@@ -234,8 +234,8 @@ def test_mixed_encodings_in_one_file(tmp_path):
     from mcap.writer import Writer
     from test_logs_helpers import stamps
 
-    from cableid.logs import cdr
-    from cableid.logs.jsonfmt import dumps_pose
+    from cableid.io import cdr
+    from cableid.io.jsonfmt import dumps_pose
 
     run = make_run(command=False)
     ps, cs = np.array(stamps(run, run.pose_t)), np.array(stamps(run, run.cable_t))

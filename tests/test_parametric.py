@@ -7,8 +7,8 @@ from conftest import THESIS_4_ACTUAL
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cableid.kinematics import cable_lengths, unit_vectors
-from cableid.parametric import (
+from cableid.model.kinematics import cable_lengths, unit_vectors
+from cableid.model.parametric import (
     cable_triplets,
     force_balance_regressor,
     force_balance_scale,

@@ -96,7 +96,7 @@ def test_slugify_is_filesystem_safe():
 
 
 def test_logs_globs_resolve_relative_to_the_pipeline_file(tmp_path, robot3):
-    from cableid.robot import save_robot
+    from cableid.io.robotfile import save_robot
 
     (tmp_path / "logs" / "sub").mkdir(parents=True)
     for name in ("r1.mcap", "r2.mcap", "sub/r3.mcap", "notes.txt"):
@@ -155,7 +155,7 @@ def test_bad_pipeline_files_raise_naming_the_key(tmp_path, text, needle):
 
 
 def test_glob_matching_nothing_and_invalid_robot_are_errors(tmp_path, robot3):
-    from cableid.robot import save_robot
+    from cableid.io.robotfile import save_robot
 
     save_robot(robot3, tmp_path / "nominal.toml")
     (tmp_path / "broken.toml").write_text("name = 'x'\ndimension = 2\nmass = -1.0\n")
@@ -361,7 +361,7 @@ def test_runs_start_longest_first_and_report_in_pipeline_order(tmp_path, robot3)
     from cableid.pipeline.schedule import expected_cost, longest_first
 
     robot = tmp_path / "robot.toml"
-    from cableid.robot import save_robot
+    from cableid.io.robotfile import save_robot
 
     save_robot(robot3, robot)
     path = tmp_path / "p.toml"

@@ -82,7 +82,7 @@ def test_batch_reports_a_crashed_run_and_finishes_the_others(tmp_path):
     ],
 )
 def test_bad_input_is_one_clean_line_and_writes_nothing(tmp_path, robot3, setup, args, needles):
-    from cableid.robot import robot_to_dict
+    from cableid.io.robotfile import robot_to_dict
 
     path = tmp_path / "p.toml"
     if setup == "toy":

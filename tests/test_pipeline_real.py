@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cableid.io.robotfile import load_robot
 from cableid.pipeline import expand_runs, load_pipeline, run_pipeline, run_task
-from cableid.robot import load_robot
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOTS = REPO / "data" / "robots"
@@ -115,7 +115,7 @@ def test_simulate_identify_validate_meets_the_gates(small_batch):
 
 
 def test_run_files_and_reports(small_batch):
-    from cableid.logs import read_run
+    from cableid.io import read_run
 
     _, batch = small_batch
     out = batch.out
@@ -157,7 +157,7 @@ def test_bundled_logs_are_what_the_generator_writes(tmp_path):
         import generate
     finally:
         sys.path.pop(0)
-    from cableid.logs import read_run
+    from cableid.io import read_run
 
     spec = generate.LOGS[0]
     generate.generate(tmp_path, (spec,))

@@ -7,7 +7,8 @@ import math
 import pytest
 
 from cableid.errors import RobotFileError
-from cableid.robot import Cable, Robot, load_robot, robots_equal, save_robot
+from cableid.io.robotfile import load_robot, robots_equal, save_robot
+from cableid.model.robot import Cable, Robot
 
 
 def test_unbounded_tension_max_round_trips(tmp_path):

@@ -21,10 +21,7 @@ from conftest import (
 )
 
 from cableid.errors import InputFileNotFoundError, RobotFileError
-from cableid.robot import (
-    Cable,
-    Robot,
-    StribeckFriction,
+from cableid.io.robotfile import (
     dumps_robot,
     load_robot,
     robot_from_dict,
@@ -32,6 +29,7 @@ from cableid.robot import (
     robots_equal,
     save_robot,
 )
+from cableid.model.robot import Cable, Robot, StribeckFriction
 
 ROBOTS = REPO / "data" / "robots"
 SHIPPED = sorted(ROBOTS.glob("*.toml"))

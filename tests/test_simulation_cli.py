@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from conftest import THESIS_3_ACTUAL, THESIS_3_INITIAL, assert_clean_error, make_robot, run_cli
 
-from cableid.logs import read_run
-from cableid.robot import load_robot, save_robot
+from cableid.io import read_run
+from cableid.io.robotfile import load_robot, save_robot
 
 KEYS = ("l2_error", "max_error_first_5s", "max_error_last_5s", "energy", "tension_min",
         "tension_max", "final_anchor_error")

@@ -13,10 +13,9 @@ from conftest import (
     make_robot,
 )
 
-from cableid.controllers import ControllerError, Gains, command_tensions, control_wrench
 from cableid.errors import SimulationError
-from cableid.friction import CoulombViscous
-from cableid.kinematics import unit_vectors
+from cableid.model.friction import CoulombViscous
+from cableid.model.kinematics import unit_vectors
 from cableid.simulation import (
     Excitation,
     SensorNoise,
@@ -25,6 +24,7 @@ from cableid.simulation import (
     simulate,
     validate_calibration,
 )
+from cableid.simulation.controllers import ControllerError, Gains, command_tensions, control_wrench
 
 CONTRACT_KEYS = ("l2_error", "max_error_first_5s", "max_error_last_5s", "energy",
                  "tension_min", "tension_max", "final_anchor_error")
@@ -200,7 +200,7 @@ def test_sensor_streams_have_contract_rates_noise_and_dropouts(p3):
 
 
 def test_friction_compensation_reduces_tracking_error_and_estimates_converge(p3):
-    from cableid.robot import StribeckFriction
+    from cableid.model.robot import StribeckFriction
 
     fr = StribeckFriction(static_neg=-15.0, coulomb_neg=-25.0, static_pos=15.0, coulomb_pos=25.0,
                           viscous=60.0, stribeck_velocity_1=0.01, stribeck_velocity_2=0.05,

@@ -9,10 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cableid.errors import InfeasibleTensionError
-from cableid.friction import stribeck_force
-from cableid.kinematics import cable_lengths, length_rates, wrench
-from cableid.robot import StribeckFriction
-from cableid.synthetic import (
+from cableid.model.friction import stribeck_force
+from cableid.model.kinematics import cable_lengths, length_rates, wrench
+from cableid.model.robot import StribeckFriction
+from cableid.simulation.synthetic import (
     NO_NOISE,
     Noise,
     realising_tensions,

@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog, minimize
 
-from cableid.kinematics import cable_lengths, structure_matrix
-from cableid.tension import (
+from cableid.model.kinematics import cable_lengths, structure_matrix
+from cableid.model.tension import (
     TensionResult,
     distribute,
     feasible,

@@ -8,10 +8,10 @@ import pytest
 from conftest import REPO, THESIS_3_ACTUAL, assert_clean_error, make_robot, run_cli
 from scipy.optimize import linprog
 
-from cableid.kinematics import structure_matrix
-from cableid.robot import load_robot
-from cableid.tension import homogeneous_3cable
-from cableid.workspace import (
+from cableid.io.robotfile import load_robot
+from cableid.model.kinematics import structure_matrix
+from cableid.model.tension import homogeneous_3cable
+from cableid.model.workspace import (
     WorkspaceError,
     corner_combinations,
     feasible_points,

@@ -26,8 +26,8 @@ def identify(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar or summary."),
 ) -> None:
     """Identify anchors, length offsets and friction from LOG; write the calibrated robot."""
-    from cableid._files import check_readable
-    from cableid.robot import load_robot
+    from cableid.io.files import check_readable
+    from cableid.io.robotfile import load_robot
 
     # cheap checks first: bad input fails before the numerical stack is imported
     load_robot(robot)

@@ -19,7 +19,7 @@ def info(
     ),
 ) -> None:
     """Streams found, rates, duration, gaps and damage of a log."""
-    from cableid.logs import log_info_text
+    from cableid.io import log_info_text
 
     typer.echo(log_info_text(log, topics=topics, robot=robot))
 

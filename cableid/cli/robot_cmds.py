@@ -13,7 +13,7 @@ robot_app = typer.Typer(help="Robot files.", no_args_is_help=True)
 @robot_app.command("check")
 def check(file: Path = typer.Argument(..., help="Robot file (TOML).")) -> None:
     """Validate a robot file and print a summary."""
-    from cableid.robot import load_robot
+    from cableid.io.robotfile import load_robot
 
     r = load_robot(file)
     kind = "planar" if r.dimension == 2 else "spatial"
@@ -47,7 +47,7 @@ def workspace(
     ),
 ) -> None:
     """Compute the wrench-feasible workspace (thesis eq. 2.31, Figs. 4.7 and 4.12)."""
-    from cableid.workspace import workspace_command
+    from cableid.model.workspace import workspace_command
 
     typer.echo(workspace_command(robot, plot=plot, margin=margin, resolution=resolution, csv=csv,
                                  robust=not no_robust, alpha=alpha))

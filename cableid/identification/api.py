@@ -32,8 +32,8 @@ from cableid.identification.offline import (
     fit_nls,
 )
 from cableid.identification.result import History, IdentificationResult
-from cableid.logs.run import Run
-from cableid.robot import FRICTION_IDENTIFIED, Robot
+from cableid.io.run import Run
+from cableid.model.robot import FRICTION_IDENTIFIED, Robot
 
 METHODS = ("auto", "kinematic", "force", "joint", "dynamics", "rls", "gradient", "kalman", "ukf")
 """Estimators of ``--method``: ``auto`` fuses everything the run carries; ``dynamics`` is the
@@ -104,7 +104,7 @@ def _check_run(run: Run, robot: Robot) -> None:
 
 def _squared_start(data: AlignedData, robot: Robot) -> tuple[np.ndarray, np.ndarray] | None:
     """Closed-form anchors and offsets from the squared-length model, or None if ill-posed."""
-    from cableid.parametric import squared_length_regressor
+    from cableid.model.parametric import squared_length_regressor
 
     ok = data.encoder_ok & ~data.smooth.outlier
     if ok.sum() < 3 * (robot.dimension + 2) or data.encoder is None:
@@ -124,7 +124,7 @@ def _squared_start(data: AlignedData, robot: Robot) -> tuple[np.ndarray, np.ndar
 def _force_start(data: AlignedData, robot: Robot) -> np.ndarray | None:
     """Anchors from the linear force-balance model (lengths from the current anchors, three
     fixed-point iterations), or None if ill-posed."""
-    from cableid.parametric import force_balance_regressor
+    from cableid.model.parametric import force_balance_regressor
 
     ok = data.force_ok
     if data.tension is None or ok.sum() < 3 * robot.n_cables:
@@ -570,8 +570,8 @@ def identify_files(
     -------
     IdentificationResult
     """
-    from cableid.logs import load_topic_map, read_run
-    from cableid.robot import load_robot, save_robot
+    from cableid.io import load_topic_map, read_run
+    from cableid.io.robotfile import load_robot, save_robot
 
     nominal = load_robot(Path(robot))
     check_method(method)

@@ -17,7 +17,7 @@ import numpy as np
 
 from cableid.errors import IdentificationError
 from cableid.identification.smoothing import SmoothedPose, smooth_pose
-from cableid.logs.run import Run
+from cableid.io.run import Run
 
 
 def interp_columns(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray,

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from cableid.friction import stribeck_regressor
-from cableid.robot import FRICTION_IDENTIFIED, Robot
+from cableid.model.friction import stribeck_regressor
+from cableid.model.robot import FRICTION_IDENTIFIED, Robot
 
 AXES = ("x", "y", "z")
 

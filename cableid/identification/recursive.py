@@ -11,9 +11,9 @@ vector is ``[anchors (n*d), offsets (n)]`` and the measurement model ``|a_i - p|
 :mod:`cableid.estimators`) or ``ukf`` over a run:
 
 * with encoder lengths, the squared kinematic model per cable
-  (:func:`cableid.parametric.squared_length_regressor`, unknowns ``[a_i, o_i, c_i]``);
+  (:func:`cableid.model.parametric.squared_length_regressor`, unknowns ``[a_i, o_i, c_i]``);
 * with tensions only, the normalised force balance
-  (:func:`cableid.parametric.force_balance_regressor`), one estimator sharing ``phi`` across the
+  (:func:`cableid.model.parametric.force_balance_regressor`), one estimator sharing ``phi`` across the
   d coordinates (the thesis' arrangement), cable lengths from the current anchor estimate;
 * ``ukf``: :class:`KinematicUKF` on decimated camera samples, two passes (the second from the
   first's estimate).
@@ -33,7 +33,7 @@ from cableid.errors import IdentificationError
 from cableid.identification.data import AlignedData
 from cableid.identification.models import Layout, cable_units, kinematic_covariance
 from cableid.identification.result import History
-from cableid.robot import Robot
+from cableid.model.robot import Robot
 
 UKF_MAX_STEPS = 1000
 """The UKF runs on at most this many (evenly decimated) camera samples."""
@@ -214,7 +214,7 @@ def run_recursive(method: str, data: AlignedData, robot: Robot) -> RecursiveFit:
             assert ukf.history_ is not None
             return RecursiveFit(theta=ukf.theta_, cov=ukf.cov_, layout=layout,
                                 history=_thin(t, ukf.history_, None, names))
-        from cableid.parametric import squared_length_regressor
+        from cableid.model.parametric import squared_length_regressor
 
         P = layout.size
         theta = np.zeros(P)
@@ -235,7 +235,7 @@ def run_recursive(method: str, data: AlignedData, robot: Robot) -> RecursiveFit:
         return RecursiveFit(theta=theta, cov=cov, layout=layout,
                             history=_thin(t, hist, None, names))
     # tensions only: normalised force balance, lengths from the current anchors
-    from cableid.parametric import force_balance_regressor
+    from cableid.model.parametric import force_balance_regressor
 
     assert data.tension is not None
     ok = good & data.force_ok

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from cableid.identification.result import IdentificationResult
-from cableid.logs.run import Run
+from cableid.io.run import Run
 
 ESTIMATES_TOPIC = "/identification/estimates"
 """Topic of the estimate-history MCAP."""

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from cableid.identification.identifiability import Identifiability
-from cableid.robot import Robot
+from cableid.model.robot import Robot
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """The built-in science steps: ``simulate``, ``identify``, ``validate``.
 
-They are thin: the work is done by :mod:`cableid.synthetic` (logging runs with known truth),
-:mod:`cableid.logs` (MCAP), :mod:`cableid.identification` and :mod:`cableid.simulation`; the
+They are thin: the work is done by :mod:`cableid.simulation.synthetic` (logging runs with known truth),
+:mod:`cableid.io` (MCAP), :mod:`cableid.identification` and :mod:`cableid.simulation`; the
 steps turn those results into scalar metrics for the gates, details for the reports and plots.
 
 Metrics (all SI):
@@ -46,15 +46,15 @@ def simulate_step(ctx: RunContext, encoding: str | None = None) -> None:
     """Generate the run's logging run (``simulate`` inputs) and write it as ``log.mcap``.
 
     For a ``logs`` input the log already exists and nothing is done. The run is simulated from
-    the input's ``truth`` robot with :func:`cableid.synthetic.synthetic_run`, seeded with the
+    the input's ``truth`` robot with :func:`cableid.simulation.synthetic.synthetic_run`, seeded with the
     run's seed; ``encoding`` overrides the input's.
     """
     inp = ctx.task.input
     if inp.kind != "simulate":
         return
     assert inp.simulate is not None  # noqa: S101 - guaranteed by InputSpec.kind
-    from cableid.logs import write_run
-    from cableid.synthetic import Noise, synthetic_run
+    from cableid.io import write_run
+    from cableid.simulation.synthetic import Noise, synthetic_run
 
     sim = inp.simulate
     kwargs: dict[str, Any] = dict(sim.extra)
@@ -93,8 +93,8 @@ def identify_step(ctx: RunContext, method: str = "auto", plot: bool = True,
         Further keyword arguments of ``identify``.
     """
     from cableid.identification import identify
-    from cableid.logs import read_run
-    from cableid.robot import save_robot
+    from cableid.io import read_run
+    from cableid.io.robotfile import save_robot
 
     if ctx.log is None:
         raise PipelineError(
@@ -104,7 +104,7 @@ def identify_step(ctx: RunContext, method: str = "auto", plot: bool = True,
     robot = ctx.robot()
     topics = None
     if ctx.task.input.topics is not None:
-        from cableid.logs import load_topic_map
+        from cableid.io import load_topic_map
 
         topics = load_topic_map(ctx.task.input.topics)
     run = read_run(ctx.log, robot, topics)
@@ -178,13 +178,13 @@ def identify_step(ctx: RunContext, method: str = "auto", plot: bool = True,
 
 
 def _friction_values(f: Any) -> dict[str, float]:
-    from cableid.robot import FRICTION_IDENTIFIED
+    from cableid.model.robot import FRICTION_IDENTIFIED
 
     return {k: float(getattr(f, k)) for k in FRICTION_IDENTIFIED}
 
 
 def _friction_std(f: Any) -> list[float | None]:
-    from cableid.robot import FRICTION_IDENTIFIED
+    from cableid.model.robot import FRICTION_IDENTIFIED
 
     return [getattr(f, f"{k}_std") for k in FRICTION_IDENTIFIED]
 
@@ -258,7 +258,7 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
     **options
         Further keyword arguments of :func:`cableid.simulation.simulate` (``dt``,
         ``compensation``, ``friction_estimation``, ``start`` ...); a ``gains`` table becomes
-        :class:`cableid.controllers.Gains`.
+        :class:`cableid.simulation.controllers.Gains`.
     """
     from cableid.simulation import simulate
 
@@ -272,7 +272,7 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
     models = {"nominal": ctx.robot(), "calibrated": ctx.data["calibrated"]}
     kwargs = dict(options)
     if isinstance(kwargs.get("gains"), dict):
-        from cableid.controllers import Gains
+        from cableid.simulation.controllers import Gains
 
         try:
             kwargs["gains"] = Gains(**kwargs["gains"])
@@ -389,7 +389,7 @@ def workspace_figure(ctx: RunContext) -> None:
 
 def _feasible_points(robot: Any, n: int = 90) -> np.ndarray | None:
     """Grid points (M, 2) [m] of the static wrench-feasible workspace (thesis eq. 2.31)."""
-    from cableid.workspace import wrench_feasible_grid
+    from cableid.model.workspace import wrench_feasible_grid
 
     lo, hi = robot.anchors.min(axis=0), robot.anchors.max(axis=0)
     grid = wrench_feasible_grid(robot, np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n))

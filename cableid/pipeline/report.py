@@ -19,7 +19,7 @@ from typing import Any
 
 import orjson
 
-from cableid._files import atomic_output
+from cableid.io.files import atomic_output
 from cableid.pipeline.results import BatchResult, RunResult
 
 PLOT_TITLES = {

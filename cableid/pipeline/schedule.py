@@ -56,7 +56,7 @@ def _robot_shape(path: Path | None) -> tuple[int, bool]:
     if path is None:
         return 1, False
     try:
-        from cableid.robot import load_robot
+        from cableid.io.robotfile import load_robot
 
         robot = load_robot(path)
         return robot.n_cables, bool(robot.has_friction)

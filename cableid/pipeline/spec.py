@@ -60,8 +60,8 @@ from typing import Any
 
 import numpy as np
 
-from cableid._files import check_readable
 from cableid.errors import CableidError, PipelineError
+from cableid.io.files import check_readable
 
 _TOP_KEYS = {"name", "description", "seed", "inputs", "steps", "gates", "outputs"}
 _INPUT_KEYS = {"name", "robot", "truth", "logs", "topics", "simulate", "params", "steps"}
@@ -280,7 +280,7 @@ def _file(base: Path, value: Any, where: str, what: str) -> Path:
 
 
 def _robot(path: Path, where: str) -> None:
-    from cableid.robot import load_robot
+    from cableid.io.robotfile import load_robot
 
     try:
         load_robot(path)

@@ -98,7 +98,7 @@ class RunContext:
     def robot(self) -> Any:
         """The nominal robot of the input (loaded once)."""
         if "robot" not in self.data:
-            from cableid.robot import load_robot
+            from cableid.io.robotfile import load_robot
 
             if self.task.input.robot is None:
                 raise PipelineError(f"input {self.task.input.name!r} has no 'robot' file")
@@ -108,7 +108,7 @@ class RunContext:
     def truth(self) -> Any:
         """The truth robot of the input, or ``None`` when the input has none."""
         if "truth" not in self.data:
-            from cableid.robot import load_robot
+            from cableid.io.robotfile import load_robot
 
             path = self.task.input.truth
             self.data["truth"] = None if path is None else load_robot(path)
@@ -208,8 +208,8 @@ def resolve_step(name: str) -> StepFunction:
     )
 
 
-_REAL_STEP_MODULES = ("cableid.logs", "cableid.identification", "cableid.simulation",
-                      "cableid.synthetic", "cableid.workspace")
+_REAL_STEP_MODULES = ("cableid.io", "cableid.identification", "cableid.simulation",
+                      "cableid.simulation.synthetic", "cableid.model.workspace")
 
 
 def worker_modules(steps: Sequence[str], plots: bool) -> tuple[str, ...]:

@@ -21,17 +21,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from cableid.controllers import (
+from cableid.errors import SimulationError
+from cableid.model.friction import Capstan, CoulombViscous, Dahl, FrictionModel, LuGre
+from cableid.model.robot import FRICTION_IDENTIFIED, Robot, StribeckFriction
+from cableid.simulation import _kernel as K
+from cableid.simulation.controllers import (
     ADAPTIVE,
     Gains,
     check_controller,
     internal_tensions,
     tau0_method,
 )
-from cableid.errors import SimulationError
-from cableid.friction import Capstan, CoulombViscous, Dahl, FrictionModel, LuGre
-from cableid.robot import FRICTION_IDENTIFIED, Robot, StribeckFriction
-from cableid.simulation import _kernel as K
 from cableid.simulation.metrics import summary_metrics
 from cableid.simulation.sensors import SensorNoise, sample_streams
 from cableid.simulation.trajectories import SetPoint, Trajectory
@@ -306,12 +306,12 @@ class SimulationResult:
         return self.model.with_anchors(self.anchors[-1])
 
     def to_run(self, sensors: SensorNoise | None = None, seed: int | None = None) -> Any:
-        """The run as the log streams a robot would record (:class:`cableid.logs.Run`).
+        """The run as the log streams a robot would record (:class:`cableid.io.Run`).
 
         Sensor noise, rates, latency and dropouts come from ``sensors`` (default: the ones the
         simulation was run with).
         """
-        from cableid.logs import Run
+        from cableid.io import Run
 
         sens = self.sensors if sensors is None else sensors
         rng = np.random.default_rng(self.seed + 1 if seed is None else seed)

@@ -1,7 +1,7 @@
 """``cableid simulate``: robot files in, an MCAP log and a JSON summary out.
 
 Everything is checked before anything is written; outputs go through
-:func:`cableid._files.atomic_output`, and the MCAP is moved into place only after the summary
+:func:`cableid.io.files.atomic_output`, and the MCAP is moved into place only after the summary
 (and plot) have been written successfully, so a failure leaves no new file and existing files
 untouched.
 """
@@ -18,10 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from cableid._files import atomic_output
-from cableid.controllers import check_controller
 from cableid.errors import SimulationError
-from cableid.robot import Robot, load_robot
+from cableid.io.files import atomic_output
+from cableid.io.robotfile import load_robot
+from cableid.model.robot import Robot
+from cableid.simulation.controllers import check_controller
 from cableid.simulation.core import _check_estimator, _match_model, simulate
 
 ENCODINGS = ("ros2", "json")
@@ -119,7 +120,7 @@ def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
     tgt = parse_target(target, plant_robot.dimension)
     feasible = True
     if tgt is not None:
-        from cableid.workspace import feasible_points
+        from cableid.model.workspace import feasible_points
 
         feasible = bool(feasible_points(plant_robot, np.array(tgt))[0])
         if not feasible:
@@ -140,7 +141,7 @@ def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
     with _maybe_output(output) as mcap_tmp, _maybe_output(summary) as sum_tmp, \
             _maybe_output(plot) as plot_tmp:
         if mcap_tmp is not None and run is not None:
-            from cableid.logs import write_run
+            from cableid.io import write_run
 
             meta = {"generator": "cableid simulate", "controller": ctrl, "estimator": est,
                     "plant": plant_robot.name, "model": model_robot.name}

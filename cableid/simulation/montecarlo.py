@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from cableid.controllers import Gains, check_controller
 from cableid.errors import SimulationError
-from cableid.robot import Robot
+from cableid.model.robot import Robot
 from cableid.simulation import _kernel as K
+from cableid.simulation.controllers import Gains, check_controller
 from cableid.simulation.core import Adaptation, _check_estimator, _setup
 from cableid.simulation.sensors import SensorNoise
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import pandas as pd
 
-from cableid.robot import Robot
+from cableid.model.robot import Robot
 from cableid.simulation.core import SimulationResult, simulate
 
 COMPARED = ("l2_error", "max_error_last_5s", "final_error", "final_anchor_error", "energy")

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cableid.errors import LogError
-from cableid.logs.mcapfile import rows_at
+from cableid.io.mcapfile import rows_at
 
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 JOINT_STATE = "sensor_msgs/msg/JointState"

@@ -20,10 +20,10 @@ from typing import Literal
 import numpy as np
 
 from cableid.errors import InfeasibleTensionError
-from cableid.friction import stribeck_force
-from cableid.kinematics import cable_lengths, length_rates, structure_matrix
-from cableid.logs.run import Run
-from cableid.robot import Robot
+from cableid.io.run import Run
+from cableid.model.friction import stribeck_force
+from cableid.model.kinematics import cable_lengths, length_rates, structure_matrix
+from cableid.model.robot import Robot
 
 TrajectoryFn = Callable[[np.ndarray], np.ndarray]
 """A trajectory given as a function of time ``t`` (N,) [s] returning positions (N, d) [m]."""

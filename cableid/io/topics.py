@@ -6,8 +6,8 @@ import os
 import tomllib
 from dataclasses import dataclass, fields
 
-from cableid._files import check_readable
 from cableid.errors import TopicMapError
+from cableid.io.files import check_readable
 
 STREAMS = ("pose", "cable_state", "command")
 """Stream roles, in the order cableid reports them."""

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cableid.errors import CableidError
-from cableid.robot import StribeckFriction
+from cableid.model.robot import StribeckFriction
 
 
 def stribeck_regressor(

@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from cableid.errors import CableidError
-from cableid.kinematics import cable_vectors
+from cableid.model.kinematics import cable_vectors
 
 CONTROLLERS = ("pid", "pda", "smsata", "ba")
 """Controller names of the ``simulate`` command line."""
@@ -181,7 +181,7 @@ def internal_tensions(anchors: np.ndarray, p: np.ndarray, gains: Gains,
     def C(i: int, j: int) -> np.ndarray:
         return b[..., i, 0] * b[..., j, 1] - b[..., i, 1] * b[..., j, 0]
 
-    if method == "thesis3":  # eq. 3.5 (corrected, see cableid.tension.homogeneous_3cable)
+    if method == "thesis3":  # eq. 3.5 (corrected, see cableid.model.tension.homogeneous_3cable)
         c = np.stack([C(1, 2), C(2, 0), C(0, 1)], axis=-1)
         sign = np.where(np.sum(c, axis=-1, keepdims=True) >= 0, 1.0, -1.0)
         return sign * gains.alpha * L * c

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from cableid.logs.topics import STREAMS
+from cableid.io.topics import STREAMS
 
 
 @dataclass(frozen=True)

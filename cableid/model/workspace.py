@@ -7,7 +7,7 @@ vector within the cable bounds holds the platform at rest there::
     w = -mass * gravity - f_ext
 
 (``CONTRACT.md`` sign convention, ``f_ext`` an optional external force). The test is exact: it
-is the feasibility of the bounded QP of :func:`cableid.tension.distribute` (``method="qp"``).
+is the feasibility of the bounded QP of :func:`cableid.model.tension.distribute` (``method="qp"``).
 
 Interpretation of eq. 2.31 for the thesis' robots (zero gravity, no external force): the wrench
 is zero, so the tensions are purely internal, ``tension = N h`` in the nullspace of ``A``.
@@ -40,11 +40,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cableid._files import atomic_output
 from cableid.errors import CableidError
-from cableid.kinematics import cable_lengths, structure_matrix
-from cableid.robot import Robot, load_robot
-from cableid.tension import distribute
+from cableid.io.files import atomic_output
+from cableid.io.robotfile import load_robot
+from cableid.model.kinematics import cable_lengths, structure_matrix
+from cableid.model.robot import Robot
+from cableid.model.tension import distribute
 
 MAX_CORNER_COMBINATIONS = 256
 """Largest number of anchor-box corner combinations the robust workspace enumerates."""
@@ -279,7 +280,7 @@ def homogeneous_grid(
     grid marks the positions where that internal tension alone lies in ``[tmin, tmax]``.
     Planar 3- or 4-cable robots only.
     """
-    from cableid.tension import homogeneous_3cable, homogeneous_4cable
+    from cableid.model.tension import homogeneous_3cable, homogeneous_4cable
 
     if robot.dimension != 2 or robot.n_cables not in (3, 4):
         raise WorkspaceError(

@@ -1,8 +1,8 @@
-"""Reading the three streams of a log into a :class:`~cableid.logs.run.Run`.
+"""Reading the three streams of a log into a :class:`~cableid.io.run.Run`.
 
-The file is walked once from the start (:mod:`cableid.logs.mcapfile`); each batch of messages
-is decoded with the specialised CDR (:mod:`cableid.logs.cdr`) or JSON
-(:mod:`cableid.logs.jsonfmt`) decoders into numeric arrays, chunk by chunk, so memory stays
+The file is walked once from the start (:mod:`cableid.io.mcapfile`); each batch of messages
+is decoded with the specialised CDR (:mod:`cableid.io.cdr`) or JSON
+(:mod:`cableid.io.jsonfmt`) decoders into numeric arrays, chunk by chunk, so memory stays
 proportional to the numeric data. Damage is repaired per the contract and reported.
 """
 
@@ -18,15 +18,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cableid._files import check_readable
 from cableid.errors import CableidError, CableNameError, LogError, MissingStreamError
-from cableid.logs import cdr, jsonfmt
-from cableid.logs.mcapfile import ChannelInfo, MessageBatch, WalkResult, walk
-from cableid.logs.run import DamageReport, Run, StreamReport
-from cableid.logs.topics import STREAMS, TopicMap, as_topic_map
+from cableid.io import cdr, jsonfmt
+from cableid.io.files import check_readable
+from cableid.io.mcapfile import ChannelInfo, MessageBatch, WalkResult, walk
+from cableid.io.run import DamageReport, Run, StreamReport
+from cableid.io.topics import STREAMS, TopicMap, as_topic_map
 
 if TYPE_CHECKING:
-    from cableid.robot import Robot
+    from cableid.model.robot import Robot
 
 _BATCH = 1 << 16
 _JOINT_ROLES = ("cable_state", "command")

@@ -3,15 +3,15 @@
 - :func:`read_run` — a log (ROS 2 CDR and/or JSON channels) as a :class:`Run` of numpy arrays
 - :func:`write_run` — a :class:`Run` as an MCAP log (``ros2`` or ``json`` encoding)
 - :func:`log_info_text` — streams, rates, duration, gaps and damage of a log
-- :mod:`cableid.logs.align` — streams of different rates onto common sample times
+- :mod:`cableid.io.align` — streams of different rates onto common sample times
 """
 
-from cableid.logs.align import interpolate
-from cableid.logs.info import log_info_text
-from cableid.logs.reader import read_run, scan
-from cableid.logs.run import DamageReport, Run, StreamReport
-from cableid.logs.topics import STREAMS, TopicMap, load_topic_map
-from cableid.logs.writer import write_run
+from cableid.io.align import interpolate
+from cableid.io.info import log_info_text
+from cableid.io.reader import read_run, scan
+from cableid.io.run import DamageReport, Run, StreamReport
+from cableid.io.topics import STREAMS, TopicMap, load_topic_map
+from cableid.io.writer import write_run
 
 __all__ = [
     "STREAMS",

@@ -1,7 +1,7 @@
 """Tension distribution: homogeneous (internal) tensions, bounded least-norm QP, closed forms.
 
 The cables of a point-mass platform apply the force ``A @ tension`` (``A`` the structure matrix
-of :func:`cableid.kinematics.structure_matrix`, shape (d, n), columns the unit vectors
+of :func:`cableid.model.kinematics.structure_matrix`, shape (d, n), columns the unit vectors
 ``u_i = (a_i - p)/l_i``). A robot with ``n > d`` cables has an ``n - d`` dimensional family of
 tension vectors producing the same force (thesis eq. 2.22): ``tension = tension_c + N h``.
 
@@ -41,7 +41,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
-from cableid.kinematics import cable_vectors
+from cableid.model.kinematics import cable_vectors
 
 Method = Literal["closed_form", "improved", "qp", "min_norm"]
 _METHODS = ("closed_form", "improved", "qp", "min_norm")

@@ -1,7 +1,7 @@
 """Writing runs as MCAP logs (``ros2``: CDR with ROS 2 message definitions; ``json``).
 
 Message records are built with numpy for whole streams at once (fixed-layout CDR payloads from
-:mod:`cableid.logs.cdr`), interleaved in log-time order and cut into zstd-compressed chunks with
+:mod:`cableid.io.cdr`), interleaved in log-time order and cut into zstd-compressed chunks with
 message indexes; the summary (schemas, channels, statistics, chunk/attachment/metadata indexes,
 summary offsets) and footer are written with the ``mcap`` library's record classes. The robot
 file is stored as an attachment and run facts as a metadata record.
@@ -39,14 +39,14 @@ from mcap.records import (
 )
 
 from cableid import __version__
-from cableid._files import atomic_output
-from cableid.logs import cdr, jsonfmt
-from cableid.logs.mcapfile import MAGIC, OP_CHUNK
-from cableid.logs.run import Run
-from cableid.logs.topics import TopicMap
+from cableid.io import cdr, jsonfmt
+from cableid.io.files import atomic_output
+from cableid.io.mcapfile import MAGIC, OP_CHUNK
+from cableid.io.run import Run
+from cableid.io.topics import TopicMap
 
 if TYPE_CHECKING:
-    from cableid.robot import Robot
+    from cableid.model.robot import Robot
 
 ENCODINGS = ("ros2", "json")
 CHUNK_SIZE = 1 << 20
@@ -361,7 +361,7 @@ def write_run(
         facts[str(k)] = v if isinstance(v, str) else json.dumps(v, default=str)
     attachment = None
     if robot is not None:
-        from cableid.robot import dumps_robot
+        from cableid.io.robotfile import dumps_robot
 
         attachment = dumps_robot(robot).encode("utf-8")
     target = Path(path)

@@ -7,12 +7,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cableid.logs.align import gaps
-from cableid.logs.reader import scan
-from cableid.logs.topics import STREAMS, TopicMap
+from cableid.io.align import gaps
+from cableid.io.reader import scan
+from cableid.io.topics import STREAMS, TopicMap
 
 if TYPE_CHECKING:
-    from cableid.robot import Robot
+    from cableid.model.robot import Robot
 
 
 def log_info_text(
@@ -38,11 +38,11 @@ def log_info_text(
 
     Raises
     ------
-    The errors of :func:`cableid.logs.read_run`: a log that cableid cannot use is reported
+    The errors of :func:`cableid.io.read_run`: a log that cableid cannot use is reported
     as an error, not described.
     """
     if robot is not None and not hasattr(robot, "cable_names"):
-        from cableid.robot import load_robot
+        from cableid.io.robotfile import load_robot
 
         robot = load_robot(robot)  # type: ignore[arg-type]
     names = None if robot is None else robot.cable_names  # type: ignore[union-attr]
