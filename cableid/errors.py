@@ -65,14 +65,43 @@ class GateFailedError(PipelineError):
     """One or more runs of a batch failed a gate."""
 
 
+class EstimatorInputError(CableidError, ValueError):
+    """Regressor/measurement shapes do not match the estimator, or invalid hyperparameters."""
+
+
+class FrictionModelError(CableidError, ValueError):
+    """A friction model has invalid parameters."""
+
+
+class MethodError(CableidError, ValueError):
+    """An unknown estimator name, or one the run lacks the data for."""
+
+
+class CdrError(LogError):
+    """A CDR message does not have the expected layout."""
+
+
+class ControllerError(CableidError, ValueError):
+    """Unknown controller or invalid gains."""
+
+
+class WorkspaceError(CableidError, ValueError):
+    """Invalid workspace request (resolution, margin, grid size, plot of a 3-D robot slice)."""
+
+
 __all__ = [
     "CableNameError",
     "CableidError",
+    "CdrError",
+    "ControllerError",
+    "EstimatorInputError",
+    "FrictionModelError",
     "GateFailedError",
     "IdentificationError",
     "InfeasibleTensionError",
     "InputFileNotFoundError",
     "LogError",
+    "MethodError",
     "MissingStreamError",
     "NotIdentifiableError",
     "NotMcapError",
@@ -80,4 +109,5 @@ __all__ = [
     "RobotFileError",
     "SimulationError",
     "TopicMapError",
+    "WorkspaceError",
 ]

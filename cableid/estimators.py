@@ -41,13 +41,10 @@ from typing import Any, Literal
 
 import numpy as np
 
-from cableid.errors import CableidError
+from cableid.errors import EstimatorInputError
 
 Array = np.ndarray
 
-
-class EstimatorInputError(CableidError, ValueError):
-    """Regressor/measurement shapes do not match the estimator."""
 
 
 # ---------------------------------------------------------------------------------------------

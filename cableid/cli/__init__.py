@@ -15,7 +15,7 @@ import click
 import typer
 from typer.exceptions import TyperException
 
-from cableid import __version__
+from cableid._version import __version__
 from cableid.errors import CableidError
 
 app = typer.Typer(

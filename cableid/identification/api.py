@@ -11,12 +11,12 @@ from typing import Any
 
 import numpy as np
 
-from cableid import __version__
+from cableid._version import __version__
 from cableid.errors import (
-    CableidError,
     CableNameError,
     IdentificationError,
     InputFileNotFoundError,
+    MethodError,
     NotIdentifiableError,
 )
 from cableid.identification.data import AlignedData, align, interp_columns
@@ -46,9 +46,6 @@ FORCE_GAIN = 0.5
 standard deviation by at least this fraction."""
 RECURSIVE = ("rls", "gradient", "kalman", "ukf")
 
-
-class MethodError(CableidError, ValueError):
-    """An unknown estimator name, or one the run lacks the data for."""
 
 
 def check_method(method: str) -> str:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cableid.errors import LogError
+from cableid.errors import CdrError
 from cableid.io.mcapfile import rows_at
 
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
@@ -73,9 +73,6 @@ uint32 nanosec
 
 _LE_HEADER = b"\x00\x01\x00\x00"
 
-
-class CdrError(LogError):
-    """A CDR message does not have the expected layout."""
 
 
 def _align(pos: int, a: int) -> int:

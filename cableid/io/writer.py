@@ -38,7 +38,7 @@ from mcap.records import (
     SummaryOffset,
 )
 
-from cableid import __version__
+from cableid._version import __version__
 from cableid.io import cdr, jsonfmt
 from cableid.io.files import atomic_output
 from cableid.io.mcapfile import MAGIC, OP_CHUNK

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cableid.errors import CableidError
+from cableid.errors import FrictionModelError
 from cableid.model.robot import StribeckFriction
 
 
@@ -179,9 +179,6 @@ class Capstan:
 FrictionModel = StribeckFriction | CoulombViscous | Dahl | LuGre
 """Winch friction models the simulator's plant accepts (one per cable)."""
 
-
-class FrictionModelError(CableidError, ValueError):
-    """A friction model has invalid parameters."""
 
 
 def _check_signs(obj: object, *, pos: tuple[str, ...], neg: tuple[str, ...],

@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cableid.errors import CableidError
+from cableid.errors import WorkspaceError
 from cableid.io.files import atomic_output
 from cableid.io.robotfile import load_robot
 from cableid.model.kinematics import cable_lengths, structure_matrix
@@ -53,9 +53,6 @@ MAX_CORNER_COMBINATIONS = 256
 MAX_GRID_POINTS = 4_000_000
 """Largest grid :func:`workspace_command` accepts (a finer resolution is refused)."""
 
-
-class WorkspaceError(CableidError, ValueError):
-    """Invalid workspace request (resolution, margin, grid size, plot of a 3-D robot slice)."""
 
 
 @dataclass(frozen=True)

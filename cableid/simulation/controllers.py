@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from cableid.errors import CableidError
+from cableid.errors import ControllerError
 from cableid.model.kinematics import cable_vectors
 
 CONTROLLERS = ("pid", "pda", "smsata", "ba")
@@ -35,9 +35,6 @@ ADAPTIVE = frozenset({"pda", "smsata", "ba"})
 """Controllers that estimate the anchors online."""
 TAU0_METHODS = ("auto", "thesis", "closed_form")
 
-
-class ControllerError(CableidError, ValueError):
-    """Unknown controller or invalid gains."""
 
 
 def thesis_ba_gain(l2: float = 16.3084, e0: float = math.hypot(6.0, 10.0)) -> float:
