@@ -17,6 +17,11 @@ class InputFileNotFoundError(CableidError, FileNotFoundError):
     """An input file does not exist or cannot be read."""
 
 
+class OutputPathError(CableidError, OSError):
+    """An output file cannot be written: the path is a directory, a parent is a regular file,
+    the directory is not writable, or writing failed (disk full ...)."""
+
+
 class RobotFileError(CableidError, ValueError):
     """A robot file is missing keys, has wrong vector sizes or impossible values."""
 
@@ -38,7 +43,12 @@ class MissingStreamError(LogError):
 
 
 class CableNameError(LogError):
-    """Cable names in the log do not match the robot file."""
+    """Cable names in the log do not match the robot file (or each other)."""
+
+
+class RunError(CableidError, ValueError):
+    """A run's arrays do not fit together (shapes, dimension, sample times not increasing), or
+    an unknown stream or log encoding is asked for."""
 
 
 class IdentificationError(CableidError, RuntimeError):
@@ -105,8 +115,10 @@ __all__ = [
     "MissingStreamError",
     "NotIdentifiableError",
     "NotMcapError",
+    "OutputPathError",
     "PipelineError",
     "RobotFileError",
+    "RunError",
     "SimulationError",
     "TopicMapError",
     "WorkspaceError",

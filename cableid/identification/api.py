@@ -15,7 +15,6 @@ from cableid._version import __version__
 from cableid.errors import (
     CableNameError,
     IdentificationError,
-    InputFileNotFoundError,
     MethodError,
     NotIdentifiableError,
 )
@@ -568,14 +567,13 @@ def identify_files(
     IdentificationResult
     """
     from cableid.io import load_topic_map, read_run
+    from cableid.io.files import check_writable
     from cableid.io.robotfile import load_robot, save_robot
 
     nominal = load_robot(Path(robot))
     check_method(method)
     tmap = load_topic_map(topics) if topics is not None else None
-    out = Path(output)
-    if out.is_dir():
-        raise InputFileNotFoundError(f"output is a directory, expected a file path: {out}")
+    out = check_writable(output, "output")
     run = read_run(log, nominal, tmap, progress=progress and sys.stderr.isatty())
     result = identify(run, nominal, method=method, progress=progress and sys.stderr.isatty(),
                       log_name=str(log))

@@ -13,7 +13,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -25,54 +24,23 @@ from cableid.io.run import Run
 ESTIMATES_TOPIC = "/identification/estimates"
 """Topic of the estimate-history MCAP."""
 
-_SCHEMA = {
-    "type": "object",
-    "title": "cableid.Estimates",
-    "properties": {
-        "timestamp": {
-            "type": "object",
-            "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
-        },
-        "method": {"type": "string"},
-        "estimate": {"type": "object", "additionalProperties": {"type": "number"}},
-        "std": {"type": "object", "additionalProperties": {"type": "number"}},
-    },
-}
-
-
 def _key(name: str) -> str:
     return name.replace(".", "_")
 
 
 def write_estimates_mcap(result: IdentificationResult, t0_ns: int, path: Path) -> Path:
     """The estimate history as an MCAP file (JSON encoding) at ``path``."""
-    from mcap.writer import Writer
+    from cableid.io.writer import write_series
 
     hist = result.history
-    with path.open("wb") as fh:
-        # no summary offsets: the library writes offsets to empty groups, which validators flag
-        w = Writer(fh, use_summary_offsets=False)
-        w.start(profile="", library="cableid")
-        sid = w.register_schema(name="cableid.Estimates", encoding="jsonschema",
-                                data=json.dumps(_SCHEMA).encode())
-        cid = w.register_channel(topic=ESTIMATES_TOPIC, message_encoding="json", schema_id=sid)
-        if hist is not None:
-            for k in range(hist.t.shape[0]):
-                ns = int(t0_ns + round(float(hist.t[k]) * 1e9))
-                msg = {
-                    "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
-                    "method": result.method,
-                    "estimate": {_key(n): float(v) for n, v in zip(hist.names, hist.theta[k],
-                                                                   strict=True)
-                                 if np.isfinite(v)},
-                    "std": {_key(n): float(v) for n, v in zip(hist.names, hist.std[k],
-                                                              strict=True)
-                            if np.isfinite(v)},
-                }
-                w.add_message(channel_id=cid, log_time=ns, publish_time=ns, sequence=k,
-                              data=json.dumps(msg).encode())
-        w.finish()
-    return path
+    columns: dict[str, np.ndarray | str] = {"method": result.method}
+    t = np.empty(0)
+    if hist is not None:
+        t = hist.t
+        for part, values in (("estimate", hist.theta), ("std", hist.std)):
+            columns.update({f"{part}.{_key(n)}": values[:, k] for k, n in enumerate(hist.names)})
+    return write_series(path, t0_ns, {ESTIMATES_TOPIC: (t, columns)},
+                        schema_names={ESTIMATES_TOPIC: "cableid.Estimates"})
 
 
 def _plots(result: IdentificationResult, directory: Path) -> list[str]:

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from cableid.errors import RunError
+
 
 def interpolate(
     t_src: np.ndarray,
@@ -35,12 +37,17 @@ def interpolate(
     valid : ndarray of bool, shape (M,)
         False where ``t_dst`` is outside ``[t_src[0], t_src[-1]]`` or inside a source interval
         longer than ``max_gap``.
+
+    Raises
+    ------
+    RunError
+        If ``values`` has not as many rows as ``t_src``, or ``t_src`` is not increasing.
     """
     t_src = np.asarray(t_src, dtype=np.float64)
     t_dst = np.asarray(t_dst, dtype=np.float64)
     vals = np.asarray(values, dtype=np.float64)
     if t_src.ndim != 1 or vals.shape[0] != t_src.shape[0]:
-        raise ValueError(f"values must have {t_src.shape[0]} rows like t_src, "
+        raise RunError(f"values must have {t_src.shape[0]} rows like t_src, "
                          f"got shape {vals.shape}")
     flat = vals.reshape(vals.shape[0], -1)
     m = t_dst.shape[0]
@@ -55,7 +62,7 @@ def interpolate(
         return out.reshape((m,) + vals.shape[1:]), hit
     dt = np.diff(t_src)
     if np.any(dt <= 0):
-        raise ValueError("t_src must be strictly increasing")
+        raise RunError("t_src must be strictly increasing")
     if max_gap is None:
         max_gap = 3.0 * float(np.median(dt))
     j = np.searchsorted(t_src, t_dst, side="right") - 1  # interval [j, j+1]

@@ -403,3 +403,48 @@ def encode_joint_state(
         if v is not None:
             _put_doubles(rows, at, np.asarray(v, dtype=float).reshape(-1, n))
     return rows
+
+
+_HEADER_MSGDEF = JOINT_STATE_MSGDEF[JOINT_STATE_MSGDEF.index("=" * 80):]
+"""The ``std_msgs/Header`` and ``builtin_interfaces/Time`` definitions (with the separator)."""
+
+
+def encode_series(stamp_ns: np.ndarray, columns: list[tuple[str, np.ndarray | str]],
+                  frame_id: str = "") -> tuple[str, np.ndarray]:
+    """Encode time-series messages ``std_msgs/Header header`` + one field per column.
+
+    Parameters
+    ----------
+    stamp_ns : ndarray of int, shape (N,)
+        ``header.stamp`` [epoch ns].
+    columns : list of (field name, ndarray (N,) or str)
+        A ``float64`` field per array, a ``string`` field per str (the same in every message,
+        so that every message has the same layout).
+    frame_id : str
+
+    Returns
+    -------
+    msgdef : str
+        The ROS 2 message definition (``ros2msg`` schema data).
+    rows : ndarray of uint8, shape (N, L)
+        One little-endian CDR payload per message.
+    """
+    b = _Builder()
+    b.buf.extend(b"\x00" * 8)
+    b.string(frame_id)
+    lines = ["std_msgs/Header header"]
+    at: list[tuple[int, np.ndarray]] = []
+    for name, col in columns:
+        if isinstance(col, str):
+            lines.append(f"string {name}")
+            b.string(col)
+        else:
+            lines.append(f"float64 {name}")
+            b.pad(8)
+            at.append((len(b.buf), np.asarray(col, dtype=float).reshape(-1, 1)))
+            b.buf.extend(b"\x00" * 8)
+    rows = np.tile(np.frombuffer(bytes(b.buf), dtype=np.uint8), (len(stamp_ns), 1))
+    rows[:, 4:12] = _stamp_bytes(stamp_ns)
+    for offset, values in at:
+        _put_doubles(rows, offset, values)
+    return "\n".join(lines) + "\n" + _HEADER_MSGDEF, rows

@@ -9,10 +9,17 @@ import numpy as np
 
 from cableid.io.align import gaps
 from cableid.io.reader import scan
+from cableid.io.robotfile import as_robot
 from cableid.io.topics import STREAMS, TopicMap
 
 if TYPE_CHECKING:
     from cableid.model.robot import Robot
+
+_DIMENSION_FROM = {
+    "robot": "from the robot file",
+    "attachment": "from the robot file attached to the log",
+    "pose": "from the pose data",
+}
 
 
 def log_info_text(
@@ -28,7 +35,8 @@ def log_info_text(
         MCAP log.
     topics : TopicMap or path of a topic map, optional
     robot : Robot or path of a robot file, optional
-        When given, cable names are checked against it (else taken from the log).
+        When given, cable names are checked against it and it gives the dimension (else both
+        are taken from the log, as :func:`cableid.io.read_run` does without a robot).
 
     Returns
     -------
@@ -41,13 +49,9 @@ def log_info_text(
     The errors of :func:`cableid.io.read_run`: a log that cableid cannot use is reported
     as an error, not described.
     """
-    if robot is not None and not hasattr(robot, "cable_names"):
-        from cableid.io.robotfile import load_robot
-
-        robot = load_robot(robot)  # type: ignore[arg-type]
-    names = None if robot is None else robot.cable_names  # type: ignore[union-attr]
-    dim = 3 if robot is None else robot.dimension  # type: ignore[union-attr]
-    s = scan(path, topics, names, dim)
+    rob = None if robot is None else as_robot(robot)
+    s = scan(path, topics, None if rob is None else rob.cable_names,
+             None if rob is None else rob.dimension)
     w = s.walk
     starts = [int(d.stamp_ns[0]) for d in s.streams.values()]
     ends = [int(d.stamp_ns[-1]) for d in s.streams.values()]
@@ -57,6 +61,7 @@ def log_info_text(
         f"{', profile ' + w.profile if w.profile else ''})",
         f"duration: {(max(ends) - t0) * 1e-9:.3f} s from {t0} ns (UNIX epoch)",
         f"cables: {', '.join(s.cable_names)}",
+        f"dimension: {s.dimension} ({_DIMENSION_FROM[s.dimension_from]})",
         f"footer: {'yes' if w.footer else 'no'}"
         + (f"; TRUNCATED at byte {w.truncated_at}: {w.truncated_reason}" if w.truncated else ""),
     ]

@@ -259,3 +259,46 @@ def dumps_joint_state(
                "name": names_list, "position": p, "velocity": v, "effort": f})
         for s, ns, p, v, f in zip(sec.tolist(), nsec.tolist(), pos, vel, eff, strict=True)
     )
+
+
+# -- time series (cableid.io.writer.write_series) --------------------------------------------
+def series_schema(title: str, columns: list[tuple[str, np.ndarray | str]]) -> dict[str, Any]:
+    """jsonschema of the messages :func:`dumps_series` writes: dotted names nest."""
+    props: dict[str, Any] = {"timestamp": _TIME}
+    for name, col in columns:
+        *path, leaf = name.split(".")
+        node = props
+        for key in path:
+            node = node.setdefault(key, {"type": "object", "properties": {}})["properties"]
+        node[leaf] = {"type": "string" if isinstance(col, str) else "number"}
+    return {"title": title, "type": "object", "properties": props}
+
+
+def dumps_series(stamp_ns: np.ndarray, columns: list[tuple[str, np.ndarray | str]]
+                 ) -> Iterator[bytes]:
+    """One JSON object per stamp: ``{"timestamp": {"sec", "nsec"}, <columns>}``, lazily.
+
+    ``columns`` holds (name, (N,) numbers) or (name, str: the same in every message); a dotted
+    name nests (``"estimate.x"`` -> ``{"estimate": {"x": ...}}``). A number that is not finite
+    is left out of its message (JSON has no NaN).
+    """
+    sec, nsec = np.divmod(np.asarray(stamp_ns, dtype=np.int64), 1_000_000_000)
+    paths = [tuple(name.split(".")) for name, _ in columns]
+    values = [col if isinstance(col, str) else np.asarray(col, dtype=float).tolist()
+              for _, col in columns]
+    finite = [None if isinstance(col, str) else np.isfinite(np.asarray(col, dtype=float))
+              for _, col in columns]
+
+    def message(k: int, s: int, ns: int) -> bytes:
+        msg: dict[str, Any] = {"timestamp": {"sec": s, "nsec": ns}}
+        for path, vals, ok in zip(paths, values, finite, strict=True):
+            if ok is not None and not ok[k]:
+                continue
+            node = msg
+            for key in path[:-1]:
+                node = node.setdefault(key, {})
+            node[path[-1]] = vals if ok is None else vals[k]
+        return orjson.dumps(msg)
+
+    return (message(k, s, ns) for k, (s, ns) in enumerate(zip(sec.tolist(), nsec.tolist(),
+                                                                  strict=True)))

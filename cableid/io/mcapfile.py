@@ -41,6 +41,11 @@ _CHUNK_HEAD = struct.Struct("<QQQI")
 MESSAGE_HEADER_SIZE = 9 + 22
 """Bytes before a message's data: opcode, record length, channel, sequence, log/publish time."""
 
+ROBOT_ATTACHMENT = "robot.toml"
+"""Name of the attachment holding the robot file in a log cableid writes."""
+METADATA_NAME = "cableid.run"
+"""Name of the metadata record holding the run facts in a log cableid writes."""
+
 
 @dataclass(frozen=True)
 class SchemaInfo:
@@ -308,10 +313,9 @@ def _walk_file(mm, size: int, result: WalkResult, on_batch) -> None:
                 result.footer = True
                 return
             if op == OP_CHUNK:
-                try:
-                    _chunk(mm, body, stop, result, dec, on_batch, _message_indexes(mm, nxt, size))
-                except _ChunkBroken as err:
-                    _truncate(result, err.at, err.reason)
+                broken = _chunk(mm, body, result, dec, on_batch, _message_indexes(mm, nxt, size))
+                if broken:
+                    _truncate(result, stop, broken)
                     return
             elif op == OP_HEADER:
                 result.profile, p = _string(mm, body)
@@ -404,26 +408,23 @@ def _inner(data: bytes, result: WalkResult, on_batch,
     return len(found), reason
 
 
-def _chunk(mm, body: int, at: int, result: WalkResult, dec, on_batch,
-           indexed: np.ndarray | None = None) -> None:
+def _chunk(mm, body: int, result: WalkResult, dec, on_batch,
+           indexed: np.ndarray | None = None) -> str:
+    """Hand on the messages of the chunk whose body starts at ``body``.
+
+    Returns what is wrong with the chunk (empty when it was read whole): a corrupt chunk is
+    damage, and the walk stops at it like at a truncation.
+    """
     usize, compression, data_start, n = _chunk_head(mm, body)
     try:
         data = dec.full(compression, mm[data_start:data_start + n], usize)
     except LogError:
         raise
     except Exception as err:  # noqa: BLE001 - a corrupt chunk is damage, read up to it
-        raise _ChunkBroken(at, f"chunk cannot be decompressed ({type(err).__name__})") from err
+        return f"chunk cannot be decompressed ({type(err).__name__})"
     result.chunks += 1
     _count, reason = _inner(data, result, on_batch, indexed)
-    if reason:
-        raise _ChunkBroken(at, f"chunk holds a broken record: {reason}")
-
-
-class _ChunkBroken(Exception):
-    def __init__(self, at: int, reason: str) -> None:
-        super().__init__(reason)
-        self.at = at
-        self.reason = reason
+    return f"chunk holds a broken record: {reason}" if reason else ""
 
 
 def _partial_chunk(mm, at: int, size: int, result: WalkResult, dec, on_batch) -> None:
@@ -443,3 +444,112 @@ def _partial_chunk(mm, at: int, size: int, result: WalkResult, dec, on_batch) ->
     before, _reason = _inner(data, result, on_batch)
     result.chunks += 1
     _truncate(result, at, f"last chunk cut in the middle; {before} messages recovered from it")
+
+
+# -- summary ---------------------------------------------------------------------------------
+OP_STATISTICS = 0x0B
+OP_SUMMARY_OFFSET = 0x0E
+_FOOTER = struct.Struct("<BQQQI")
+_STATISTICS = struct.Struct("<QHIIIIQQ")
+_SUMMARY_OFFSET = struct.Struct("<BQQ")
+
+
+@dataclass(frozen=True)
+class SummaryStatistics:
+    """The Statistics record of an MCAP summary (field names as in the MCAP specification).
+
+    Attributes
+    ----------
+    message_count, schema_count, channel_count, attachment_count, metadata_count, chunk_count
+        : int
+    message_start_time, message_end_time : int
+        Log times of the earliest and latest message [epoch ns].
+    channel_message_counts : dict of int to int
+        Messages per channel id.
+    """
+
+    message_count: int
+    schema_count: int
+    channel_count: int
+    attachment_count: int
+    metadata_count: int
+    chunk_count: int
+    message_start_time: int
+    message_end_time: int
+    channel_message_counts: dict[int, int]
+
+
+def read_statistics(path: str | os.PathLike[str]) -> SummaryStatistics | None:
+    """The summary statistics of an MCAP file, read from its end (the messages are not read).
+
+    Cheap whatever the file size: the footer gives the summary section, the summary offsets
+    (when the writer wrote them) the statistics record in it.
+
+    Returns
+    -------
+    SummaryStatistics or None
+        None when the file has no footer (cut off), no summary or no statistics record in it,
+        or when they cannot be parsed.
+
+    Raises
+    ------
+    NotMcapError
+        If the file is empty or does not start with the MCAP magic.
+    OSError
+        If the file cannot be read.
+    """
+    p = Path(path)
+    with p.open("rb") as fh:
+        size = os.fstat(fh.fileno()).st_size
+        if size == 0:
+            raise NotMcapError(f"{p}: empty file, expected an MCAP log")
+        if fh.read(len(MAGIC)) != MAGIC:
+            raise NotMcapError(f"{p}: not an MCAP file (no MCAP magic at the start)")
+        footer_at = size - len(MAGIC) - _FOOTER.size
+        if footer_at < len(MAGIC):
+            return None
+        fh.seek(footer_at)
+        tail = fh.read(_FOOTER.size + len(MAGIC))
+        if tail[-len(MAGIC):] != MAGIC:
+            return None
+        op, length, summary_start, offsets_start, _crc = _FOOTER.unpack_from(tail)
+        if op != OP_FOOTER or length != 20 or not len(MAGIC) <= summary_start < footer_at:
+            return None
+        fh.seek(summary_start)
+        summary = fh.read(footer_at - summary_start)
+    try:
+        return _statistics(summary, summary_start, offsets_start)
+    except (struct.error, IndexError):
+        return None
+
+
+def _statistics(summary: bytes, start: int, offsets_start: int) -> SummaryStatistics | None:
+    """The statistics record in ``summary`` (the summary section, starting at byte ``start``)."""
+    lo, hi = 0, len(summary)
+    if start < offsets_start <= start + len(summary):
+        pos = offsets_start - start  # summary offsets: go straight to the statistics group
+        while pos + 9 + _SUMMARY_OFFSET.size <= len(summary):
+            op, length = _REC.unpack_from(summary, pos)
+            if op != OP_SUMMARY_OFFSET:
+                break
+            group, g_start, g_length = _SUMMARY_OFFSET.unpack_from(summary, pos + 9)
+            if group == OP_STATISTICS:
+                lo, hi = g_start - start, g_start - start + g_length
+                break
+            pos += 9 + length
+        hi = min(hi, offsets_start - start)
+    pos = lo
+    while 0 <= pos and pos + 9 <= hi:
+        op, length = _REC.unpack_from(summary, pos)
+        if op == OP_STATISTICS:
+            counts = _STATISTICS.unpack_from(summary, pos + 9)
+            (n,) = _U32.unpack_from(summary, pos + 9 + _STATISTICS.size)
+            at = pos + 9 + _STATISTICS.size + 4
+            pairs = [struct.unpack_from("<HQ", summary, at + 10 * k) for k in range(n // 10)]
+            return SummaryStatistics(
+                message_count=counts[0], schema_count=counts[1], channel_count=counts[2],
+                attachment_count=counts[3], metadata_count=counts[4], chunk_count=counts[5],
+                message_start_time=counts[6], message_end_time=counts[7],
+                channel_message_counts=dict(pairs))
+        pos += 9 + length
+    return None

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import struct
 import sys
+import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,10 +19,24 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cableid.errors import CableidError, CableNameError, LogError, MissingStreamError
+from cableid.errors import (
+    CableidError,
+    CableNameError,
+    InputFileNotFoundError,
+    LogError,
+    MissingStreamError,
+)
 from cableid.io import cdr, jsonfmt
 from cableid.io.files import check_readable
-from cableid.io.mcapfile import ChannelInfo, MessageBatch, WalkResult, walk
+from cableid.io.mcapfile import (
+    ROBOT_ATTACHMENT,
+    ChannelInfo,
+    MessageBatch,
+    WalkResult,
+    read_statistics,
+    walk,
+)
+from cableid.io.robotfile import as_robot
 from cableid.io.run import DamageReport, Run, StreamReport
 from cableid.io.topics import STREAMS, TopicMap, as_topic_map
 
@@ -91,9 +106,12 @@ def _trim() -> None:
 class _Accumulator:
     """Numeric parts of one stream, in file order, before cleaning."""
 
-    def __init__(self, role: str, topic: str) -> None:
+    def __init__(self, role: str, topic: str, names: tuple[str, ...] | None) -> None:
         self.role = role
         self.topic = topic
+        # joint streams: the cable order of the columns (the robot's, else the first message's)
+        self.names = names
+        self.perm: dict[tuple[str, ...], np.ndarray] = {}
         self.messages = 0
         self.log_time_stamps = 0
         self.encodings: set[str] = set()
@@ -154,12 +172,11 @@ class _Collector:
     def __init__(self, topics: TopicMap, cable_names: Sequence[str] | None) -> None:
         self.topics = topics
         self.walk = WalkResult()
-        self.cable_names: tuple[str, ...] | None = (
+        self.robot_names: tuple[str, ...] | None = (
             None if cable_names is None else tuple(cable_names))
         self.streams: dict[str, _Accumulator] = {}
         self.stats: dict[str, TopicStats] = {}
         self._decoders: dict[int, Any] = {}
-        self._perm: dict[tuple[str, ...], np.ndarray] = {}
 
     # -- channel set-up -------------------------------------------------------------------
     def _decoder(self, cid: int):
@@ -181,7 +198,7 @@ class _Collector:
         return dec
 
     def _stream_decoder(self, role: str, ch: ChannelInfo):
-        acc = self.streams.setdefault(role, _Accumulator(role, ch.topic))
+        acc = self.streams.setdefault(role, _Accumulator(role, ch.topic, self.robot_names))
         acc.encodings.add(ch.message_encoding)
         schema = self.walk.schemas.get(ch.schema_id)
         name = schema.name if schema is not None else ""
@@ -239,29 +256,32 @@ class _Collector:
         stamp, xyz = jsonfmt.pose_columns(msgs, acc.topic)
         acc.add(stamp, lt, [xyz])
 
-    def _permutation(self, names: tuple[str, ...], topic: str) -> np.ndarray:
-        perm = self._perm.get(names)
+    def _permutation(self, names: tuple[str, ...], acc: _Accumulator) -> np.ndarray:
+        """Columns of a message with cables ``names`` in the stream's order (cached)."""
+        perm = acc.perm.get(names)
         if perm is not None:
             return perm
         if len(set(names)) != len(names):
             dup = sorted({n for n in names if names.count(n) > 1})
-            raise CableNameError(f"topic {topic}: cable name(s) repeated in one message: "
+            raise CableNameError(f"topic {acc.topic}: cable name(s) repeated in one message: "
                                  f"{', '.join(dup)}")
-        if self.cable_names is None:
-            self.cable_names = names
-        robot = self.cable_names
-        unknown = [n for n in names if n not in robot]
-        missing = [n for n in robot if n not in names]
+        if acc.names is None:
+            acc.names = names
+        ref = acc.names
+        unknown = [n for n in names if n not in ref]
+        missing = [n for n in ref if n not in names]
         if unknown or missing:
+            where, whose = (("the robot file", "robot") if self.robot_names is not None
+                            else ("the stream's first message", "first message's"))
             parts = []
             if unknown:
-                parts.append(f"cable name(s) {', '.join(unknown)} not in the robot file")
+                parts.append(f"cable name(s) {', '.join(unknown)} not in {where}")
             if missing:
-                parts.append(f"robot cable(s) {', '.join(missing)} missing from the message")
-            raise CableNameError(f"topic {topic}: {'; '.join(parts)} "
-                                 f"(robot cables: {', '.join(robot)})")
-        perm = np.array([names.index(n) for n in robot], dtype=np.intp)
-        self._perm[names] = perm
+                parts.append(f"{whose} cable(s) {', '.join(missing)} missing from the message")
+            raise CableNameError(f"topic {acc.topic}: {'; '.join(parts)} "
+                                 f"({whose} cables: {', '.join(ref)})")
+        perm = np.array([names.index(n) for n in ref], dtype=np.intp)
+        acc.perm[names] = perm
         return perm
 
     def _joint_arrays(self, acc, k, groups) -> tuple[list[np.ndarray | None],
@@ -270,11 +290,12 @@ class _Collector:
 
         Also returns, per array, the rows whose message left it empty (None: none did).
         """
-        n = len(self.cable_names) if self.cable_names is not None else None
         out: list[np.ndarray | None] = [None, None, None]
         absent: list[np.ndarray | None] = [None, None, None]
+        if acc.names is None and len(groups) > 1:  # the stream's first message sets the order
+            groups = sorted(groups, key=lambda g: int(g[0].min()))
         for rows, names, arrays, *extra in groups:
-            perm = self._permutation(names, acc.topic)
+            perm = self._permutation(names, acc)
             n = perm.size
             empty_rows = extra[0] if extra else (None,) * len(arrays)
             for j, arr in enumerate(arrays):
@@ -324,6 +345,10 @@ class Scan:
     stats: dict[str, TopicStats]
     streams: dict[str, StreamData]
     cable_names: tuple[str, ...]
+    dimension: int
+    dimension_from: str
+    """Where the dimension came from: ``"robot"``, ``"attachment"`` (the robot file attached
+    to the log) or ``"pose"`` (the pose data)."""
     report: DamageReport
 
 
@@ -361,6 +386,14 @@ def _optional_arrays(stamp: np.ndarray, velocity: np.ndarray | None,
     return out[0], out[1], filled, tuple(dropped)
 
 
+def _take(rows: np.ndarray, stamp: np.ndarray, values: np.ndarray, velocity: np.ndarray | None,
+          effort: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
+                                               np.ndarray | None]:
+    """The samples ``rows`` (bool mask or indices) of a stream's arrays; None stays None."""
+    return (stamp[rows], values[rows], None if velocity is None else velocity[rows],
+            None if effort is None else effort[rows])
+
+
 def _clean(acc: _Accumulator, dimension: int, n: int) -> StreamData:
     stamp = np.concatenate(acc.stamps) if acc.stamps else np.empty(0, dtype=np.int64)
     velocity: np.ndarray | None = None
@@ -393,29 +426,20 @@ def _clean(acc: _Accumulator, dimension: int, n: int) -> StreamData:
                     finite &= np.isfinite(extra).all(axis=1)
     nonfinite = int(stamp.size - finite.sum())
     if nonfinite:
-        stamp = stamp[finite]
-        values = values[finite]
-        velocity = None if velocity is None else velocity[finite]
-        effort = None if effort is None else effort[finite]
+        stamp, values, velocity, effort = _take(finite, stamp, values, velocity, effort)
     reordered = 0
     if stamp.size > 1:
         late = stamp[1:] < np.maximum.accumulate(stamp)[:-1]
         reordered = int(late.sum())
         if reordered:
             order = np.argsort(stamp, kind="stable")
-            stamp = stamp[order]
-            values = values[order]
-            velocity = None if velocity is None else velocity[order]
-            effort = None if effort is None else effort[order]
+            stamp, values, velocity, effort = _take(order, stamp, values, velocity, effort)
     duplicates = 0
     if stamp.size > 1:
         keep = np.r_[True, stamp[1:] != stamp[:-1]]
         duplicates = int(stamp.size - keep.sum())
         if duplicates:
-            stamp = stamp[keep]
-            values = values[keep]
-            velocity = None if velocity is None else velocity[keep]
-            effort = None if effort is None else effort[keep]
+            stamp, values, velocity, effort = _take(keep, stamp, values, velocity, effort)
     report = StreamReport(
         topic=acc.topic, messages=acc.messages, kept=int(stamp.size), nonfinite=nonfinite,
         reordered=reordered, duplicates=duplicates, log_time_stamps=acc.log_time_stamps,
@@ -428,18 +452,56 @@ def _clean(acc: _Accumulator, dimension: int, n: int) -> StreamData:
     return StreamData(stamp, values, velocity, effort, report)
 
 
+def _attached_dimension(walk: WalkResult) -> int | None:
+    """``dimension`` of the robot file attached to the log (cableid's writer attaches it)."""
+    raw = walk.attachments.get(ROBOT_ATTACHMENT)
+    if raw is None:
+        return None
+    try:
+        dim = tomllib.loads(raw.decode("utf-8")).get("dimension")
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError):
+        return None
+    return dim if dim in (2, 3) and not isinstance(dim, bool) else None
+
+
+def _pose_dimension(acc: _Accumulator) -> int:
+    """3 when some pose sample has a finite, non-zero z; else 2 (a planar robot logs z = 0)."""
+    for part in acc.parts:
+        xyz = part[0]
+        if xyz is not None and np.any(np.isfinite(xyz[:, 2]) & (xyz[:, 2] != 0)):
+            return 3
+    return 2
+
+
+def _command_order(col: _Collector) -> np.ndarray | None:
+    """Columns of the command stream in the cable-state stream's order, when they differ.
+
+    Only without a robot, when each joint stream took its cable order from its own first
+    message. Raises CableNameError when the two streams name different cables.
+    """
+    cable, command = col.streams["cable_state"], col.streams.get("command")
+    if command is None or command.messages == 0 or command.names == cable.names:
+        return None
+    names, theirs = cable.names or (), command.names or ()
+    if set(names) != set(theirs):
+        raise CableNameError(f"topic {command.topic}: cable names {', '.join(theirs)} do not "
+                             f"match those of {cable.topic} ({', '.join(names)})")
+    return np.array([theirs.index(n) for n in names], dtype=np.intp)
+
+
 def scan(
     path: str | os.PathLike[str],
     topics: TopicMap | str | os.PathLike[str] | None = None,
     cable_names: Sequence[str] | None = None,
-    dimension: int = 3,
+    dimension: int | None = None,
     *,
     progress: bool = False,
 ) -> Scan:
     """Walk a log once and return its cleaned streams (see :func:`read_run`).
 
-    ``cable_names=None`` takes the names (and their order) from the first JointState message.
-    Raises the errors listed in :func:`read_run`.
+    ``cable_names=None`` takes the names (and their order) from the first cable-state
+    message; ``dimension=None`` takes it from the log as :func:`read_run` does without a
+    robot. Raises the errors listed in :func:`read_run`.
     """
     tm = as_topic_map(topics)
     p = check_readable(path, "log")
@@ -469,23 +531,32 @@ def scan(
             what = "not in the log" if acc is None else "has no messages"
             raise MissingStreamError(f"{role.replace('_', ' ')} topic {topic} {what} "
                                      f"(topics found: {listing})")
-    names = col.cable_names or ()
+    source = "robot"
+    if dimension is None:
+        dimension = _attached_dimension(w)
+        source = "attachment"
+        if dimension is None:
+            dimension, source = _pose_dimension(col.streams["pose"]), "pose"
+    names = col.streams["cable_state"].names or ()
+    reorder = _command_order(col)
     streams: dict[str, StreamData] = {}
     for role in STREAMS:
         acc = col.streams.get(role)
         if acc is None or acc.messages == 0:
             continue
         streams[role] = _clean(acc, dimension, len(names))
+    if reorder is not None:
+        streams["command"].values = streams["command"].values[:, reorder]
     report = DamageReport(
         streams={role: s.report for role, s in streams.items()},
         truncated=w.truncated, truncated_at=w.truncated_at, truncated_reason=w.truncated_reason,
     )
-    return Scan(p, tm, w, col.stats, streams, tuple(names), report)
+    return Scan(p, tm, w, col.stats, streams, tuple(names), dimension, source, report)
 
 
 def read_run(
     path: str | os.PathLike[str],
-    robot: Robot,
+    robot: Robot | str | os.PathLike[str] | None = None,
     topics: TopicMap | str | os.PathLike[str] | None = None,
     *,
     progress: bool = False,
@@ -496,9 +567,15 @@ def read_run(
     ----------
     path : path-like
         MCAP file, ROS 2 CDR and/or JSON channels (decided per channel by its encoding).
-    robot : Robot
-        Gives the cable names (matched whatever their order in each message; arrays come out
-        in the robot file's order) and the dimension (pose columns used).
+    robot : Robot or path of a robot file, optional
+        Gives the cable names (matched whatever their order in each message, and checked: a
+        cable the robot lacks, or one of its cables missing, is an error; arrays come out in
+        the robot file's order) and the dimension (pose columns used). Without a robot the
+        cable names and their order are those of the first cable-state message (every other
+        message of both joint streams must name the same cables), and the dimension is that
+        of the robot file attached to the log (cableid's writer attaches it) or, without one,
+        taken from the pose data: 2 when z is 0 in every pose sample (not counting NaN or
+        infinite z), else 3.
     topics : TopicMap or path of a topic-map TOML, optional
         Defaults to ``/platform/pose``, ``/cables/state``, ``/cables/command``.
     progress : bool
@@ -509,23 +586,33 @@ def read_run(
     Run
         Times relative to ``t0_ns`` (earliest sample of any stream); ``velocity``/``tension``
         None when the log has no such arrays; ``command_t``/``command`` None without a command
-        stream; ``report`` says what was repaired.
+        stream; ``report`` says what was repaired. ``Run.to_pandas()`` gives DataFrames.
 
     Raises
     ------
     InputFileNotFoundError
-        Missing or unreadable file.
+        Missing or unreadable file (the log, or the robot file given as a path).
+    RobotFileError
+        The robot file given as a path is not a valid robot.
     NotMcapError
         Empty file or not MCAP.
     MissingStreamError
         Pose or cable-state topic missing (the message lists the topics found), or a stream
         left with no valid samples.
     CableNameError
-        A message names a cable not in the robot file, or lacks one of its cables.
+        A message names a cable not in the robot file, or lacks one of its cables (without a
+        robot: names other cables than the first cable-state message).
     LogError
         A required field is missing or malformed, an unsupported encoding or schema.
+
+    Examples
+    --------
+    >>> run = read_run("data/logs/thesis3_excitation.mcap")  # doctest: +SKIP
+    >>> run.to_pandas("pose").head()                         # doctest: +SKIP
     """
-    s = scan(path, topics, robot.cable_names, robot.dimension, progress=progress)
+    rob = None if robot is None else as_robot(robot)
+    s = scan(path, topics, None if rob is None else rob.cable_names,
+             None if rob is None else rob.dimension, progress=progress)
     starts = [int(d.stamp_ns[0]) for d in s.streams.values()]
     t0 = min(starts)
 
@@ -537,10 +624,10 @@ def read_run(
     command = s.streams.get("command")
     return Run(
         t0_ns=t0,
-        cable_names=robot.cable_names,
-        dimension=robot.dimension,
+        cable_names=s.cable_names,
+        dimension=s.dimension,
         pose_t=rel(pose.stamp_ns),
-        pose=np.ascontiguousarray(pose.values[:, : robot.dimension]),
+        pose=np.ascontiguousarray(pose.values[:, : s.dimension]),
         cable_t=rel(cable.stamp_ns),
         length=cable.values,
         velocity=cable.velocity,
@@ -549,3 +636,33 @@ def read_run(
         command=None if command is None else command.values,
         report=s.report,
     )
+
+
+def log_duration(path: str | os.PathLike[str]) -> float | None:
+    """Time from the first to the last message of a log [s], from its MCAP summary.
+
+    Cheap whatever the file size (the messages are not read); for an estimate before the log
+    is read. The message log times are used, not the stamps :func:`read_run` takes, and all
+    topics count.
+
+    Returns
+    -------
+    float or None
+        None when the log has no summary statistics (a file cut off before its footer, or a
+        writer that wrote no summary).
+
+    Raises
+    ------
+    InputFileNotFoundError
+        Missing or unreadable file.
+    NotMcapError
+        Empty file or not MCAP.
+    """
+    p = check_readable(path, "log")
+    try:
+        stats = read_statistics(p)
+    except OSError as err:
+        raise InputFileNotFoundError(f"log cannot be read: {p} ({err.strerror})") from err
+    if stats is None or stats.message_count == 0:
+        return None
+    return (stats.message_end_time - stats.message_start_time) * 1e-9

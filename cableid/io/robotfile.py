@@ -8,6 +8,7 @@ nothing.
 
 from __future__ import annotations
 
+import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import fields
@@ -191,7 +192,7 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def load_robot(path: str | Path) -> Robot:
+def load_robot(path: str | os.PathLike[str]) -> Robot:
     """Read a robot file.
 
     Raises
@@ -212,15 +213,20 @@ def load_robot(path: str | Path) -> Robot:
         raise RobotFileError(f"{p}: {err}") from None
 
 
+def as_robot(robot: Robot | str | os.PathLike[str]) -> Robot:
+    """``robot`` as a :class:`Robot`: a path is read with :func:`load_robot`."""
+    return robot if isinstance(robot, Robot) else load_robot(robot)
+
+
 def dumps_robot(robot: Robot) -> str:
     """The robot file text (TOML)."""
     return tomli_w.dumps(robot_to_dict(robot))
 
 
-def save_robot(robot: Robot, path: str | Path) -> Path:
+def save_robot(robot: Robot, path: str | os.PathLike[str]) -> Path:
     """Write ``robot`` to ``path`` atomically (an existing file is replaced only on success)."""
     text = dumps_robot(robot)
-    with atomic_output(path) as tmp:
+    with atomic_output(path, "robot file") as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path)
 
@@ -245,6 +251,7 @@ def _deep_equal(x: Any, y: Any, atol: float) -> bool:
 
 
 __all__ = [
+    "as_robot",
     "dumps_robot",
     "load_robot",
     "robot_from_dict",

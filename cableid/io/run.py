@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
+from cableid.errors import RunError
 from cableid.io.topics import STREAMS
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 @dataclass(frozen=True)
@@ -147,7 +150,7 @@ class DamageReport:
 def _array(value: Any, name: str, ndim: int) -> np.ndarray:
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim != ndim:
-        raise ValueError(f"Run.{name} must be {ndim}-D, got shape {arr.shape}")
+        raise RunError(f"Run.{name} must be {ndim}-D, got shape {arr.shape}")
     return arr
 
 
@@ -204,11 +207,11 @@ class Run:
         self.cable_names = tuple(str(c) for c in self.cable_names)
         n = len(self.cable_names)
         if self.dimension not in (2, 3):
-            raise ValueError(f"Run.dimension must be 2 or 3, got {self.dimension!r}")
+            raise RunError(f"Run.dimension must be 2 or 3, got {self.dimension!r}")
         self.pose_t = _array(self.pose_t, "pose_t", 1)
         self.pose = _array(self.pose, "pose", 2)
         if self.pose.shape != (self.pose_t.shape[0], self.dimension):
-            raise ValueError(f"Run.pose must have shape {(self.pose_t.shape[0], self.dimension)}"
+            raise RunError(f"Run.pose must have shape {(self.pose_t.shape[0], self.dimension)}"
                              f", got {self.pose.shape}")
         self.cable_t = _array(self.cable_t, "cable_t", 1)
         nc = self.cable_t.shape[0]
@@ -218,15 +221,15 @@ class Run:
                 continue
             arr = _array(value, name, 2)
             if arr.shape != (nc, n):
-                raise ValueError(f"Run.{name} must have shape {(nc, n)}, got {arr.shape}")
+                raise RunError(f"Run.{name} must have shape {(nc, n)}, got {arr.shape}")
             setattr(self, name, arr)
         if (self.command_t is None) != (self.command is None):
-            raise ValueError("Run.command_t and Run.command must both be given or both None")
+            raise RunError("Run.command_t and Run.command must both be given or both None")
         if self.command_t is not None:
             self.command_t = _array(self.command_t, "command_t", 1)
             self.command = _array(self.command, "command", 2)
             if self.command.shape != (self.command_t.shape[0], n):
-                raise ValueError(f"Run.command must have shape {(self.command_t.shape[0], n)}, "
+                raise RunError(f"Run.command must have shape {(self.command_t.shape[0], n)}, "
                                  f"got {self.command.shape}")
 
     @property
@@ -241,34 +244,68 @@ class Run:
                 if t is not None and t.size]
         return float(max(ends)) if ends else 0.0
 
-    def to_frame(self, stream: str) -> pd.DataFrame:
-        """One stream as a DataFrame indexed by time ``t`` [s].
+    def to_pandas(self, stream: str | None = None) -> pd.DataFrame:
+        """The run, or one of its streams, as a DataFrame indexed by time ``t`` [s].
 
         Parameters
         ----------
-        stream : {"pose", "cable_state", "command"}
+        stream : {"pose", "cable_state", "command"}, optional
+            One stream, on its own sample times. Without it, all streams of the run in one
+            frame (see Returns).
 
         Returns
         -------
         DataFrame
-            ``pose``: columns ``x, y[, z]``; ``cable_state``: ``length.<cable>``, and
-            ``velocity.<cable>`` / ``tension.<cable>`` when present; ``command``:
-            ``command.<cable>`` (empty frame when the run has no command stream).
+            With ``stream``: one row per sample, columns ``x, y[, z]`` [m] (``pose``);
+            ``<cable>.length`` [m], and ``<cable>.velocity`` [m/s] / ``<cable>.tension`` [N]
+            when the run has them (``cable_state``); ``<cable>.command`` [N] (``command``;
+            an empty frame when the run has no command stream).
+
+            Without ``stream``: the union of all sample times as the index and two column
+            levels, ``(stream, signal)``, e.g. ``("pose", "x")`` or
+            ``("cable_state", "c1.length")``; a stream's columns are NaN at the times of the
+            other streams' samples. ``df["pose"].dropna(how="all")`` gives back
+            ``to_pandas("pose")``; streams of different rates are put on common times with
+            :func:`cableid.io.align.interpolate`, not by this frame.
+
+        Raises
+        ------
+        RunError
+            For an unknown stream.
+
+        Examples
+        --------
+        >>> df = run.to_pandas("cable_state")          # doctest: +SKIP
+        >>> df.filter(like=".length").plot()           # doctest: +SKIP
         """
+        import pandas as pd
+
+        if stream is None:
+            frames = {role: self.to_pandas(role) for role in STREAMS}
+            frames = {role: f for role, f in frames.items() if f.shape[1]}
+            t = np.unique(np.concatenate([f.index.to_numpy() for f in frames.values()]))
+            index = pd.Index(t, name="t")
+            out = pd.concat({role: f.reindex(index) for role, f in frames.items()}, axis=1)
+            out.columns.names = ["stream", "signal"]
+            return out
         if stream == "pose":
             cols = ["x", "y", "z"][: self.dimension]
             return pd.DataFrame(self.pose, columns=cols, index=pd.Index(self.pose_t, name="t"))
         if stream == "cable_state":
             parts = {"length": self.length, "velocity": self.velocity, "tension": self.tension}
-            data: dict[str, np.ndarray] = {}
-            for q, arr in parts.items():
-                if arr is not None:
-                    for i, c in enumerate(self.cable_names):
-                        data[f"{q}.{c}"] = arr[:, i]
-            return pd.DataFrame(data, index=pd.Index(self.cable_t, name="t"))
+            return _cable_frame(self.cable_t, self.cable_names, parts)
         if stream == "command":
             if self.command is None or self.command_t is None:
                 return pd.DataFrame(index=pd.Index([], dtype=float, name="t"))
-            data = {f"command.{c}": self.command[:, i] for i, c in enumerate(self.cable_names)}
-            return pd.DataFrame(data, index=pd.Index(self.command_t, name="t"))
-        raise ValueError(f"stream must be one of {', '.join(STREAMS)}, got {stream!r}")
+            return _cable_frame(self.command_t, self.cable_names, {"command": self.command})
+        raise RunError(f"stream must be one of {', '.join(STREAMS)}, got {stream!r}")
+
+
+def _cable_frame(t: np.ndarray, names: tuple[str, ...],
+                 parts: dict[str, np.ndarray | None]) -> pd.DataFrame:
+    """Columns ``<cable>.<quantity>``, grouped by quantity, of the (N, n) arrays in ``parts``."""
+    import pandas as pd
+
+    data = {f"{c}.{q}": arr[:, i] for q, arr in parts.items() if arr is not None
+            for i, c in enumerate(names)}
+    return pd.DataFrame(data, index=pd.Index(t, name="t"))

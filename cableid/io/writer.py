@@ -13,6 +13,7 @@ import io
 import itertools
 import json
 import os
+import re
 import time
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
@@ -39,9 +40,10 @@ from mcap.records import (
 )
 
 from cableid._version import __version__
+from cableid.errors import RunError
 from cableid.io import cdr, jsonfmt
 from cableid.io.files import atomic_output
-from cableid.io.mcapfile import MAGIC, OP_CHUNK
+from cableid.io.mcapfile import MAGIC, METADATA_NAME, OP_CHUNK, ROBOT_ATTACHMENT
 from cableid.io.run import Run
 from cableid.io.topics import TopicMap
 
@@ -49,9 +51,8 @@ if TYPE_CHECKING:
     from cableid.model.robot import Robot
 
 ENCODINGS = ("ros2", "json")
+"""Log encodings :func:`write_run` and :func:`write_series` write."""
 CHUNK_SIZE = 1 << 20
-ROBOT_ATTACHMENT = "robot.toml"
-METADATA_NAME = "cableid.run"
 
 
 @dataclass
@@ -92,7 +93,7 @@ def _variable_records(payloads: Iterable[bytes], stamp_ns: np.ndarray, batch: in
     n = stamp_ns.size
     it = iter(payloads)
     blobs: list[bytes] = []
-    all_sizes = []
+    all_sizes = [np.empty(0, dtype=np.int64)]
     for a in range(0, n, batch):
         part = list(itertools.islice(it, batch))
         sizes = np.fromiter((len(p) for p in part), dtype=np.int64, count=len(part))
@@ -107,13 +108,27 @@ def _variable_records(payloads: Iterable[bytes], stamp_ns: np.ndarray, batch: in
         blobs.append(b"".join(pieces))
         all_sizes.append(sizes + 31)
     blob = np.frombuffer(b"".join(blobs), dtype=np.uint8)
-    size = np.concatenate(all_sizes) if all_sizes else np.empty(0, dtype=np.int64)
-    start = np.concatenate([[0], np.cumsum(size)[:-1]]).astype(np.int64)
-    return blob, start, size
+    size = np.concatenate(all_sizes)
+    return blob, np.cumsum(size) - size, size
 
 
-def _stamps(run: Run, t: np.ndarray) -> np.ndarray:
-    return run.t0_ns + np.rint(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64)
+def _cdr_stream(topic: str, schema_name: str, msgdef: str, stamp: np.ndarray,
+                payload: np.ndarray) -> _Stream:
+    """A stream of fixed-layout CDR payloads (N, L) with a ``ros2msg`` schema."""
+    return _Stream(topic, schema_name, "ros2msg", msgdef.encode(), "cdr", stamp,
+                   *_fixed_records(payload, stamp))
+
+
+def _json_stream(topic: str, schema_name: str, schema: Mapping[str, Any], stamp: np.ndarray,
+                 payloads: Iterable[bytes]) -> _Stream:
+    """A stream of JSON payloads with a ``jsonschema`` schema."""
+    return _Stream(topic, schema_name, "jsonschema", json.dumps(schema).encode(), "json", stamp,
+                   *_variable_records(payloads, stamp))
+
+
+def _stamps(t0_ns: int, t: np.ndarray) -> np.ndarray:
+    """Epoch-ns stamps ``t0_ns + round(t * 1e9)`` of times ``t`` [s]."""
+    return int(t0_ns) + np.rint(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64)
 
 
 def _streams(run: Run, encoding: str, topics: TopicMap) -> list[_Stream]:
@@ -121,34 +136,27 @@ def _streams(run: Run, encoding: str, topics: TopicMap) -> list[_Stream]:
     xyz = np.zeros((run.pose.shape[0], 3))
     xyz[:, : run.dimension] = run.pose
     jobs: list[tuple[str, str, np.ndarray, dict[str, Any]]] = [
-        ("pose", topics.pose, _stamps(run, run.pose_t), {"xyz": xyz}),
-        ("joint", topics.cable_state, _stamps(run, run.cable_t),
+        ("pose", topics.pose, _stamps(run.t0_ns, run.pose_t), {"xyz": xyz}),
+        ("joint", topics.cable_state, _stamps(run.t0_ns, run.cable_t),
          {"position": run.length, "velocity": run.velocity, "effort": run.tension}),
     ]
     if run.command is not None and run.command_t is not None:
-        jobs.append(("joint", topics.command, _stamps(run, run.command_t),
+        jobs.append(("joint", topics.command, _stamps(run.t0_ns, run.command_t),
                      {"position": None, "velocity": None, "effort": run.command}))
     out = []
     for kind, topic, stamp, data in jobs:
-        if encoding == "ros2":
-            if kind == "pose":
-                payload = cdr.encode_pose(stamp, data["xyz"])
-                sname, sdata = cdr.POSE_STAMPED, cdr.POSE_STAMPED_MSGDEF
-            else:
-                payload = cdr.encode_joint_state(stamp, names, **data)
-                sname, sdata = cdr.JOINT_STATE, cdr.JOINT_STATE_MSGDEF
-            recs = _fixed_records(payload, stamp)
-            out.append(_Stream(topic, sname, "ros2msg", sdata.encode(), "cdr", stamp, *recs))
+        if encoding == "ros2" and kind == "pose":
+            out.append(_cdr_stream(topic, cdr.POSE_STAMPED, cdr.POSE_STAMPED_MSGDEF, stamp,
+                                   cdr.encode_pose(stamp, data["xyz"])))
+        elif encoding == "ros2":
+            out.append(_cdr_stream(topic, cdr.JOINT_STATE, cdr.JOINT_STATE_MSGDEF, stamp,
+                                   cdr.encode_joint_state(stamp, names, **data)))
+        elif kind == "pose":
+            out.append(_json_stream(topic, jsonfmt.POSE_IN_FRAME, jsonfmt.POSE_IN_FRAME_SCHEMA,
+                                    stamp, jsonfmt.dumps_pose(stamp, data["xyz"])))
         else:
-            if kind == "pose":
-                payloads = jsonfmt.dumps_pose(stamp, data["xyz"])
-                sname, schema = jsonfmt.POSE_IN_FRAME, jsonfmt.POSE_IN_FRAME_SCHEMA
-            else:
-                payloads = jsonfmt.dumps_joint_state(stamp, names, **data)
-                sname, schema = jsonfmt.JOINT_STATE, jsonfmt.JOINT_STATE_SCHEMA
-            recs = _variable_records(payloads, stamp)
-            out.append(_Stream(topic, sname, "jsonschema", json.dumps(schema).encode(), "json",
-                               stamp, *recs))
+            out.append(_json_stream(topic, jsonfmt.JOINT_STATE, jsonfmt.JOINT_STATE_SCHEMA,
+                                    stamp, jsonfmt.dumps_joint_state(stamp, names, **data)))
     return out
 
 
@@ -185,6 +193,7 @@ def write_mcap(
     profile: str,
     metadata: Mapping[str, str],
     attachment: bytes | None,
+    metadata_name: str = METADATA_NAME,
     chunk_size: int = CHUNK_SIZE,
     compression: str = "zstd",
 ) -> None:
@@ -225,6 +234,8 @@ def write_mcap(
     ends = np.cumsum(size)
     chunk_of = (ends - 1) // chunk_size
     bounds = np.flatnonzero(np.r_[True, chunk_of[1:] != chunk_of[:-1], True])
+    if not times.size:
+        bounds = bounds[:0]  # no messages: no chunk
     chunk_indexes = []
     for a, z in zip(bounds[:-1], bounds[1:], strict=True):
         sz = size[a:z]
@@ -265,9 +276,9 @@ def write_mcap(
             data_size=len(attachment), name=ROBOT_ATTACHMENT, media_type="application/toml"))
         fh.write(rec)
         pos += len(rec)
-    Metadata(name=METADATA_NAME, metadata=dict(metadata)).write(b)
+    Metadata(name=metadata_name, metadata=dict(metadata)).write(b)
     rec = b.end()
-    metadata_index = MetadataIndex(offset=pos, length=len(rec), name=METADATA_NAME)
+    metadata_index = MetadataIndex(offset=pos, length=len(rec), name=metadata_name)
     fh.write(rec)
     pos += len(rec)
     DataEnd(data_section_crc=0).write(b)
@@ -343,8 +354,7 @@ def write_run(
     -------
     Path
     """
-    if encoding not in ENCODINGS:
-        raise ValueError(f"encoding must be one of {', '.join(ENCODINGS)}, got {encoding!r}")
+    _check_encoding(encoding)
     tm = topics or TopicMap()
     streams = _streams(run, encoding, tm)
     facts: dict[str, str] = {
@@ -365,7 +375,120 @@ def write_run(
 
         attachment = dumps_robot(robot).encode("utf-8")
     target = Path(path)
-    with atomic_output(target) as tmp, open(tmp, "wb") as fh:
+    with atomic_output(target, "log") as tmp, open(tmp, "wb") as fh:
         write_mcap(fh, streams, profile="ros2" if encoding == "ros2" else "",
                    metadata=facts, attachment=attachment)
     return target
+
+
+def _check_encoding(encoding: str) -> None:
+    if encoding not in ENCODINGS:
+        raise RunError(f"encoding must be one of {', '.join(ENCODINGS)}, got {encoding!r}")
+
+
+SeriesColumns = Mapping[str, "np.ndarray | Sequence[float] | str"]
+"""Columns of one topic for :func:`write_series`: name -> (N,) numbers, or a str (constant)."""
+
+
+def write_series(
+    path: str | os.PathLike[str],
+    t0_ns: int,
+    series: Mapping[str, tuple[np.ndarray | Sequence[float], SeriesColumns]],
+    *,
+    encoding: str = "json",
+    schema_names: Mapping[str, str] | None = None,
+    metadata: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write time series (estimate histories, residuals ...) as an MCAP file, atomically.
+
+    One channel per topic, one message per sample time, each message holding every column of
+    its topic at that time; the file has the same chunks, indexes and summary as a log that
+    :func:`write_run` writes, so Foxglove plots it and ``pymcap-cli doctor`` finds nothing.
+
+    Parameters
+    ----------
+    path : path-like
+        Output file; replaced only when writing succeeded.
+    t0_ns : int
+        Epoch ns of time 0: message stamps (and log times) are ``t0_ns + round(t * 1e9)``.
+    series : mapping of topic to (t, columns)
+        ``t`` (N,) [s] from ``t0_ns``, increasing or not; ``columns`` maps a column name to
+        (N,) numbers, or to a str that is the same in every message (a label such as the
+        estimator's name).
+    encoding : {"json", "ros2"}
+        ``json``: each message ``{"timestamp": {"sec", "nsec"}, <columns>}``, where a dotted
+        column name nests (``"estimate.x"`` -> ``{"estimate": {"x": ...}}``) and a number that
+        is not finite is left out of its message (JSON has no NaN); a ``jsonschema`` schema.
+        ``ros2``: CDR ``std_msgs/Header header`` followed by one ``float64`` (or ``string``)
+        field per column, with a generated ``ros2msg`` schema; field names are the column
+        names lowercased with every run of other characters than ``a-z0-9`` made one ``_``
+        (``"estimate.c1_x"`` -> ``estimate_c1_x``); NaN stays NaN.
+    schema_names : mapping of topic to str, optional
+        Schema (message type) name per topic; default ``cableid.Series`` (json) or
+        ``cableid_msgs/msg/Series`` (ros2).
+    metadata : mapping, optional
+        Extra facts for the ``cableid.series`` metadata record (values stringified).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    RunError
+        Unknown encoding; a ``t`` that is not 1-D; a column whose length differs from its
+        ``t``; two columns of a topic with the same ros2 field name.
+    OutputPathError
+        The file cannot be written.
+    """
+    _check_encoding(encoding)
+    streams = []
+    for topic, (t, cols) in series.items():
+        t_arr = np.asarray(t, dtype=np.float64)
+        if t_arr.ndim != 1:
+            raise RunError(f"series {topic}: t must be 1-D, got shape {t_arr.shape}")
+        stamp = _stamps(t0_ns, t_arr)
+        columns = _series_columns(topic, cols, t_arr.size, encoding)
+        name = (schema_names or {}).get(topic)
+        if encoding == "json":
+            name = name or "cableid.Series"
+            streams.append(_json_stream(topic, name, jsonfmt.series_schema(name, columns),
+                                        stamp, jsonfmt.dumps_series(stamp, columns)))
+        else:
+            msgdef, rows = cdr.encode_series(stamp, columns)
+            streams.append(_cdr_stream(topic, name or "cableid_msgs/msg/Series", msgdef, stamp,
+                                       rows))
+    facts = {"t0_ns": str(int(t0_ns)), "encoding": encoding, "writer": f"cableid {__version__}"}
+    for k, v in (metadata or {}).items():
+        facts[str(k)] = v if isinstance(v, str) else json.dumps(v, default=str)
+    target = Path(path)
+    with atomic_output(target) as tmp, open(tmp, "wb") as fh:
+        write_mcap(fh, streams, profile="ros2" if encoding == "ros2" else "", metadata=facts,
+                   attachment=None, metadata_name=SERIES_METADATA_NAME)
+    return target
+
+
+SERIES_METADATA_NAME = "cableid.series"
+"""Name of the metadata record of a file :func:`write_series` writes."""
+
+
+def _series_columns(topic: str, cols: SeriesColumns, n: int, encoding: str
+                    ) -> list[tuple[str, np.ndarray | str]]:
+    """The columns of one topic checked, as (name, (n,) float array or str) pairs."""
+    out: list[tuple[str, np.ndarray | str]] = []
+    for name, col in cols.items():
+        if not isinstance(col, str):
+            col = np.asarray(col, dtype=np.float64)
+            if col.shape != (n,):
+                raise RunError(f"series {topic}: column {name!r} must have shape ({n},) like "
+                               f"its t, got {col.shape}")
+        if encoding == "ros2":
+            field = re.sub(r"[^a-z0-9]+", "_", name.lower()).strip("_")
+            name = field if field[:1].isalpha() else f"f_{field}"
+        out.append((name, col))
+    names = [name for name, _ in out]
+    repeated = sorted({x for x in names if names.count(x) > 1})
+    if repeated:
+        raise RunError(f"series {topic}: columns give the same field name "
+                       f"{', '.join(repeated)}")
+    return out

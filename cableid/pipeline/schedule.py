@@ -34,15 +34,14 @@ LOG_BYTES_PER_SECOND = 15_000.0
 @functools.lru_cache(maxsize=256)
 def _log_duration(path: Path) -> float:
     """Duration [s] of a log from its MCAP summary (file size / rate when unreadable)."""
-    try:
-        from mcap.reader import make_reader
+    from cableid.errors import CableidError
+    from cableid.io.reader import log_duration
 
-        with open(path, "rb") as f:
-            summary = make_reader(f).get_summary()
-        stats = summary.statistics if summary is not None else None
-        if stats is not None and stats.message_end_time > stats.message_start_time:
-            return (stats.message_end_time - stats.message_start_time) / 1e9
-    except Exception:  # noqa: BLE001 - an estimate only; the run will report a bad log
+    try:
+        duration = log_duration(path)
+        if duration is not None and duration > 0:
+            return duration
+    except CableidError:  # an estimate only; the run will report a bad log
         pass
     try:
         return path.stat().st_size / LOG_BYTES_PER_SECOND

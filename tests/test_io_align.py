@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from cableid.errors import RunError
 from cableid.io.align import gaps, interpolate
 
 
@@ -39,9 +40,11 @@ def test_gaps_helper():
     np.testing.assert_array_equal(starts, [99])
 
 
-def test_rejects_unsorted_source():
-    with pytest.raises(ValueError, match="increasing"):
+def test_rejects_unsorted_source_and_mismatched_rows():
+    with pytest.raises(RunError, match="increasing"):
         interpolate(np.array([0.0, 2.0, 1.0]), np.zeros(3), np.array([0.5]))
+    with pytest.raises(RunError, match="3 rows like t_src, got shape \\(2,\\)"):
+        interpolate(np.array([0.0, 1.0, 2.0]), np.zeros(2), np.array([0.5]))
 
 
 @settings(max_examples=50, deadline=None)

@@ -9,7 +9,7 @@ import pytest
 from conftest import make_robot
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from test_logs_helpers import (
+from io_helpers import (
     T0,
     assert_same_run,
     joint_msgs,

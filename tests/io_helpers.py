@@ -1,6 +1,6 @@
 """Helpers for the log tests: runs with known values and logs written by third-party libraries.
 
-(No tests here; the helpers are shared by the ``test_logs_*`` modules.)
+(No tests here; the helpers are shared by the ``test_io_*`` modules.)
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import assert_clean_error, make_robot, run_cli
-from test_logs_helpers import make_run, pose_msgs, write_mcap_json
+from io_helpers import make_run, pose_msgs, write_mcap_json
 
 from cableid.io import Run, log_info_text, write_run
 from cableid.io.robotfile import save_robot
@@ -30,6 +30,10 @@ def test_info_describes_streams(files):
     assert "samples: 500 kept of 500 messages" in out
     assert "damage: none" in out and "footer: yes" in out
     assert "attachments: robot.toml" in out
+    assert "dimension: 2 (from the robot file)" in out
+    proc = run_cli("log", "info", log)
+    assert proc.returncode == 0, proc.stderr
+    assert "dimension: 2 (from the robot file attached to the log)" in proc.stdout
 
 
 def test_info_reports_gaps_and_damage_in_process(tmp_path):
@@ -45,6 +49,7 @@ def test_info_reports_gaps_and_damage_in_process(tmp_path):
     assert "1 NaN/inf dropped" in text
     assert "velocity: no; tension: no" in text
     assert "command: /cables/command not in the log" in text
+    assert "dimension: 2 (from the pose data)" in text
 
 
 def test_info_truncated_log_is_usable(files):

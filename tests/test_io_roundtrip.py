@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 from conftest import THESIS_3_ACTUAL, make_robot
-from test_logs_helpers import (
+from io_helpers import (
     T0,
     assert_same_run,
     make_run,
@@ -13,6 +14,7 @@ from test_logs_helpers import (
     write_mcap_ros2,
 )
 
+from cableid.errors import RunError
 from cableid.io import Run, TopicMap, load_topic_map, read_run, write_run
 from cableid.io.mcapfile import walk
 
@@ -107,7 +109,7 @@ def test_writer_stores_robot_attachment_and_metadata(tmp_path):
 def test_writer_is_atomic(tmp_path):
     target = tmp_path / "keep.mcap"
     target.write_bytes(b"old")
-    with pytest.raises(ValueError, match="encoding"):
+    with pytest.raises(RunError, match="encoding"):
         write_run(target, make_run(), encoding="protobuf")
     bad = make_run()
     bad.pose = np.ones((3, 3, 3))  # breaks while writing
@@ -117,18 +119,47 @@ def test_writer_is_atomic(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["keep.mcap"]
 
 
-def test_to_frame(tmp_path):
+def test_to_pandas_one_stream(tmp_path):
     run = make_run()
     back = read_run(write_run(tmp_path / "f.mcap", run), ROBOT4)
-    cs = back.to_frame("cable_state")
-    assert list(cs.columns[:2]) == ["length.c1", "length.c2"]
-    assert cs.shape == (500, 12)
-    np.testing.assert_array_equal(cs["tension.c3"].to_numpy(), run.tension[:, 2])
-    pose = back.to_frame("pose")
+    cs = back.to_pandas("cable_state")
+    assert list(cs.columns[:5]) == ["c1.length", "c2.length", "c3.length", "c4.length",
+                                    "c1.velocity"]
+    assert cs.shape == (500, 12) and cs.index.name == "t"
+    np.testing.assert_array_equal(cs.index.to_numpy(), back.cable_t)
+    np.testing.assert_array_equal(cs["c3.tension"].to_numpy(), run.tension[:, 2])
+    pose = back.to_pandas("pose")
     assert list(pose.columns) == ["x", "y"] and pose.index.name == "t"
-    assert back.to_frame("command").shape == (500, 4)
-    with pytest.raises(ValueError, match="stream"):
-        back.to_frame("camera")
+    np.testing.assert_array_equal(pose.to_numpy(), run.pose)
+    command = back.to_pandas("command")
+    assert list(command.columns) == ["c1.command", "c2.command", "c3.command", "c4.command"]
+    np.testing.assert_array_equal(command.to_numpy(), run.command)
+    with pytest.raises(RunError, match="stream must be one of pose, cable_state, command"):
+        back.to_pandas("camera")
+
+
+def test_to_pandas_without_optional_arrays():
+    run = make_run(velocity=False, tension=False, command=False, dimension=3)
+    assert list(run.to_pandas("cable_state").columns) == ["c1.length", "c2.length",
+                                                          "c3.length", "c4.length"]
+    assert list(run.to_pandas("pose").columns) == ["x", "y", "z"]
+    empty = run.to_pandas("command")
+    assert empty.shape == (0, 0) and empty.index.name == "t"
+    frame = run.to_pandas()
+    assert sorted(set(frame.columns.get_level_values("stream"))) == ["cable_state", "pose"]
+
+
+def test_to_pandas_all_streams_on_the_union_of_times():
+    run = make_run()
+    frame = run.to_pandas()
+    assert frame.columns.names == ["stream", "signal"]
+    assert frame.index.name == "t" and frame.index.is_monotonic_increasing
+    # cables and command at 1 kHz share their times, the pose at 100 Hz (+0.3 ms) does not
+    assert len(frame) == 500 + 50
+    assert ("pose", "x") in frame.columns and ("command", "c4.command") in frame.columns
+    for stream in ("pose", "cable_state", "command"):
+        one = frame[stream].dropna(how="all").rename_axis(columns=None)
+        pd.testing.assert_frame_equal(one, run.to_pandas(stream))
 
 
 # -- logs written by third-party libraries ----------------------------------------------------
@@ -159,9 +190,9 @@ def test_reads_plain_mcap_json_writer(tmp_path, use_chunking):
 
 def test_reads_rosbags_rosbag2_mcap(tmp_path):
     """A rosbag2 MCAP written by the rosbags library, not by cableid nor mcap."""
+    from io_helpers import stamps
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
-    from test_logs_helpers import stamps
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
     PoseStamped = ts.types["geometry_msgs/msg/PoseStamped"]
@@ -231,8 +262,8 @@ def test_mixed_encodings_in_one_file(tmp_path):
     """Pose as JSON (foxglove.PoseInFrame), cables as CDR, in one file."""
     import json
 
+    from io_helpers import stamps
     from mcap.writer import Writer
-    from test_logs_helpers import stamps
 
     from cableid.io import cdr
     from cableid.io.jsonfmt import dumps_pose
@@ -286,13 +317,13 @@ def test_third_party_validator_finds_nothing(tmp_path, encoding):
 
 def test_run_checks_shapes():
     run = make_run()
-    with pytest.raises(ValueError, match=r"Run.length must have shape \(500, 4\)"):
+    with pytest.raises(RunError, match=r"Run.length must have shape \(500, 4\)"):
         Run(t0_ns=0, cable_names=run.cable_names, dimension=2, pose_t=run.pose_t,
             pose=run.pose, cable_t=run.cable_t, length=run.length[:, :3])
-    with pytest.raises(ValueError, match="both"):
+    with pytest.raises(RunError, match="both"):
         Run(t0_ns=0, cable_names=run.cable_names, dimension=2, pose_t=run.pose_t,
             pose=run.pose, cable_t=run.cable_t, length=run.length, command_t=run.cable_t)
-    with pytest.raises(ValueError, match="dimension"):
+    with pytest.raises(RunError, match="dimension"):
         Run(t0_ns=0, cable_names=run.cable_names, dimension=4, pose_t=run.pose_t,
             pose=run.pose, cable_t=run.cable_t, length=run.length)
 
