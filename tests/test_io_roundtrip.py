@@ -62,6 +62,8 @@ def test_topic_map_round_trip(tmp_path):
     path = write_run(tmp_path / "m.mcap", run, encoding="ros2", topics=tm)
     assert_same_run(run, read_run(path, ROBOT4, topics=tm_file))
     assert_same_run(run, read_run(path, ROBOT4, topics=tm))
+    path = write_run(tmp_path / "f.mcap", run, encoding="json", topics=tm_file)
+    assert_same_run(run, read_run(path, ROBOT4, topics=tm))
 
 
 def test_three_dimensional_pose(tmp_path):

@@ -45,7 +45,7 @@ from cableid.io import cdr, jsonfmt
 from cableid.io.files import atomic_output
 from cableid.io.mcapfile import MAGIC, METADATA_NAME, OP_CHUNK, ROBOT_ATTACHMENT
 from cableid.io.run import Run
-from cableid.io.topics import TopicMap
+from cableid.io.topics import TopicMap, as_topic_map
 
 if TYPE_CHECKING:
     from cableid.model.robot import Robot
@@ -329,7 +329,7 @@ def write_run(
     *,
     encoding: str = "ros2",
     metadata: Mapping[str, Any] | None = None,
-    topics: TopicMap | None = None,
+    topics: TopicMap | str | os.PathLike[str] | None = None,
 ) -> Path:
     """Write ``run`` as an MCAP log in the contract's format, atomically.
 
@@ -347,15 +347,24 @@ def write_run(
         ``cableid.JointState`` with ``jsonschema`` schemas.
     metadata : mapping, optional
         Extra run facts for the ``cableid.run`` metadata record (values stringified).
-    topics : TopicMap, optional
+    topics : TopicMap or path of a topic-map TOML, optional
         Topic names (defaults of the contract).
 
     Returns
     -------
     Path
+
+    Raises
+    ------
+    RunError
+        Unknown encoding.
+    TopicMapError, InputFileNotFoundError
+        A bad topic map (given as a path).
+    OutputPathError
+        The file cannot be written.
     """
     _check_encoding(encoding)
-    tm = topics or TopicMap()
+    tm = as_topic_map(topics)
     streams = _streams(run, encoding, tm)
     facts: dict[str, str] = {
         "t0_ns": str(run.t0_ns),
