@@ -17,13 +17,27 @@ from cableid.io.jsonfmt import JOINT_STATE_SCHEMA, POSE_IN_FRAME_SCHEMA
 T0 = 1_700_000_000_123_456_789  # epoch ns: large, as real logs are
 
 
+def random_quaternions(rng, k: int, dimension: int = 3) -> np.ndarray:
+    """(k, 4) unit quaternions [x, y, z, w], sign-continuous in time, first with w >= 0 (as the
+    reader gives them); about z only for a planar robot."""
+    if dimension == 2:
+        yaw = np.cumsum(rng.normal(0, 0.2, k))
+        q = np.c_[np.zeros(k), np.zeros(k), np.sin(yaw / 2), np.cos(yaw / 2)]
+    else:
+        q = rng.normal(size=(k, 4))
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+    flip = np.r_[q[0, 3] < 0, np.einsum("ij,ij->i", q[1:], q[:-1]) < 0]
+    return q * np.where(np.cumsum(flip) % 2 == 1, -1.0, 1.0)[:, None]
+
+
 def make_run(names=("c1", "c2", "c3", "c4"), dimension=2, n_cable=500, n_pose=50, *,
-             velocity=True, tension=True, command=True, seed=0) -> Run:
+             velocity=True, tension=True, command=True, orientation=False, seed=0) -> Run:
     """A run with random values: cables at 1 kHz, pose at 100 Hz (offset by 0.3 ms)."""
     rng = np.random.default_rng(seed)
     n = len(names)
     tc = np.arange(n_cable) * 1e-3
     tp = np.arange(n_pose) * 1e-2 + 3e-4
+    quat = random_quaternions(np.random.default_rng(seed + 1), n_pose, dimension)
     return Run(
         t0_ns=T0, cable_names=tuple(names), dimension=dimension,
         pose_t=tp, pose=rng.normal(size=(n_pose, dimension)) * 5,
@@ -32,6 +46,7 @@ def make_run(names=("c1", "c2", "c3", "c4"), dimension=2, n_cable=500, n_pose=50
         tension=200 + 100 * rng.random((n_cable, n)) if tension else None,
         command_t=tc if command else None,
         command=200 + 100 * rng.random((n_cable, n)) if command else None,
+        orientation=quat if orientation else None,
     )
 
 
@@ -135,7 +150,7 @@ def assert_same_run(a: Run, b: Run, *, atol=0.0) -> None:
     """Every array of two runs equal (times to 1 ns)."""
     assert a.t0_ns == b.t0_ns
     assert a.cable_names == b.cable_names
-    for f in ("pose_t", "cable_t", "command_t"):
+    for f in ("pose_t", "cable_t", "command_t", "tension_t"):
         x, y = getattr(a, f), getattr(b, f)
         assert (x is None) == (y is None), f
         if x is not None:
@@ -145,3 +160,7 @@ def assert_same_run(a: Run, b: Run, *, atol=0.0) -> None:
         assert (x is None) == (y is None), f
         if x is not None:
             np.testing.assert_allclose(x, y, rtol=0, atol=atol, err_msg=f)
+    if a.orientation is not None and b.orientation is not None:
+        # (a run without one is written with the identity); unit quaternions normalised
+        # again on reading: equal to the last bits
+        np.testing.assert_allclose(b.orientation, a.orientation, rtol=0, atol=4e-16)

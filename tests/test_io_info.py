@@ -76,8 +76,23 @@ def test_info_with_topic_map(files):
     proc = run_cli("log", "info", log, "--topics", tmp / "map.toml", "--robot", robot)
     assert proc.returncode == 0, proc.stderr
     assert "pose: /mocap/platform" in proc.stdout
-    proc = run_cli("log", "info", log, "--robot", robot)  # default topics are not there
-    assert_clean_error(proc, "/platform/pose", "not in the log", "/winch/joint_states")
+    # default topics not there (issue 11: the newcomer's first tool lists what is in the log
+    # instead of refusing): every topic with its type, count, rate and joints; exit 0
+    proc = run_cli("log", "info", log, "--robot", robot)
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert ("  /winch/joint_states: sensor_msgs/msg/JointState [cdr]; 500 messages, 1000.0 Hz, "
+            "0.000 to 0.499 s") in out
+    assert "    joints: c1, c2, c3, c4" in out
+    assert "  /mocap/platform: geometry_msgs/msg/PoseStamped [cdr]; 50 messages" in out
+    assert "pose: /platform/pose not in the log (give its topic in a topic map" in out
+    assert "cable_state: /cables/state not in the log" in out
+    # a topic map that names a missing topic: the listing, then one clean error line
+    (tmp / "bad_map.toml").write_text('[topics]\npose = "/vicon/platform"\n'
+                                      'cable_state = "/winch/joint_states"\n')
+    proc = run_cli("log", "info", log, "--topics", tmp / "bad_map.toml")
+    assert_clean_error(proc, "/vicon/platform", "not in the log", "/winch/joint_states")
+    assert "  /winch/joint_states: sensor_msgs/msg/JointState" in proc.stdout
 
 
 # -- bad input: one clean line on stderr, non-zero exit -----------------------------------------

@@ -131,8 +131,13 @@ def test_to_pandas_one_stream(tmp_path):
     np.testing.assert_array_equal(cs.index.to_numpy(), back.cable_t)
     np.testing.assert_array_equal(cs["c3.tension"].to_numpy(), run.tension[:, 2])
     pose = back.to_pandas("pose")
-    assert list(pose.columns) == ["x", "y"] and pose.index.name == "t"
-    np.testing.assert_array_equal(pose.to_numpy(), run.pose)
+    # the log's pose carries an orientation (identity here): quaternion and planar yaw
+    assert list(pose.columns) == ["x", "y", "qx", "qy", "qz", "qw", "yaw"]
+    assert pose.index.name == "t"
+    np.testing.assert_array_equal(pose[["x", "y"]].to_numpy(), run.pose)
+    np.testing.assert_array_equal(pose[["qx", "qy", "qz", "qw"]].to_numpy(),
+                                  np.tile([0.0, 0.0, 0.0, 1.0], (len(pose), 1)))
+    np.testing.assert_array_equal(pose["yaw"].to_numpy(), 0.0)
     command = back.to_pandas("command")
     assert list(command.columns) == ["c1.command", "c2.command", "c3.command", "c4.command"]
     np.testing.assert_array_equal(command.to_numpy(), run.command)

@@ -9,7 +9,7 @@ import typer
 
 
 def identify(
-    log: Path = typer.Argument(..., help="Log file (MCAP) of the run."),
+    log: Path = typer.Argument(..., help="Log of the run: an MCAP file or a rosbag2 directory."),
     robot: Path = typer.Option(..., "--robot", help="Nominal robot file (TOML)."),
     output: Path = typer.Option(..., "--output", help="Calibrated robot file to write (TOML)."),
     topics: Optional[Path] = typer.Option(None, "--topics", help="Topic map (TOML)."),  # noqa: UP045
@@ -26,14 +26,15 @@ def identify(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar or summary."),
 ) -> None:
     """Identify anchors, length offsets and friction from LOG; write the calibrated robot."""
-    from cableid.io.files import check_readable
+    from cableid.io.bag import check_log
     from cableid.io.robotfile import load_robot
+    from cableid.io.topics import load_topic_map
 
     # cheap checks first: bad input fails before the numerical stack is imported
     load_robot(robot)
-    check_readable(log, "log")
+    check_log(log)
     if topics is not None:
-        check_readable(topics, "topic map")
+        load_topic_map(topics)
     from cableid.identification import identify_files
 
     identify_files(

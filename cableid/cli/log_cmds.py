@@ -7,21 +7,39 @@ from typing import Optional
 
 import typer
 
-log_app = typer.Typer(help="MCAP logs.", no_args_is_help=True)
+log_app = typer.Typer(help="MCAP logs and rosbag2 directories.", no_args_is_help=True)
 
 
 @log_app.command("info")
 def info(
-    log: Path = typer.Argument(..., help="Log file (MCAP)."),
+    log: Path = typer.Argument(..., help="Log: an MCAP file or a rosbag2 directory."),
     topics: Optional[Path] = typer.Option(None, "--topics", help="Topic map (TOML)."),  # noqa: UP045
     robot: Optional[Path] = typer.Option(  # noqa: UP045
-        None, "--robot", help="Robot file, to check cable names."
+        None, "--robot", help="Robot file, to check cable names (and guess them)."
+    ),
+    suggest_topics: bool = typer.Option(
+        False, "--suggest-topics",
+        help="Print a topic map guessed from the log (TOML with comments) instead: "
+        "`cableid log info BAG --suggest-topics > topics.toml`.",
     ),
 ) -> None:
-    """Streams found, rates, duration, gaps and damage of a log."""
-    from cableid.io import log_info_text
+    """Topics, types, rates, joints and the streams cableid reads: samples, gaps, damage.
 
-    typer.echo(log_info_text(log, topics=topics, robot=robot))
+    Lists every topic whether or not the topic map's streams are there; what stops a stream
+    from being read ends the listing with an error (exit 2).
+    """
+    from cableid.io.files import check_readable
+    from cableid.io.info import describe_log, suggest_topic_map
+
+    if topics is not None:
+        check_readable(topics, "topic map")
+    if suggest_topics:
+        typer.echo(suggest_topic_map(log, robot=robot), nl=False)
+        return
+    d = describe_log(log, topics=topics, robot=robot)
+    typer.echo(d.text)
+    if d.problems:
+        raise d.problems[0]
 
 
 def register(app: typer.Typer) -> None:

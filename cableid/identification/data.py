@@ -77,9 +77,12 @@ class AlignedData:
         Samples usable in the force model (windows filled, away from smoother edges).
     cable_t : ndarray, shape (Nc,)
     cable_tension, cable_velocity : ndarray, shape (Nc, n), or None
+        At ``cable_t`` (tensions of their own stream interpolated there).
     cable_command : ndarray, shape (Nc, n), or None
         Command interpolated at ``cable_t``.
     cable_command_ok : ndarray of bool, shape (Nc,)
+        Cable samples where the command (and tensions of their own stream) could be
+        interpolated.
     """
 
     t: np.ndarray
@@ -147,9 +150,15 @@ def align(run: Run, *, smoother: str = "auto") -> AlignedData:
         force_ok[:edge] = False
         force_ok[-edge:] = False
     tension = command = ldot = None
-    if run.tension is not None:
-        tension, ok = window_mean(run.cable_t, run.tension, t, half)
-        force_ok &= ok & (t >= run.cable_t[0]) & (t <= run.cable_t[-1])
+    cable_tension = run.tension
+    cable_tension_ok = np.ones(run.cable_t.shape[0], dtype=bool)
+    if run.tension is not None and run.tension_t is not None:
+        tt = run.tension_t  # the cable state's times, or those of the load cells' own stream
+        tension, ok = window_mean(tt, run.tension, t, half)
+        force_ok &= ok & (t >= tt[0]) & (t <= tt[-1])
+        if not run.tension_on_cable_times:
+            cable_tension, cable_tension_ok = interp_columns(
+                tt, run.tension, run.cable_t, max(5 * _median_dt(tt), 5 * dtc))
     if run.velocity is not None:
         ldot, ok = window_mean(run.cable_t, run.velocity, t, half)
     cable_cmd = None
@@ -162,10 +171,11 @@ def align(run: Run, *, smoother: str = "auto") -> AlignedData:
         dtk = _median_dt(run.command_t)
         cable_cmd, cable_cmd_ok = interp_columns(run.command_t, run.command, run.cable_t,
                                                  max(5 * dtk, 5 * dtc))
+        cable_cmd_ok &= cable_tension_ok
     return AlignedData(
         t=t, pose=run.pose, smooth=sm, encoder=encoder, encoder_ok=enc_ok, tension=tension,
         command=command, ldot=ldot, force_ok=force_ok & ~sm.outlier, cable_t=run.cable_t,
-        cable_tension=run.tension, cable_velocity=run.velocity, cable_command=cable_cmd,
+        cable_tension=cable_tension, cable_velocity=run.velocity, cable_command=cable_cmd,
         cable_command_ok=cable_cmd_ok,
     )
 

@@ -1,9 +1,14 @@
-"""Specialised ROS 2 CDR decoding and encoding of ``PoseStamped`` and ``JointState``.
+"""Specialised ROS 2 CDR decoding of the message types a lab's log carries, and encoding.
+
+Decoded: the pose types (``PoseStamped``, ``TransformStamped``, ``tf2_msgs/TFMessage``,
+``nav_msgs/Odometry``, ``PoseWithCovarianceStamped``), ``JointState`` and the
+``std_msgs`` ``Float64MultiArray`` / ``Float32MultiArray``. Encoded: ``PoseStamped``,
+``JointState`` and time series.
 
 A general CDR deserializer builds a Python object per message, which is what makes plain
-libraries slow. Here each distinct *layout* (endianness, frame id, cable names and array
-lengths, i.e. every byte that determines where the numbers are) is parsed once from one
-message; all messages of a batch whose layout bytes are identical are then decoded together
+libraries slow. Here each distinct *layout* (endianness, frame ids, child frames, cable names
+and array lengths, i.e. every byte that determines where the numbers are) is parsed once from
+one message; all messages of a batch whose layout bytes are identical are then decoded together
 with numpy at fixed byte offsets. Messages with another layout get their own template, so the
 result is the same as decoding each message on its own, only faster.
 
@@ -71,8 +76,30 @@ uint32 nanosec
 """
 """ROS 2 message definition (``ros2msg`` schema) of ``sensor_msgs/msg/JointState``."""
 
+TRANSFORM_STAMPED = "geometry_msgs/msg/TransformStamped"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+ODOMETRY = "nav_msgs/msg/Odometry"
+POSE_WITH_COVARIANCE_STAMPED = "geometry_msgs/msg/PoseWithCovarianceStamped"
+FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
+FLOAT32_MULTI_ARRAY = "std_msgs/msg/Float32MultiArray"
+
+POSE_TYPES = (POSE_STAMPED, TRANSFORM_STAMPED, TF_MESSAGE, ODOMETRY,
+              POSE_WITH_COVARIANCE_STAMPED)
+"""ROS 2 message types a pose stream may have."""
+ARRAY_TYPES = (FLOAT64_MULTI_ARRAY, FLOAT32_MULTI_ARRAY)
+"""ROS 2 message types a command or tension stream may have besides ``JointState``."""
+_HAS_CHILD = {TRANSFORM_STAMPED, ODOMETRY}
+"""Pose types with a ``child_frame_id`` string between the header and the pose."""
+
 _LE_HEADER = b"\x00\x01\x00\x00"
 
+
+def normalize_type(name: str) -> str:
+    """``pkg/msg/Type`` for a schema name written as ``pkg/Type`` (ROS 1 style); else as is."""
+    parts = name.split("/")
+    if len(parts) == 2 and all(parts):
+        return f"{parts[0]}/msg/{parts[1]}"
+    return name
 
 
 def _align(pos: int, a: int) -> int:
@@ -91,18 +118,70 @@ def _endian(msg) -> str:
     return "<" if rep == 1 else ">"
 
 
-def _string(msg, pos: int, e: str) -> tuple[str, int]:
-    pos = _align(pos, 4)
-    (n,) = struct.unpack_from(e + "I", msg, pos)
-    end = pos + 4 + n
-    if n == 0 or end > len(msg):
-        raise CdrError("string length runs past the end of the message")
-    return bytes(msg[pos + 4:end - 1]).decode("utf-8", errors="replace"), end
+class _Cursor:
+    """Walks one CDR message field by field, noting the bytes that fix the layout."""
+
+    def __init__(self, msg, what: str) -> None:
+        self.msg = msg
+        self.what = what
+        self.e = _endian(msg)
+        self.pos = 4
+        self.const: list[np.ndarray] = [np.arange(0, 2)]
+
+    def _need(self, n: int) -> None:
+        if self.pos + n > len(self.msg):
+            raise CdrError(f"{self.what} message too short ({len(self.msg)} bytes, need "
+                           f"{self.pos + n})")
+
+    def u32(self) -> int:
+        self.pos = _align(self.pos, 4)
+        self._need(4)
+        (n,) = struct.unpack_from(self.e + "I", self.msg, self.pos)
+        self.const.append(np.arange(self.pos, self.pos + 4))
+        self.pos += 4
+        return int(n)
+
+    def string(self) -> str:
+        start = _align(self.pos, 4)
+        n = self.u32()
+        if n == 0 or self.pos + n > len(self.msg):
+            raise CdrError("string length runs past the end of the message")
+        text = bytes(self.msg[self.pos:self.pos + n - 1]).decode("utf-8", errors="replace")
+        self.const.append(np.arange(start + 4, self.pos + n))
+        self.pos += n
+        return text
+
+    def stamp(self) -> int:
+        """Offset of a ``builtin_interfaces/Time`` (sec int32, nanosec uint32)."""
+        self.pos = _align(self.pos, 4)
+        self._need(8)
+        at = self.pos
+        self.pos += 8
+        return at
+
+    def numbers(self, count: int, width: int) -> int:
+        """Offset of ``count`` fixed numbers of ``width`` bytes (aligned to ``width``)."""
+        if count:
+            self.pos = _align(self.pos, width)
+        self._need(width * count)
+        at = self.pos
+        self.pos += width * count
+        return at
+
+    def sequence_length(self, element_bytes: int) -> int:
+        n = self.u32()
+        if n * element_bytes > len(self.msg) - self.pos:
+            raise CdrError(f"{self.what}: sequence of {n} elements runs past the end of the "
+                           "message")
+        return n
+
+    def const_bytes(self) -> np.ndarray:
+        return np.concatenate(self.const).astype(np.intp)
 
 
 @dataclass(frozen=True)
 class PoseLayout:
-    """Where the numbers of a ``PoseStamped`` message are.
+    """Where the numbers of a pose message (any of :data:`POSE_TYPES`) are.
 
     Attributes
     ----------
@@ -111,10 +190,23 @@ class PoseLayout:
     size : int
         Message length [bytes].
     frame_id : str
+        ``header.frame_id`` (of the platform's transform, for a TFMessage).
     position : int
-        Byte offset of ``pose.position.x`` (then y, z as float64).
+        Byte offset of the position (translation) x, y, z (float64); the orientation
+        (rotation) x, y, z, w follows at ``position + 24``. -1 when ``matched`` is False.
     const : ndarray of intp
         Byte indices whose values determine the layout.
+    stamp : int
+        Byte offset of the stamp (``header.stamp``; the platform transform's own for a
+        TFMessage).
+    child_frame : str
+        ``child_frame_id`` (TransformStamped, Odometry, TFMessage); empty for other types.
+    matched : bool
+        False for a message without the platform: a TFMessage without a transform whose
+        ``child_frame_id`` is the one asked for (or a TransformStamped/Odometry with another
+        child frame). Such messages are not pose samples.
+    child_frames : tuple of str
+        Every ``child_frame_id`` in the message (one for TransformStamped/Odometry).
     """
 
     endian: str
@@ -122,6 +214,10 @@ class PoseLayout:
     frame_id: str
     position: int
     const: np.ndarray
+    stamp: int = 4
+    child_frame: str = ""
+    matched: bool = True
+    child_frames: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -151,64 +247,123 @@ class JointStateLayout:
     const: np.ndarray
 
 
-def pose_layout(msg) -> PoseLayout:
-    """Parse the layout of one ``PoseStamped`` CDR message (bytes-like)."""
-    e = _endian(msg)
-    try:
-        frame, pos = _string(msg, 12, e)
-    except struct.error as err:
-        raise CdrError(f"PoseStamped message too short ({len(msg)} bytes)") from err
-    position = _align(pos, 8)
-    if position + 56 > len(msg):
-        raise CdrError(f"PoseStamped message too short ({len(msg)} bytes, need {position + 56})")
-    const = np.r_[0:2, 12:pos].astype(np.intp)
-    return PoseLayout(e, len(msg), frame, position, const)
+@dataclass(frozen=True)
+class ArrayLayout:
+    """Where the numbers of a ``Float64MultiArray`` / ``Float32MultiArray`` message are.
+
+    Attributes
+    ----------
+    endian : str
+    size : int
+    count : int
+        Elements of ``data`` after ``layout.data_offset``.
+    start : int
+        Byte offset of the first of them.
+    width : int
+        8 (float64) or 4 (float32).
+    labels : tuple of str
+        ``layout.dim[k].label``.
+    const : ndarray of intp
+    """
+
+    endian: str
+    size: int
+    count: int
+    start: int
+    width: int
+    labels: tuple[str, ...]
+    const: np.ndarray
+
+
+def pose_layout(msg, msgtype: str = POSE_STAMPED, child_frame: str | None = None) -> PoseLayout:
+    """Parse the layout of one pose CDR message (bytes-like) of type ``msgtype``.
+
+    ``child_frame``: the platform's ``child_frame_id`` (a TFMessage's transform to take; for
+    TransformStamped/Odometry, when given, the child frame the message must have).
+    """
+    if msgtype == TF_MESSAGE:
+        return _tf_layout(msg, child_frame)
+    c = _Cursor(msg, msgtype.rsplit("/", 1)[-1])
+    stamp = c.stamp()
+    frame = c.string()
+    child = c.string() if msgtype in _HAS_CHILD else ""
+    position = c.numbers(7, 8)
+    if msgtype in (ODOMETRY, POSE_WITH_COVARIANCE_STAMPED):
+        c.numbers(36, 8)  # pose.covariance: the message must hold it
+    matched = child_frame is None or msgtype not in _HAS_CHILD or child == child_frame
+    return PoseLayout(c.e, len(msg), frame, position if matched else -1, c.const_bytes(),
+                      stamp, child, matched, (child,) if child else ())
+
+
+def _tf_layout(msg, child_frame: str | None) -> PoseLayout:
+    c = _Cursor(msg, "TFMessage")
+    count = c.sequence_length(64)  # a TransformStamped has at least 64 bytes
+    frames: list[str] = []
+    hit: tuple[int, str, str, int] | None = None
+    for _ in range(count):
+        stamp = c.stamp()
+        frame = c.string()
+        child = c.string()
+        position = c.numbers(7, 8)
+        frames.append(child)
+        if hit is None and child_frame is not None and child == child_frame:
+            hit = (stamp, frame, child, position)
+    if hit is None:
+        return PoseLayout(c.e, len(msg), "", -1, c.const_bytes(), 4, "", False, tuple(frames))
+    stamp, frame, child, position = hit
+    return PoseLayout(c.e, len(msg), frame, position, c.const_bytes(), stamp, child, True,
+                      tuple(frames))
 
 
 def joint_state_layout(msg) -> JointStateLayout:
     """Parse the layout of one ``JointState`` CDR message (bytes-like)."""
-    e = _endian(msg)
-    try:
-        frame, pos = _string(msg, 12, e)
-        const = [np.arange(0, 2), np.arange(12, pos)]
-        pos = _align(pos, 4)
-        (count,) = struct.unpack_from(e + "I", msg, pos)
-        if count > len(msg):
-            raise CdrError("name count runs past the end of the message")
-        start = pos
-        pos += 4
-        names = []
-        for _ in range(count):
-            name, pos = _string(msg, pos, e)
-            names.append(name)
-        const.append(np.arange(start, pos))
-        arrays = []
-        for _ in range(3):
-            pos = _align(pos, 4)
-            (n,) = struct.unpack_from(e + "I", msg, pos)
-            const.append(np.arange(pos, pos + 4))
-            pos += 4
-            if n:
-                pos = _align(pos, 8)
-            arrays.append((n, pos))
-            pos += 8 * n
-            if pos > len(msg):
-                raise CdrError("array runs past the end of the message")
-    except struct.error as err:
-        raise CdrError(f"JointState message too short ({len(msg)} bytes)") from err
-    return JointStateLayout(e, len(msg), frame, tuple(names), tuple(arrays),  # type: ignore[arg-type]
-                            np.concatenate(const).astype(np.intp))
+    c = _Cursor(msg, "JointState")
+    c.stamp()
+    frame = c.string()
+    count = c.sequence_length(5)  # a name takes at least 5 bytes
+    names = tuple(c.string() for _ in range(count))
+    arrays = []
+    for _ in range(3):
+        n = c.sequence_length(8)
+        arrays.append((n, c.numbers(n, 8)))
+    return JointStateLayout(c.e, len(msg), frame, names, tuple(arrays),  # type: ignore[arg-type]
+                            c.const_bytes())
 
 
-def _stamp_ns(rows: np.ndarray, e: str) -> np.ndarray:
-    sec = np.ascontiguousarray(rows[:, 4:8]).view(e + "i4").reshape(-1).astype(np.int64)
-    nsec = np.ascontiguousarray(rows[:, 8:12]).view(e + "u4").reshape(-1).astype(np.int64)
-    return sec * 1_000_000_000 + nsec
+def array_layout(msg, msgtype: str = FLOAT64_MULTI_ARRAY) -> ArrayLayout:
+    """Parse the layout of one ``Float64MultiArray`` / ``Float32MultiArray`` CDR message."""
+    width = 4 if msgtype == FLOAT32_MULTI_ARRAY else 8
+    c = _Cursor(msg, msgtype.rsplit("/", 1)[-1])
+    dims = c.sequence_length(12)
+    labels = []
+    for _ in range(dims):
+        labels.append(c.string())
+        c.u32()
+        c.u32()
+    data_offset = c.u32()
+    n = c.sequence_length(width)
+    start = c.numbers(n, width)
+    if data_offset > n:
+        raise CdrError(f"{msgtype}: layout.data_offset {data_offset} beyond the {n} elements "
+                       "of data")
+    return ArrayLayout(c.e, len(msg), n - data_offset, start + width * data_offset, width,
+                       tuple(labels), c.const_bytes())
+
+
+def _stamp_ns(rows: np.ndarray, e: str, at: int = 4) -> np.ndarray:
+    sec = np.ascontiguousarray(rows[:, at:at + 4]).view(e + "i4").reshape(-1).astype(np.int64)
+    nsec = np.ascontiguousarray(rows[:, at + 4:at + 8]).view(e + "u4").reshape(-1)
+    return sec * 1_000_000_000 + nsec.astype(np.int64)
+
+
+def _numbers(rows: np.ndarray, offset: int, count: int, e: str, width: int = 8) -> np.ndarray:
+    block = np.ascontiguousarray(rows[:, offset:offset + width * count])
+    kind = "f8" if width == 8 else "f4"
+    return block.view(e + kind).reshape(rows.shape[0], count).astype(np.float64)
 
 
 def _doubles(rows: np.ndarray, offset: int, count: int, e: str) -> np.ndarray:
-    block = np.ascontiguousarray(rows[:, offset:offset + 8 * count])
-    return block.view(e + "f8").reshape(rows.shape[0], count).astype(np.float64)
+    return _numbers(rows, offset, count, e, 8)
 
 
 @dataclass
@@ -219,17 +374,21 @@ class Decoded:
     ----------
     rows : ndarray of intp, shape (m,)
         Indices of the messages in the batch that was decoded.
-    layout : PoseLayout or JointStateLayout
-    stamp_ns : ndarray of int64, shape (m,)
-        ``header.stamp`` [epoch ns].
+    layout : PoseLayout, JointStateLayout or ArrayLayout
+    stamp_ns : ndarray of int64, shape (m,), or None
+        ``header.stamp`` [epoch ns]; None for a type without a header (the MultiArrays), or
+        when only the layouts were asked for.
     values : tuple of (ndarray or None)
-        Pose: ``(xyz (m, 3),)``; JointState: ``(position, velocity, effort)``, each (m, count)
-        or None when the array is empty.
+        Pose: ``(position (m, 3), orientation (m, 4) [x, y, z, w])``, empty for messages
+        without the platform (``layout.matched`` False); JointState: ``(position, velocity,
+        effort)``, each (m, count) or None when the array is empty; MultiArray: ``(data
+        (m, count),)`` (after ``data_offset``, as float64). Empty when only the layouts were
+        asked for.
     """
 
     rows: np.ndarray
-    layout: PoseLayout | JointStateLayout
-    stamp_ns: np.ndarray
+    layout: PoseLayout | JointStateLayout | ArrayLayout
+    stamp_ns: np.ndarray | None
     values: tuple[np.ndarray | None, ...]
 
 
@@ -237,6 +396,10 @@ _MAX_TEMPLATES = 16
 
 
 def _decode_batch(buf, offset, size, layout_of, decode_rows) -> list[Decoded]:
+    """Group the messages of a batch by layout and decode each group at fixed offsets.
+
+    ``decode_rows(rows, layout) -> (stamp or None, values)``, or None for layouts only.
+    """
     out: list[Decoded] = []
     offset = np.asarray(offset, dtype=np.int64)
     size = np.asarray(size, dtype=np.int64)
@@ -261,15 +424,22 @@ def _decode_batch(buf, offset, size, layout_of, decode_rows) -> list[Decoded]:
                 sub = rows[remaining][:, layout.const]
                 mask = (sub == first[layout.const]).all(axis=1)
             take = remaining[mask]
-            stamp, values = decode_rows(rows[take], layout)
-            out.append(Decoded(idx[take], layout, stamp, values))
+            if decode_rows is None:
+                out.append(Decoded(idx[take], layout, None, ()))
+            else:
+                stamp, values = decode_rows(rows[take], layout)
+                out.append(Decoded(idx[take], layout, stamp, values))
             remaining = remaining[~mask]
     return out
 
 
 def _pose_rows(rows: np.ndarray, layout: PoseLayout):
     e = layout.endian
-    return _stamp_ns(rows, e), (_doubles(rows, layout.position, 3, e),)
+    stamp = _stamp_ns(rows, e, layout.stamp)
+    if not layout.matched:
+        return stamp, ()
+    both = _doubles(rows, layout.position, 7, e)
+    return stamp, (both[:, :3], both[:, 3:])
 
 
 def _joint_rows(rows: np.ndarray, layout: JointStateLayout):
@@ -278,22 +448,61 @@ def _joint_rows(rows: np.ndarray, layout: JointStateLayout):
     return _stamp_ns(rows, e), values
 
 
-def decode_pose_batch(buf: np.ndarray, offset: np.ndarray, size: np.ndarray) -> list[Decoded]:
-    """Decode ``PoseStamped`` messages ``buf[offset[k]:offset[k] + size[k]]``.
+def _array_rows(rows: np.ndarray, layout: ArrayLayout):
+    return None, (_numbers(rows, layout.start, layout.count, layout.endian, layout.width),)
 
-    Returns one :class:`Decoded` per distinct layout; ``values[0]`` is the position (m, 3) [m].
+
+def decode_pose_batch(buf: np.ndarray, offset: np.ndarray, size: np.ndarray,
+                      msgtype: str = POSE_STAMPED, child_frame: str | None = None, *,
+                      values: bool = True) -> list[Decoded]:
+    """Decode pose messages ``buf[offset[k]:offset[k] + size[k]]`` of type ``msgtype``.
+
+    Parameters
+    ----------
+    msgtype : str
+        One of :data:`POSE_TYPES`.
+    child_frame : str, optional
+        The platform's ``child_frame_id`` (see :func:`pose_layout`).
+    values : bool
+        False: only the layouts (frame ids, child frames), no numbers.
+
+    Returns
+    -------
+    list of Decoded
+        One per distinct layout; ``values`` is ``(position (m, 3) [m], orientation (m, 4))``,
+        empty for messages without the platform.
     """
-    return _decode_batch(buf, offset, size, pose_layout, _pose_rows)
+    def layout_of(msg):
+        return pose_layout(msg, msgtype, child_frame)
+
+    return _decode_batch(buf, offset, size, layout_of, _pose_rows if values else None)
 
 
 def decode_joint_state_batch(
-    buf: np.ndarray, offset: np.ndarray, size: np.ndarray
+    buf: np.ndarray, offset: np.ndarray, size: np.ndarray, *, values: bool = True
 ) -> list[Decoded]:
     """Decode ``JointState`` messages ``buf[offset[k]:offset[k] + size[k]]``.
 
-    Returns one :class:`Decoded` per distinct layout (frame id, names, array lengths).
+    Returns one :class:`Decoded` per distinct layout (frame id, names, array lengths);
+    ``values=False`` gives the layouts only.
     """
-    return _decode_batch(buf, offset, size, joint_state_layout, _joint_rows)
+    return _decode_batch(buf, offset, size, joint_state_layout,
+                         _joint_rows if values else None)
+
+
+def decode_array_batch(buf: np.ndarray, offset: np.ndarray, size: np.ndarray,
+                       msgtype: str = FLOAT64_MULTI_ARRAY, *, values: bool = True
+                       ) -> list[Decoded]:
+    """Decode ``Float64MultiArray`` / ``Float32MultiArray`` messages.
+
+    Returns one :class:`Decoded` per distinct layout; ``values`` is ``(data (m, count),)``
+    as float64; ``stamp_ns`` is None (the type has no header: the log time is the sample
+    time).
+    """
+    def layout_of(msg):
+        return array_layout(msg, msgtype)
+
+    return _decode_batch(buf, offset, size, layout_of, _array_rows if values else None)
 
 
 # -- encoding ------------------------------------------------------------------------------
@@ -337,8 +546,9 @@ def _put_doubles(rows: np.ndarray, at: int, values: np.ndarray) -> None:
     rows[:, at:at + 8 * v.shape[1]] = v.view(np.uint8).reshape(v.shape[0], -1)
 
 
-def encode_pose(stamp_ns: np.ndarray, xyz: np.ndarray, frame_id: str = "base") -> np.ndarray:
-    """Encode ``PoseStamped`` messages (identity orientation), little-endian CDR.
+def encode_pose(stamp_ns: np.ndarray, xyz: np.ndarray, frame_id: str = "base",
+                orientation: np.ndarray | None = None) -> np.ndarray:
+    """Encode ``PoseStamped`` messages, little-endian CDR.
 
     Parameters
     ----------
@@ -347,6 +557,8 @@ def encode_pose(stamp_ns: np.ndarray, xyz: np.ndarray, frame_id: str = "base") -
     xyz : ndarray, shape (N, 3)
         Positions [m].
     frame_id : str
+    orientation : ndarray, shape (N, 4), optional
+        Quaternions ``[x, y, z, w]``; identity when not given.
 
     Returns
     -------
@@ -362,6 +574,8 @@ def encode_pose(stamp_ns: np.ndarray, xyz: np.ndarray, frame_id: str = "base") -
     rows = np.tile(np.frombuffer(bytes(b.buf), dtype=np.uint8), (len(stamp_ns), 1))
     rows[:, 4:12] = _stamp_bytes(stamp_ns)
     _put_doubles(rows, at, np.asarray(xyz, dtype=float).reshape(-1, 3))
+    if orientation is not None:
+        _put_doubles(rows, at + 24, np.asarray(orientation, dtype=float).reshape(-1, 4))
     return rows
 
 

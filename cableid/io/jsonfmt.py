@@ -1,4 +1,5 @@
-"""JSON messages: ``foxglove.PoseInFrame`` and ``cableid.JointState`` (fast paths with orjson).
+"""JSON messages: ``foxglove.PoseInFrame`` / ``FrameTransform`` / ``FrameTransforms`` and
+``cableid.JointState`` (fast paths with orjson).
 
 A batch of messages is parsed with one ``orjson.loads`` over the joined payloads (standard
 ``json`` is the fallback for payloads orjson rejects, e.g. ``NaN`` literals written by Python's
@@ -7,6 +8,7 @@ A batch of messages is parsed with one ``orjson.loads`` over the joined payloads
 
 from __future__ import annotations
 
+import itertools
 import json
 from collections.abc import Iterator
 from itertools import chain
@@ -19,7 +21,12 @@ import orjson
 from cableid.errors import LogError
 
 POSE_IN_FRAME = "foxglove.PoseInFrame"
+FRAME_TRANSFORM = "foxglove.FrameTransform"
+FRAME_TRANSFORMS = "foxglove.FrameTransforms"
 JOINT_STATE = "cableid.JointState"
+
+POSE_TYPES = (POSE_IN_FRAME, FRAME_TRANSFORM, FRAME_TRANSFORMS)
+"""JSON message types a pose stream may have."""
 
 _TIME = {
     "type": "object",
@@ -119,29 +126,134 @@ def _floats(values: list, topic: str, name: str, width: int | None = None) -> np
                        "or arrays of unequal length") from None
 
 
-def pose_columns(msgs: list, topic: str) -> tuple[np.ndarray, np.ndarray]:
-    """Stamps [epoch ns] (m,) and positions [m] (m, 3) of ``foxglove.PoseInFrame`` dicts."""
+def _quaternions(orient: list, topic: str, name: str) -> np.ndarray | None:
+    """(m, 4) quaternions ``[x, y, z, w]`` of ``{"x","y","z","w"}`` dicts (NaN rows where a
+    message has none; None when no message has one)."""
+    if all(q is None for q in orient):
+        return None
+    rows = [(q.get("x", 0.0), q.get("y", 0.0), q.get("z", 0.0), q.get("w", 1.0))
+            if isinstance(q, dict) else (np.nan,) * 4 for q in orient]
+    return _floats(rows, topic, name).reshape(-1, 4)
+
+
+def pose_columns(msgs: list, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Stamps [epoch ns] (m,), positions [m] (m, 3) and orientations (m, 4) ``[x, y, z, w]``
+    (None when no message has one) of ``foxglove.PoseInFrame`` dicts."""
     try:
         ts = [m["timestamp"] for m in msgs]
         sec = [t["sec"] for t in ts]
         nsec = [t["nsec"] for t in ts]
-        pos = [m["pose"]["position"] for m in msgs]
+        poses = [m["pose"] for m in msgs]
+        pos = [p["position"] for p in poses]
         xyz = [(p["x"], p["y"], p.get("z", 0.0)) for p in pos]
-    except (KeyError, TypeError):
+        orient = [p.get("orientation") for p in poses]
+    except (KeyError, TypeError, AttributeError):
         raise _field_error(msgs, topic, [("timestamp", "sec"), ("timestamp", "nsec"),
                                          ("pose", "position", "x"),
                                          ("pose", "position", "y")]) from None
     stamp = _stamp(sec, nsec, topic, "timestamp")
-    return stamp, _floats(xyz, topic, "pose.position").reshape(-1, 3)
+    return (stamp, _floats(xyz, topic, "pose.position").reshape(-1, 3),
+            _quaternions(orient, topic, "pose.orientation"))
+
+
+def frame_transform_columns(
+    msgs: list, topic: str, child_frame: str | None, *, many: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, list[str]]:
+    """The platform's transform in ``foxglove.FrameTransform`` (``many=False``) or
+    ``foxglove.FrameTransforms`` (``many=True``: ``{"transforms": [...]}``) dicts.
+
+    Parameters
+    ----------
+    child_frame : str or None
+        ``child_frame_id`` of the platform; None takes every message (``many=False``) or
+        none (``many=True``: only the child frames are listed).
+
+    Returns
+    -------
+    rows : ndarray of intp (m,)
+        Messages holding the platform's transform.
+    stamp : ndarray of int64 (m,)
+    xyz : ndarray (m, 3)
+        ``translation`` [m].
+    quat : ndarray (m, 4) or None
+        ``rotation`` ``[x, y, z, w]``.
+    child_frames : list of str
+        Every distinct ``child_frame_id`` seen, in order of appearance.
+    """
+    picked: list[int] = []
+    transforms: list[dict] = []
+    seen: dict[str, None] = {}
+    try:
+        for k, m in enumerate(msgs):
+            group = m["transforms"] if many else [m]
+            for tf in group:
+                child = tf.get("child_frame_id", "")
+                seen.setdefault(str(child), None)
+                if (child_frame is None and not many) or child == child_frame:
+                    picked.append(k)
+                    transforms.append(tf)
+                    break
+        sec = [tf["timestamp"]["sec"] for tf in transforms]
+        nsec = [tf["timestamp"]["nsec"] for tf in transforms]
+        xyz = [(tf["translation"]["x"], tf["translation"]["y"], tf["translation"].get("z", 0.0))
+               for tf in transforms]
+        orient = [tf.get("rotation") for tf in transforms]
+    except (KeyError, TypeError, AttributeError):
+        found = transforms or [tf for m in msgs if isinstance(m, dict)
+                               for tf in (m.get("transforms") or [] if many else [m])
+                               if isinstance(tf, dict)]
+        if many and not found:
+            raise LogError(f"topic {topic}: JSON message lacks field transforms (a list of "
+                           "FrameTransform)") from None
+        raise _field_error(found, topic, [("timestamp", "sec"), ("timestamp", "nsec"),
+                                          ("translation", "x"),
+                                          ("translation", "y")]) from None
+    stamp = _stamp(sec, nsec, topic, "timestamp")
+    xyz_arr = _floats(xyz, topic, "translation").reshape(-1, 3)
+    quat = _quaternions(orient, topic, "rotation") if transforms else None
+    return np.asarray(picked, dtype=np.intp), stamp, xyz_arr, quat, list(seen)
+
+
+BAD_STAMP = np.iinfo(np.int64).min
+"""Stamp given to a message whose sec/nsec cannot be a time (out of range, not an integer):
+the sample is damaged and dropped with the stamps far from the rest of its stream."""
+_MAX_SEC = 1 << 33  # year 2242: sec * 1e9 stays well within int64
 
 
 def _stamp(sec: list, nsec: list, topic: str, name: str) -> np.ndarray:
+    """Epoch ns of sec/nsec lists; :data:`BAD_STAMP` where they are out of range or not
+    integers (a JSON ``sec`` of 2**62 would otherwise wrap int64)."""
     try:
         s = np.array(sec, dtype=np.int64)
         n = np.array(nsec, dtype=np.int64)
+        bad = None
+        if s.shape != (len(sec),) or n.shape != (len(nsec),):
+            raise ValueError("not flat")
     except (TypeError, ValueError, OverflowError):
-        raise LogError(f"topic {topic}: field {name} is not an integer sec/nsec pair") from None
+        s, n, bad = _stamp_slow(sec, nsec)
+    out_of_range = (np.abs(s) > _MAX_SEC) | (n < 0) | (n > 0xFFFFFFFF)
+    if bad is not None:
+        out_of_range |= bad
+    if out_of_range.any():
+        s = np.where(out_of_range, 0, s)
+        n = np.where(out_of_range, 0, n)
+        return np.where(out_of_range, BAD_STAMP, s * 1_000_000_000 + n)
     return s * 1_000_000_000 + n
+
+
+def _stamp_slow(sec: list, nsec: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-value conversion of stamps holding values numpy cannot take as int64."""
+    m = len(sec)
+    s = np.zeros(m, dtype=np.int64)
+    n = np.zeros(m, dtype=np.int64)
+    bad = np.zeros(m, dtype=bool)
+    for k, (a, b) in enumerate(zip(sec, nsec, strict=True)):
+        if (isinstance(a, int) and isinstance(b, int) and not isinstance(a, bool)
+                and not isinstance(b, bool) and abs(a) <= _MAX_SEC and 0 <= b <= 0xFFFFFFFF):
+            s[k], n[k] = a, b
+        else:
+            bad[k] = True
+    return s, n, bad
 
 
 def joint_state_columns(
@@ -219,21 +331,28 @@ def _array(values: list, n: int, topic: str, name: str) -> np.ndarray | None:
 
 
 def dumps_pose(
-    stamp_ns: np.ndarray, xyz: np.ndarray, frame_id: str = "base"
+    stamp_ns: np.ndarray, xyz: np.ndarray, frame_id: str = "base",
+    orientation: np.ndarray | None = None,
 ) -> Iterator[bytes]:
-    """``foxglove.PoseInFrame`` payloads, one per row of ``xyz`` (N, 3) [m], lazily.
+    """``foxglove.PoseInFrame`` payloads, one per row of ``xyz`` (N, 3) [m], lazily;
+    ``orientation`` (N, 4) ``[x, y, z, w]`` (identity when not given).
 
     (Lazily, because orjson's result objects keep a large allocation each: joining them as
     they come keeps memory proportional to the data.)
     """
     sec, nsec = np.divmod(np.asarray(stamp_ns, dtype=np.int64), 1_000_000_000)
     dumps = orjson.dumps
-    q = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+    xyz_l = np.asarray(xyz, dtype=float).tolist()
+    if orientation is None:
+        q = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+        quats: Any = itertools.repeat(q, len(xyz_l))
+    else:
+        quats = ({"x": a, "y": b, "z": c, "w": d}
+                 for a, b, c, d in np.asarray(orientation, dtype=float).tolist())
     return (
         dumps({"timestamp": {"sec": s, "nsec": ns}, "frame_id": frame_id,
                "pose": {"position": {"x": x, "y": y, "z": z}, "orientation": q}})
-        for s, ns, (x, y, z) in zip(sec.tolist(), nsec.tolist(),
-                                    np.asarray(xyz, dtype=float).tolist(), strict=True)
+        for s, ns, (x, y, z), q in zip(sec.tolist(), nsec.tolist(), xyz_l, quats, strict=True)
     )
 
 

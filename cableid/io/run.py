@@ -40,7 +40,25 @@ class StreamReport:
         Optional arrays (``velocity``, ``effort``) that some messages left empty: how many
         samples had them filled by linear interpolation in time.
     fields_dropped : tuple of str
-        Optional arrays left out of the run because most messages (over half) had them empty.
+        Optional arrays left out of the run because most messages (over half) had them empty,
+        or because one cable's column was not finite in most messages (a dead load cell:
+        ``"effort (c3 not finite in 100% of messages)"``).
+    stamp_outliers : int
+        Samples dropped because their stamp was far (over an hour) from the rest of the stream
+        (a damaged stamp; not taken as part of the run's time span).
+    types : tuple of str
+        Message types (schema names) seen on the topic.
+    skipped : int
+        Messages that are not samples of the stream: JointState messages without any of the
+        cables' joints (another publisher on the topic), TFMessages without the platform's
+        transform.
+    ignored_joints : tuple of str
+        Joints in the stream's messages that are not cables of the run (ignored).
+    child_frame : str
+        The platform's ``child_frame_id`` (pose from transforms).
+    orientation_invalid : int
+        Pose samples whose orientation was not a rotation (zero or not finite); when any, the
+        run carries no orientation.
     """
 
     topic: str
@@ -53,12 +71,18 @@ class StreamReport:
     encodings: tuple[str, ...] = ()
     filled: dict[str, int] = field(default_factory=dict)
     fields_dropped: tuple[str, ...] = ()
+    stamp_outliers: int = 0
+    types: tuple[str, ...] = ()
+    skipped: int = 0
+    ignored_joints: tuple[str, ...] = ()
+    child_frame: str = ""
+    orientation_invalid: int = 0
 
     @property
     def damaged(self) -> bool:
         """True when samples were dropped, reordered or filled in."""
         return bool(self.nonfinite or self.reordered or self.duplicates or self.filled
-                    or self.fields_dropped)
+                    or self.fields_dropped or self.stamp_outliers or self.orientation_invalid)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (TOML/JSON friendly)."""
@@ -72,6 +96,10 @@ class StreamReport:
             "log_time_stamps": self.log_time_stamps,
             "filled": dict(self.filled),
             "fields_dropped": list(self.fields_dropped),
+            "stamp_outliers_dropped": self.stamp_outliers,
+            "skipped": self.skipped,
+            "ignored_joints": list(self.ignored_joints),
+            "orientation_invalid": self.orientation_invalid,
         }
 
 
@@ -90,18 +118,24 @@ class DamageReport:
     truncated_at : int or None
         Byte offset of the first record that could not be read, when truncated.
     truncated_reason : str
-        What was found at the break.
+        What was found at the break (for a rosbag2 directory, naming the file).
+    streams_dropped : dict of str to str
+        Optional streams (command, tension) that were in the log but could not be used (no
+        valid samples, a dead column, another clock), by role: why. They are left out of the
+        run.
     """
 
     streams: dict[str, StreamReport] = field(default_factory=dict)
     truncated: bool = False
     truncated_at: int | None = None
     truncated_reason: str = ""
+    streams_dropped: dict[str, str] = field(default_factory=dict)
 
     @property
     def damaged(self) -> bool:
-        """True when anything was repaired or the file was truncated."""
-        return self.truncated or any(s.damaged for s in self.streams.values())
+        """True when anything was repaired or left out, or the file was truncated."""
+        return (self.truncated or bool(self.streams_dropped)
+                or any(s.damaged for s in self.streams.values()))
 
     def lines(self) -> list[str]:
         """One line per repair, for stderr; empty when the log was clean."""
@@ -120,7 +154,14 @@ class DamageReport:
                 out.append(f"{s.topic}: {name} empty in {k} of {s.messages} messages; filled "
                            "by interpolation in time")
             for name in s.fields_dropped:
-                out.append(f"{s.topic}: {name} empty in most messages; not used")
+                why = "" if "(" in name else " empty in most messages"
+                out.append(f"{s.topic}: {name}{why}; not used")
+            if s.stamp_outliers:
+                out.append(f"{s.topic}: dropped {s.stamp_outliers} samples with stamps far "
+                           "(over an hour) from the rest of the stream")
+            if s.orientation_invalid:
+                out.append(f"{s.topic}: orientation not a rotation in {s.orientation_invalid} "
+                           "samples (zero or not finite); orientation not used")
             if s.reordered:
                 out.append(f"{s.topic}: {s.reordered} samples out of order; sorted by stamp")
             if s.duplicates:
@@ -128,19 +169,25 @@ class DamageReport:
             if s.log_time_stamps:
                 out.append(f"{s.topic}: {s.log_time_stamps} samples had a zero stamp; "
                            "used the log time")
+        for role in STREAMS:
+            if role in self.streams_dropped:
+                out.append(self.streams_dropped[role])
         return out
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict for the ``[identification]`` table of a calibrated robot file.
 
         Keys: ``truncated`` (bool), ``truncated_at`` (int, only when truncated),
-        ``truncated_reason`` (only when truncated) and one sub-table per stream role with the
-        counts of :meth:`StreamReport.to_dict`.
+        ``truncated_reason`` (only when truncated), ``streams_dropped`` (role: why, only when
+        a stream was left out) and one sub-table per stream role with the counts of
+        :meth:`StreamReport.to_dict`.
         """
         out: dict[str, Any] = {"truncated": self.truncated}
         if self.truncated:
             out["truncated_at"] = int(self.truncated_at or 0)
             out["truncated_reason"] = self.truncated_reason
+        if self.streams_dropped:
+            out["streams_dropped"] = dict(self.streams_dropped)
         for role in STREAMS:
             if role in self.streams:
                 out[role] = self.streams[role].to_dict()
@@ -170,21 +217,37 @@ class Run:
     dimension : int
         2 or 3: number of pose coordinates used.
     pose_t : ndarray, shape (Np,)
-        Pose sample times [s], increasing.
+        Pose sample times [s], increasing (with a known latency taken out: see
+        ``pose_latency``).
     pose : ndarray, shape (Np, dimension)
-        Platform position [m].
+        Platform position [m], in the robot's base frame.
     cable_t : ndarray, shape (Nc,)
         Cable-state sample times [s], increasing.
     length : ndarray, shape (Nc, n)
         Encoder cable lengths [m].
     velocity : ndarray, shape (Nc, n), or None
         Cable length rates [m/s]; None when the log has no velocity arrays.
-    tension : ndarray, shape (Nc, n), or None
-        Measured tensions [N]; None when the log has no effort in the cable state.
+    tension : ndarray, shape (Nt, n), or None
+        Measured tensions [N] at ``tension_t``; None when the log has no load cells.
     command_t : ndarray, shape (Nk,), or None
         Command sample times [s]; None when the log has no command stream.
     command : ndarray, shape (Nk, n), or None
         Commanded tensions [N].
+    tension_t : ndarray, shape (Nt,), or None
+        Sample times of ``tension`` [s]: ``cable_t`` itself (the same array) when the tensions
+        are the cable state's effort (the default when not given), the times of their own
+        stream otherwise.
+    orientation : ndarray, shape (Np, 4), or None
+        Platform orientation per pose sample: unit quaternions ``[x, y, z, w]`` rotating
+        platform-frame vectors into the robot's base frame, sign-continuous in time; None when
+        the log carries none. (A planar robot's yaw is :attr:`yaw`.)
+    pose_latency : float or None
+        The latency [s] already taken out of ``pose_t`` (a pose stamped t showed the platform
+        at t - latency; known from the topic map); None when it is not known (to be
+        estimated).
+    source : str
+        The log the run was read from (file or rosbag2 directory), empty for a run made in
+        memory.
     report : DamageReport
         What was repaired while reading (empty for a run made in memory).
     """
@@ -201,6 +264,10 @@ class Run:
     command_t: np.ndarray | None = None
     command: np.ndarray | None = None
     report: DamageReport = field(default_factory=DamageReport)
+    tension_t: np.ndarray | None = None
+    orientation: np.ndarray | None = None
+    pose_latency: float | None = None
+    source: str = ""
 
     def __post_init__(self) -> None:
         self.t0_ns = int(self.t0_ns)
@@ -215,7 +282,7 @@ class Run:
                              f", got {self.pose.shape}")
         self.cable_t = _array(self.cable_t, "cable_t", 1)
         nc = self.cable_t.shape[0]
-        for name in ("length", "velocity", "tension"):
+        for name in ("length", "velocity"):
             value = getattr(self, name)
             if value is None and name != "length":
                 continue
@@ -223,6 +290,19 @@ class Run:
             if arr.shape != (nc, n):
                 raise RunError(f"Run.{name} must have shape {(nc, n)}, got {arr.shape}")
             setattr(self, name, arr)
+        if self.tension is None:
+            if self.tension_t is not None:
+                raise RunError("Run.tension_t is given without Run.tension")
+        else:
+            self.tension = _array(self.tension, "tension", 2)
+            if self.tension_t is None:
+                self.tension_t = self.cable_t
+            else:
+                self.tension_t = _array(self.tension_t, "tension_t", 1)
+            shape = (self.tension_t.shape[0], n)
+            if self.tension.shape != shape:
+                raise RunError(f"Run.tension must have shape {shape} (tension_t, cables), got "
+                               f"{self.tension.shape}")
         if (self.command_t is None) != (self.command is None):
             raise RunError("Run.command_t and Run.command must both be given or both None")
         if self.command_t is not None:
@@ -231,6 +311,14 @@ class Run:
             if self.command.shape != (self.command_t.shape[0], n):
                 raise RunError(f"Run.command must have shape {(self.command_t.shape[0], n)}, "
                                  f"got {self.command.shape}")
+        if self.orientation is not None:
+            self.orientation = _array(self.orientation, "orientation", 2)
+            if self.orientation.shape != (self.pose_t.shape[0], 4):
+                raise RunError(f"Run.orientation must have shape {(self.pose_t.shape[0], 4)} "
+                               f"(quaternions x, y, z, w), got {self.orientation.shape}")
+        if self.pose_latency is not None:
+            self.pose_latency = float(self.pose_latency)
+        self.source = str(self.source)
 
     @property
     def n_cables(self) -> int:
@@ -240,32 +328,52 @@ class Run:
     @property
     def duration(self) -> float:
         """Time from the first to the last sample of any stream [s]."""
-        ends = [t[-1] for t in (self.pose_t, self.cable_t, self.command_t)
+        ends = [t[-1] for t in (self.pose_t, self.cable_t, self.command_t, self.tension_t)
                 if t is not None and t.size]
         return float(max(ends)) if ends else 0.0
+
+    @property
+    def tension_on_cable_times(self) -> bool:
+        """True when ``tension`` is sampled at ``cable_t`` (the cable state's effort)."""
+        t = self.tension_t
+        return t is not None and (t is self.cable_t or (
+            t.shape == self.cable_t.shape and np.array_equal(t, self.cable_t)))
+
+    @property
+    def yaw(self) -> np.ndarray | None:
+        """(Np,) rotation about the base z axis [rad] of ``orientation`` (a planar platform's
+        yaw: the plane's normal is z), in ``[-pi, pi]``; None without orientation."""
+        q = self.orientation
+        if q is None:
+            return None
+        x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+        return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
     def to_pandas(self, stream: str | None = None) -> pd.DataFrame:
         """The run, or one of its streams, as a DataFrame indexed by time ``t`` [s].
 
         Parameters
         ----------
-        stream : {"pose", "cable_state", "command"}, optional
+        stream : {"pose", "cable_state", "command", "tension"}, optional
             One stream, on its own sample times. Without it, all streams of the run in one
             frame (see Returns).
 
         Returns
         -------
         DataFrame
-            With ``stream``: one row per sample, columns ``x, y[, z]`` [m] (``pose``);
-            ``<cable>.length`` [m], and ``<cable>.velocity`` [m/s] / ``<cable>.tension`` [N]
-            when the run has them (``cable_state``); ``<cable>.command`` [N] (``command``;
-            an empty frame when the run has no command stream).
+            With ``stream``: one row per sample, columns ``x, y[, z]`` [m] and, when the run
+            has an orientation, ``qx, qy, qz, qw`` (and ``yaw`` [rad] for a planar robot)
+            (``pose``); ``<cable>.length`` [m], and ``<cable>.velocity`` [m/s] /
+            ``<cable>.tension`` [N] when the run has them on the cable-state times
+            (``cable_state``); ``<cable>.command`` [N] (``command``); ``<cable>.tension`` [N]
+            on ``tension_t`` (``tension``). A stream the run lacks gives an empty frame.
 
             Without ``stream``: the union of all sample times as the index and two column
             levels, ``(stream, signal)``, e.g. ``("pose", "x")`` or
             ``("cable_state", "c1.length")``; a stream's columns are NaN at the times of the
-            other streams' samples. ``df["pose"].dropna(how="all")`` gives back
-            ``to_pandas("pose")``; streams of different rates are put on common times with
+            other streams' samples (tensions of their own stream under ``"tension"``).
+            ``df["pose"].dropna(how="all")`` gives back ``to_pandas("pose")``; streams of
+            different rates are put on common times with
             :func:`cableid.io.align.interpolate`, not by this frame.
 
         Raises
@@ -282,6 +390,8 @@ class Run:
 
         if stream is None:
             frames = {role: self.to_pandas(role) for role in STREAMS}
+            if self.tension_on_cable_times:
+                frames.pop("tension")
             frames = {role: f for role, f in frames.items() if f.shape[1]}
             t = np.unique(np.concatenate([f.index.to_numpy() for f in frames.values()]))
             index = pd.Index(t, name="t")
@@ -290,14 +400,24 @@ class Run:
             return out
         if stream == "pose":
             cols = ["x", "y", "z"][: self.dimension]
-            return pd.DataFrame(self.pose, columns=cols, index=pd.Index(self.pose_t, name="t"))
+            data = {c: self.pose[:, k] for k, c in enumerate(cols)}
+            if self.orientation is not None:
+                data.update({f"q{c}": self.orientation[:, k] for k, c in enumerate("xyzw")})
+                if self.dimension == 2:
+                    data["yaw"] = self.yaw  # type: ignore[assignment]
+            return pd.DataFrame(data, index=pd.Index(self.pose_t, name="t"))
         if stream == "cable_state":
-            parts = {"length": self.length, "velocity": self.velocity, "tension": self.tension}
+            parts = {"length": self.length, "velocity": self.velocity,
+                     "tension": self.tension if self.tension_on_cable_times else None}
             return _cable_frame(self.cable_t, self.cable_names, parts)
         if stream == "command":
             if self.command is None or self.command_t is None:
                 return pd.DataFrame(index=pd.Index([], dtype=float, name="t"))
             return _cable_frame(self.command_t, self.cable_names, {"command": self.command})
+        if stream == "tension":
+            if self.tension is None or self.tension_t is None:
+                return pd.DataFrame(index=pd.Index([], dtype=float, name="t"))
+            return _cable_frame(self.tension_t, self.cable_names, {"tension": self.tension})
         raise RunError(f"stream must be one of {', '.join(STREAMS)}, got {stream!r}")
 
 

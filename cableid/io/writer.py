@@ -135,25 +135,36 @@ def _streams(run: Run, encoding: str, topics: TopicMap) -> list[_Stream]:
     names = run.cable_names
     xyz = np.zeros((run.pose.shape[0], 3))
     xyz[:, : run.dimension] = run.pose
+    own_tension = run.tension is not None and not run.tension_on_cable_times
+    if own_tension and topics.tension is None:
+        raise RunError("the run's tensions have sample times of their own (Run.tension_t); "
+                       "give a topic map with a tension topic to write them")
     jobs: list[tuple[str, str, np.ndarray, dict[str, Any]]] = [
-        ("pose", topics.pose, _stamps(run.t0_ns, run.pose_t), {"xyz": xyz}),
+        ("pose", topics.pose, _stamps(run.t0_ns, run.pose_t),
+         {"xyz": xyz, "orientation": run.orientation}),
         ("joint", topics.cable_state, _stamps(run.t0_ns, run.cable_t),
-         {"position": run.length, "velocity": run.velocity, "effort": run.tension}),
+         {"position": run.length, "velocity": run.velocity,
+          "effort": None if own_tension else run.tension}),
     ]
     if run.command is not None and run.command_t is not None:
         jobs.append(("joint", topics.command, _stamps(run.t0_ns, run.command_t),
                      {"position": None, "velocity": None, "effort": run.command}))
+    if own_tension and run.tension_t is not None and topics.tension is not None:
+        jobs.append(("joint", topics.tension, _stamps(run.t0_ns, run.tension_t),
+                     {"position": None, "velocity": None, "effort": run.tension}))
     out = []
     for kind, topic, stamp, data in jobs:
         if encoding == "ros2" and kind == "pose":
             out.append(_cdr_stream(topic, cdr.POSE_STAMPED, cdr.POSE_STAMPED_MSGDEF, stamp,
-                                   cdr.encode_pose(stamp, data["xyz"])))
+                                   cdr.encode_pose(stamp, data["xyz"],
+                                                   orientation=data["orientation"])))
         elif encoding == "ros2":
             out.append(_cdr_stream(topic, cdr.JOINT_STATE, cdr.JOINT_STATE_MSGDEF, stamp,
                                    cdr.encode_joint_state(stamp, names, **data)))
         elif kind == "pose":
             out.append(_json_stream(topic, jsonfmt.POSE_IN_FRAME, jsonfmt.POSE_IN_FRAME_SCHEMA,
-                                    stamp, jsonfmt.dumps_pose(stamp, data["xyz"])))
+                                    stamp, jsonfmt.dumps_pose(stamp, data["xyz"],
+                                                              orientation=data["orientation"])))
         else:
             out.append(_json_stream(topic, jsonfmt.JOINT_STATE, jsonfmt.JOINT_STATE_SCHEMA,
                                     stamp, jsonfmt.dumps_joint_state(stamp, names, **data)))
@@ -338,7 +349,10 @@ def write_run(
     path : path-like
         Output file; replaced only when writing succeeded.
     run : Run
-        Streams to write. Stamps (and log times) are ``t0_ns + t * 1e9`` ns.
+        Streams to write. Stamps (and log times) are ``t0_ns + t * 1e9`` ns. The pose carries
+        ``run.orientation`` (identity without one); tensions on the cable-state times are its
+        effort, tensions with times of their own (``run.tension_t``) go to the topic map's
+        ``tension`` topic as JointState effort.
     robot : Robot, optional
         Stored as the attachment ``robot.toml`` (the robot file text).
     encoding : {"ros2", "json"}
@@ -357,7 +371,7 @@ def write_run(
     Raises
     ------
     RunError
-        Unknown encoding.
+        Unknown encoding; tensions with times of their own and no tension topic.
     TopicMapError, InputFileNotFoundError
         A bad topic map (given as a path).
     OutputPathError
