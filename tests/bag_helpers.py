@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import shutil
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,11 +33,26 @@ def typestore():
 
 @dataclass
 class Topic:
-    """Messages of one topic: (log time [ns], rosbags message object), in any order."""
+    """Messages of one topic: message ``k`` has log time ``log_ns[k]`` and is ``make(k)`` (a
+    rosbags message object, built when it is written, so long bags need no memory for them)."""
 
     name: str
     msgtype: str
-    messages: list
+    log_ns: np.ndarray
+    make: Callable[[int], object]
+
+    @property
+    def messages(self) -> list[tuple[int, object]]:
+        return [(int(ns), self.make(k)) for k, ns in enumerate(self.log_ns)]
+
+
+def merge(*topics: Topic) -> Topic:
+    """One topic holding the messages of several (several publishers on one topic)."""
+    log_ns = np.concatenate([t.log_ns for t in topics])
+    which = np.concatenate([np.full(t.log_ns.size, i) for i, t in enumerate(topics)])
+    local = np.concatenate([np.arange(t.log_ns.size) for t in topics])
+    return Topic(topics[0].name, topics[0].msgtype, log_ns,
+                 lambda k: topics[which[k]].make(int(local[k])))
 
 
 def _time(ns: int):
@@ -61,46 +76,45 @@ def pose_topic(name: str, msgtype: str, stamp_ns: Sequence[int], xyz: np.ndarray
     """A pose topic of ``msgtype`` (PoseStamped, TransformStamped, TFMessage, Odometry,
     PoseWithCovarianceStamped). A TFMessage holds, besides the platform's transform, one of
     each of the ``others`` child frames (before it), each stamped 1 ms earlier."""
-    ts = typestore()
-    m = ts.types
-    quat = np.tile([0.0, 0.0, 0.0, 1.0], (len(stamp_ns), 1)) if quat is None else quat
-    log_ns = stamp_ns if log_ns is None else log_ns
-    out = []
-    for k, ns in enumerate(map(int, stamp_ns)):
+    m = typestore().types
+    stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
+    quat = np.tile([0.0, 0.0, 0.0, 1.0], (stamp_ns.size, 1)) if quat is None else quat
+    log_ns = stamp_ns if log_ns is None else np.asarray(log_ns, dtype=np.int64)
+    vec3, point = m["geometry_msgs/msg/Vector3"], m["geometry_msgs/msg/Point"]
+    zero = vec3(x=0.0, y=0.0, z=0.0)
+
+    def make(k: int):
+        ns = int(stamp_ns[k])
         x, y, z = (float(v) for v in xyz[k])
-        point = m["geometry_msgs/msg/Point"](x=x, y=y, z=z)
-        pose = m["geometry_msgs/msg/Pose"](position=point, orientation=_q(quat[k]))
-        vec = m["geometry_msgs/msg/Vector3"](x=x, y=y, z=z)
-        tf = m["geometry_msgs/msg/Transform"](translation=vec, rotation=_q(quat[k]))
+        pose = m["geometry_msgs/msg/Pose"](position=point(x=x, y=y, z=z), orientation=_q(quat[k]))
+        tf = m["geometry_msgs/msg/Transform"](translation=vec3(x=x, y=y, z=z),
+                                              rotation=_q(quat[k]))
         cov = m["geometry_msgs/msg/PoseWithCovariance"](pose=pose, covariance=np.eye(6).ravel()
                                                         * 1e-6)
         if msgtype == "geometry_msgs/msg/PoseStamped":
-            msg = m[msgtype](header=_header(ns, frame), pose=pose)
-        elif msgtype == "geometry_msgs/msg/TransformStamped":
-            msg = m[msgtype](header=_header(ns, frame), child_frame_id=child, transform=tf)
-        elif msgtype == "tf2_msgs/msg/TFMessage":
-            ident = m["geometry_msgs/msg/Transform"](
-                translation=m["geometry_msgs/msg/Vector3"](x=1.0, y=2.0, z=3.0),
-                rotation=_q([0.0, 0.0, 0.0, 1.0]))
+            return m[msgtype](header=_header(ns, frame), pose=pose)
+        if msgtype == "geometry_msgs/msg/TransformStamped":
+            return m[msgtype](header=_header(ns, frame), child_frame_id=child, transform=tf)
+        if msgtype == "tf2_msgs/msg/TFMessage":
+            ident = m["geometry_msgs/msg/Transform"](translation=vec3(x=1.0, y=2.0, z=3.0),
+                                                     rotation=_q([0.0, 0.0, 0.0, 1.0]))
             tfs = [m["geometry_msgs/msg/TransformStamped"](
                 header=_header(ns - 1_000_000, "base_link"), child_frame_id=o, transform=ident)
                 for o in others]
             tfs.append(m["geometry_msgs/msg/TransformStamped"](
                 header=_header(ns, frame), child_frame_id=child, transform=tf))
-            msg = m[msgtype](transforms=tfs)
-        elif msgtype == "nav_msgs/msg/Odometry":
+            return m[msgtype](transforms=tfs)
+        if msgtype == "nav_msgs/msg/Odometry":
             twist = m["geometry_msgs/msg/TwistWithCovariance"](
-                twist=m["geometry_msgs/msg/Twist"](linear=m["geometry_msgs/msg/Vector3"](
-                    x=0.0, y=0.0, z=0.0), angular=m["geometry_msgs/msg/Vector3"](
-                    x=0.0, y=0.0, z=0.0)), covariance=np.zeros(36))
-            msg = m[msgtype](header=_header(ns, frame), child_frame_id=child, pose=cov,
-                             twist=twist)
-        elif msgtype == "geometry_msgs/msg/PoseWithCovarianceStamped":
-            msg = m[msgtype](header=_header(ns, frame), pose=cov)
-        else:
-            raise AssertionError(msgtype)
-        out.append((int(log_ns[k]), msg))
-    return Topic(name, msgtype, out)
+                twist=m["geometry_msgs/msg/Twist"](linear=zero, angular=zero),
+                covariance=np.zeros(36))
+            return m[msgtype](header=_header(ns, frame), child_frame_id=child, pose=cov,
+                              twist=twist)
+        if msgtype == "geometry_msgs/msg/PoseWithCovarianceStamped":
+            return m[msgtype](header=_header(ns, frame), pose=cov)
+        raise AssertionError(msgtype)
+
+    return Topic(name, msgtype, log_ns, make)
 
 
 def joint_topic(name: str, stamp_ns: Sequence[int], names: Sequence[str],
@@ -108,15 +122,18 @@ def joint_topic(name: str, stamp_ns: Sequence[int], names: Sequence[str],
                 effort: np.ndarray | None = None) -> Topic:
     """``sensor_msgs/msg/JointState`` messages; arrays (N, len(names)) or None (empty)."""
     m = typestore().types
-    out = []
+    stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
     empty = np.zeros(0)
-    for k, ns in enumerate(map(int, stamp_ns)):
-        out.append((ns, m["sensor_msgs/msg/JointState"](
-            header=_header(ns, ""), name=list(names),
+    names = list(names)
+
+    def make(k: int):
+        return m["sensor_msgs/msg/JointState"](
+            header=_header(int(stamp_ns[k]), ""), name=names,
             position=empty if position is None else np.asarray(position[k], dtype=float),
             velocity=empty if velocity is None else np.asarray(velocity[k], dtype=float),
-            effort=empty if effort is None else np.asarray(effort[k], dtype=float))))
-    return Topic(name, "sensor_msgs/msg/JointState", out)
+            effort=empty if effort is None else np.asarray(effort[k], dtype=float))
+
+    return Topic(name, "sensor_msgs/msg/JointState", stamp_ns, make)
 
 
 def array_topic(name: str, log_ns: Sequence[int], data: np.ndarray, *, float32=False,
@@ -130,28 +147,32 @@ def array_topic(name: str, log_ns: Sequence[int], data: np.ndarray, *, float32=F
     layout = m["std_msgs/msg/MultiArrayLayout"](dim=dims, data_offset=data_offset)
     dtype = np.float32 if float32 else np.float64
     pad = np.full(data_offset, -99.0)
-    out = [(int(ns), m[msgtype](layout=layout, data=np.r_[pad, data[k]].astype(dtype)))
-           for k, ns in enumerate(log_ns)]
-    return Topic(name, msgtype, out)
+
+    def make(k: int):
+        return m[msgtype](layout=layout, data=np.r_[pad, data[k]].astype(dtype))
+
+    return Topic(name, msgtype, np.asarray(log_ns, dtype=np.int64), make)
 
 
 def _write_one(path: Path, topics: Sequence[Topic], lo: int, hi: int) -> int:
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     ts = typestore()
-    count = 0
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         conns = {}
         for t in topics:  # several Topic objects may share a topic: one connection
             if t.name not in conns:
                 conns[t.name] = w.add_connection(t.name, t.msgtype, typestore=ts)
-        items = [(ns, t.name, t.msgtype, msg) for t in topics for ns, msg in t.messages
-                 if lo <= ns < hi]
-        items.sort(key=lambda it: it[0])
-        for ns, topic, msgtype, msg in items:
-            w.write(conns[topic], ns, ts.serialize_cdr(msg, msgtype))
-            count += 1
-    return count
+        log_ns = np.concatenate([t.log_ns for t in topics])
+        which = np.concatenate([np.full(t.log_ns.size, i) for i, t in enumerate(topics)])
+        local = np.concatenate([np.arange(t.log_ns.size) for t in topics])
+        sel = np.flatnonzero((log_ns >= lo) & (log_ns < hi))
+        order = sel[np.argsort(log_ns[sel], kind="stable")]
+        for j in order.tolist():
+            t = topics[which[j]]
+            w.write(conns[t.name], int(log_ns[j]),
+                    ts.serialize_cdr(t.make(int(local[j])), t.msgtype))
+    return int(order.size)
 
 
 def write_bag(path: str | Path, topics: Sequence[Topic], *, split: int = 1,
@@ -168,7 +189,7 @@ def write_bag(path: str | Path, topics: Sequence[Topic], *, split: int = 1,
     path = Path(path)
     if path.exists():
         shutil.rmtree(path)
-    times = np.array([ns for t in topics for ns, _ in t.messages], dtype=np.int64)
+    times = np.concatenate([t.log_ns for t in topics])
     if split == 1:
         _write_one(path, topics, int(times.min()), int(times.max()) + 1)
         return path

@@ -182,7 +182,7 @@ def test_encode_decode_joint_state_round_trip(names, frame, data):
 def _lab_file(tmp_path, rng):
     """TFMessage (varying frame sets), TransformStamped, Odometry, PoseWithCovarianceStamped and
     Float64/Float32MultiArray messages with many layouts, written by rosbags' Writer."""
-    from bag_helpers import array_topic, pose_topic, write_bag
+    from bag_helpers import array_topic, merge, pose_topic, write_bag
 
     k = 300
     stamps = 1_700_000_000 * 10**9 + np.arange(k) * 1_000_003
@@ -194,10 +194,7 @@ def _lab_file(tmp_path, rng):
         topics.append(pose_topic("/tf", "tf2_msgs/msg/TFMessage", stamps[sel], xyz[sel],
                                  quat[sel], others=("cam", "gripper_finger")[:j],
                                  frame="w" * (j + 1)))
-    tf = topics[0]
-    for extra in topics[1:]:
-        tf.messages += extra.messages
-    out = [tf]
+    out = [merge(*topics)]
     for name, msgtype in (("/ts", "geometry_msgs/msg/TransformStamped"),
                           ("/odom", "nav_msgs/msg/Odometry"),
                           ("/pwc", "geometry_msgs/msg/PoseWithCovarianceStamped")):

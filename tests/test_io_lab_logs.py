@@ -12,6 +12,7 @@ from bag_helpers import (
     array_topic,
     frame_transform_json,
     joint_topic,
+    merge,
     pose_topic,
     write_bag,
     write_json_mcap,
@@ -263,7 +264,7 @@ def test_extra_joints_ignored_other_publishers_skipped_and_cables_mapped(tmp_pat
     main = joint_topic("/joint_states", tr.tc, joints, pos)
     other = joint_topic("/joint_states", tr.tc[::10] + 5000, ("head_tilt", "head_pan"),
                         np.zeros((60, 2)))
-    main.messages += other.messages
+    main = merge(main, other)
     bag = write_bag(tmp_path / "bag", [
         pose_topic("/p", "geometry_msgs/msg/PoseStamped", tr.tp, tr.xyz), main])
     tm = TopicMap(pose="/p", cable_state="/joint_states",
@@ -296,7 +297,7 @@ def test_without_a_robot_the_most_common_joint_set_is_the_cables(tmp_path):
     tr = Truth()
     main = joint_topic("/js", tr.tc, CABLES, tr.length)
     other = joint_topic("/js", tr.tc[::10] - 1000, ("camera_pan", "gripper"), np.zeros((60, 2)))
-    main.messages = other.messages[:1] + main.messages + other.messages[1:]  # camera first
+    main = merge(other, main)  # a camera message is the first on the topic
     bag = write_bag(tmp_path / "bag", [
         pose_topic("/p", "geometry_msgs/msg/PoseStamped", tr.tp, tr.xyz), main])
     run = read_run(bag, topics=TopicMap(pose="/p", cable_state="/js"))
