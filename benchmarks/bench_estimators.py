@@ -19,8 +19,7 @@ import time
 
 import numpy as np
 
-import cableid.estimators as estimators_module
-from cableid.estimators import RLS, ContinuousRLS, KalmanRW, NormalisedGradient
+from cableid.estimators import RLS, ContinuousRLS, KalmanRW, NormalisedGradient, set_engine
 
 
 def rate(est, Phi, Z, repeat: int, **kw) -> tuple[float, float]:
@@ -59,7 +58,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--numpy", action="store_true", help="time the numpy fallback paths")
     args = ap.parse_args()
-    estimators_module._ENGINE = "numpy" if args.numpy else "compiled"
+    set_engine("numpy" if args.numpy else "compiled")
     rng = np.random.default_rng(0)
     N = args.samples
     print(f"{'numpy fallback' if args.numpy else 'compiled'} paths, {N} samples, "

@@ -323,7 +323,7 @@ def speed() -> dict:
         t = time.perf_counter()
         est.fit(Phi, Z)
         rates[name] = N / (time.perf_counter() - t)
-    from cableid.identification.recursive import KinematicUKF
+    from cableid.estimators import KinematicUKF
 
     ukf = KinematicUKF(4, 2).reset(np.concatenate([truth.anchors.ravel(), np.zeros(4)]))
     t = time.perf_counter()

@@ -7,16 +7,23 @@ import sys
 import numpy as np
 import pytest
 
-import cableid.estimators as estimators_module
+from cableid.estimators import (
+    ESTIMATORS as REGISTRY,
+)
 from cableid.estimators import (
     RLS,
     ContinuousRLS,
     EstimatorInputError,
     KalmanRW,
+    KinematicUKF,
     NormalisedGradient,
+    get_engine,
     kalman_rw_step,
     make_estimator,
+    set_engine,
+    use_engine,
 )
+from cableid.estimators import base as estimators_base
 
 ESTIMATORS = [
     lambda: RLS(),
@@ -27,6 +34,25 @@ ESTIMATORS = [
     lambda: KalmanRW(q=0.0, r=1e-4, block=7),
 ]
 IDS = ["rls", "rls-forget-norm", "crls", "gradient", "kalman", "kalman-block"]
+
+
+def assert_cov_close(a, b, rtol):
+    """Covariance matrices agree entry by entry relative to ``sqrt(P_ii P_jj)``: variances to
+    ``rtol`` relative, correlations to ``rtol`` absolute.
+
+    Why not an rtol on each entry: the first updates from ``P0 = 1e6 I`` cancel entries of
+    size 1e6 down to the final ~2.5e-3 (a condition of ~4e8), so every entry of ``P`` carries
+    an absolute rounding error of about ``eps * p0`` (3e-11 here, ~1e-8 of the diagonal), and
+    how it rounds depends on the BLAS kernels (OpenBLAS SkylakeX, Haswell, Prescott differ).
+    An off-diagonal entry 600x smaller than the diagonal then differs by ~1e-5 of itself
+    between paths that are both right; measured against the diagonal it is the 1e-8 it is.
+    """
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape
+    d = np.sqrt(np.abs(np.diagonal(b, axis1=-2, axis2=-1)))
+    scale = d[..., :, None] * d[..., None, :]
+    worst = float(np.max(np.abs(a - b) / scale))
+    assert worst <= rtol, f"covariance differs by {worst:.3g} of sqrt(P_ii P_jj) > {rtol}"
 
 
 def _data(rng, n=400, p=3, m=2, noise=1e-2):
@@ -53,7 +79,7 @@ def test_fit_equals_looped_update(make):
         return
     np.testing.assert_allclose(a.theta_, b.theta_, rtol=1e-7, atol=1e-9)
     np.testing.assert_allclose(a.history_, np.array(hist), rtol=1e-6, atol=1e-8)
-    np.testing.assert_allclose(a.P_, b.P_, rtol=1e-6, atol=1e-12)
+    assert_cov_close(a.P_, b.P_, 1e-6)
     np.testing.assert_allclose(a.noise_var_, b.noise_var_, rtol=1e-6)
     assert a.n_updates_ == b.n_updates_ == Phi.shape[0]
 
@@ -163,19 +189,15 @@ NAMES = list(_makers(3))
 
 
 @pytest.fixture(params=["compiled", "numpy"])
-def engine(request, monkeypatch):
+def engine(request):
     """Run a test with the compiled batch paths and again with the numpy fallback."""
-    monkeypatch.setattr(estimators_module, "_ENGINE", request.param)
-    return request.param
+    with use_engine(request.param):
+        yield request.param
 
 
 def _fit(make, Phi, Z, theta0, compiled, every=1):
-    old = estimators_module._ENGINE
-    estimators_module._ENGINE = "compiled" if compiled else "numpy"
-    try:
+    with use_engine("compiled" if compiled else "numpy"):
         return make().reset(theta0).fit(Phi, Z, every=every)
-    finally:
-        estimators_module._ENGINE = old
 
 
 def _close(a, b, rtol):
@@ -259,13 +281,9 @@ def test_fit_in_two_parts_equals_one_fit(name, compiled):
     _, Phi, Z = _data(rng, n=700, p=5, m=2)
     make = _makers(5)[name]
     whole = _fit(make, Phi, Z, np.zeros((5, 2)), compiled)
-    old = estimators_module._ENGINE
-    estimators_module._ENGINE = "compiled" if compiled else "numpy"
-    try:
+    with use_engine("compiled" if compiled else "numpy"):
         # 385 = 35 blocks of 11: the block filter's blocks line up
         parts = make().reset(np.zeros((5, 2))).fit(Phi[:385], Z[:385]).fit(Phi[385:], Z[385:])
-    finally:
-        estimators_module._ENGINE = old
     np.testing.assert_allclose(parts.theta_, whole.theta_, rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(parts.P_, whole.P_, rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(parts.noise_var_, whole.noise_var_, rtol=1e-8)
@@ -310,13 +328,13 @@ def test_numpy_fallback_when_numba_is_missing(monkeypatch):
     _, Phi, Z = _data(rng, n=300, p=4, m=2)
     compiled = [_fit(make, Phi, Z, np.zeros((4, 2)), True) for make in _makers(4).values()]
     monkeypatch.setitem(sys.modules, "numba", None)  # import numba fails
-    monkeypatch.setattr(estimators_module, "_COMPILED", {})
-    monkeypatch.setattr(estimators_module, "_ENGINE", "compiled")
-    assert estimators_module._compiled(estimators_module._rls_loop, 1e9) is None
-    for make, c in zip(_makers(4).values(), compiled, strict=True):
-        est = make().reset(np.zeros((4, 2))).fit(Phi, Z)
-        np.testing.assert_allclose(est.theta_, c.theta_, rtol=1e-8, atol=1e-10)
-        np.testing.assert_allclose(est.history_[4:], c.history_[4:], rtol=1e-6, atol=1e-8)
+    monkeypatch.setattr(estimators_base, "_KERNELS", {})
+    with use_engine("compiled"):
+        assert estimators_base.kernel("rls_loop", 1e9) is None
+        for make, c in zip(_makers(4).values(), compiled, strict=True):
+            est = make().reset(np.zeros((4, 2))).fit(Phi, Z)
+            np.testing.assert_allclose(est.theta_, c.theta_, rtol=1e-8, atol=1e-10)
+            np.testing.assert_allclose(est.history_[4:], c.history_[4:], rtol=1e-6, atol=1e-8)
 
 
 @pytest.mark.parametrize("make", ESTIMATORS, ids=IDS)
@@ -325,15 +343,24 @@ def test_each_path_fit_equals_looped_update(make, engine):
 
 
 def test_auto_engine_takes_numpy_for_short_runs_until_numba_is_imported(monkeypatch):
-    f = estimators_module._rls_loop
-    monkeypatch.setattr(estimators_module, "_ENGINE", "auto")
-    monkeypatch.setattr(estimators_module, "_numba_imported", lambda: False)
-    assert estimators_module._compiled(f, 10_000) is None
-    assert estimators_module._compiled(f, 10**6) is not None
-    monkeypatch.setattr(estimators_module, "_numba_imported", lambda: True)
-    assert estimators_module._compiled(f, 10) is not None
-    monkeypatch.setattr(estimators_module, "_ENGINE", "numpy")
-    assert estimators_module._compiled(f, 10**6) is None
+    kernel = estimators_base.kernel
+    monkeypatch.setattr(estimators_base, "_numba_imported", lambda: False)
+    with use_engine("auto"):
+        assert kernel("rls_loop", 10_000) is None
+        assert kernel("rls_loop", 10**6) is not None
+        monkeypatch.setattr(estimators_base, "_numba_imported", lambda: True)
+        assert kernel("rls_loop", 10) is not None
+    with use_engine("numpy"):
+        assert kernel("rls_loop", 10**6) is None
+
+
+def test_engine_choice_is_checked_and_restored():
+    before = get_engine()
+    with use_engine("numpy"):
+        assert get_engine() == "numpy"
+    assert get_engine() == before
+    with pytest.raises(EstimatorInputError, match="engine must be"):
+        set_engine("gpu")
 
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
@@ -342,3 +369,84 @@ def test_empty_run(compiled):
         est = _fit(make, np.empty((0, 3)), np.empty((0, 2)), np.zeros((3, 2)), compiled)
         assert est.history_.shape == (0, 3, 2) and est.n_updates_ == 0
         np.testing.assert_array_equal(est.theta_, np.zeros((3, 2)))
+
+
+# ---------------------------------------------------------------------------------------------
+# the interface over the whole registry, and the unscented filter (no compiled path)
+# ---------------------------------------------------------------------------------------------
+ANCHORS3 = np.array([[-15.0, -14.0], [17.0, -13.0], [0.5, 14.0]])
+OFFSETS3 = np.array([0.1, -0.2, 0.3])
+
+
+def _ukf_data(rng, n=60):
+    """Camera positions (n, 2) and encoder lengths (n, 3) of a planar 3-cable robot, and a
+    starting point 0.3 m off the truth."""
+    p = rng.uniform(-3, 3, (n, 2))
+    lengths = np.linalg.norm(ANCHORS3[None] - p[:, None], axis=-1) - OFFSETS3
+    z = lengths + 2e-5 * rng.normal(size=lengths.shape)
+    camera = p + 1e-3 * rng.normal(size=p.shape)
+    theta0 = np.concatenate([(ANCHORS3 + 0.3).ravel(), np.zeros(3)])
+    return camera, z, theta0
+
+
+def _interface_case(name, rng):
+    if name == "ukf":
+        Phi, Z, theta0 = _ukf_data(rng, n=50)
+        return make_estimator(name, n_cables=3, dimension=2), Phi, Z, theta0
+    _, Phi, Z = _data(rng, n=50)
+    return make_estimator(name), Phi, Z, np.zeros((3, 2))
+
+
+@pytest.mark.parametrize("name", sorted(REGISTRY))
+def test_every_registered_estimator_follows_the_interface(name):
+    est, Phi, Z, theta0 = _interface_case(name, np.random.default_rng(70))
+    assert isinstance(est, REGISTRY[name])
+    assert repr(est).startswith(f"{type(est).__name__}(")
+    assert set(est.get_params()) == set(type(est)._param_names)
+    with pytest.raises(EstimatorInputError, match="reset"):
+        est.update(Phi[0], Z[0])
+    assert est.reset(theta0) is est
+    assert est.n_updates_ == 0 and est.history_ is None
+    with pytest.raises(EstimatorInputError, match="phi must have shape"):
+        est.update(np.zeros(Phi.shape[1] + 1), Z[0])
+    with pytest.raises(EstimatorInputError, match="Phi must have shape"):
+        est.fit(Phi[:, :-1], Z)
+    assert est.fit(Phi, Z, every=5) is est
+    assert est.n_updates_ == 50 and est.history_.shape == (10, *theta0.shape)
+    np.testing.assert_array_equal(est.history_[-1], est.theta_)
+    assert est.theta_.shape == est.std_.shape == theta0.shape
+    m = () if name == "ukf" else (2,)
+    assert est.cov_.shape == (*m, theta0.shape[0], theta0.shape[0])
+
+
+def test_ukf_fit_equals_looped_update():
+    camera, z, theta0 = _ukf_data(np.random.default_rng(71))
+    a = KinematicUKF(3, 2).reset(theta0).fit(camera, z)
+    b = KinematicUKF(3, 2).reset(theta0)
+    hist = []
+    for k in range(camera.shape[0]):
+        b.update(camera[k], z[k])
+        hist.append(b.theta_.copy())
+    np.testing.assert_allclose(a.theta_, b.theta_, rtol=1e-12)
+    np.testing.assert_allclose(a.history_, np.array(hist), rtol=1e-12)
+    assert_cov_close(a.P_, b.P_, 1e-12)
+    thin = KinematicUKF(3, 2).reset(theta0).fit(camera, z, every=7)
+    np.testing.assert_allclose(thin.history_, a.history_[6::7], rtol=1e-12)
+    # given noise: cov_ is P_ itself, nothing is estimated
+    np.testing.assert_array_equal(a.cov_, a.P_)
+    assert np.isnan(a.noise_var_)
+
+
+def test_ukf_converges_to_the_truth_within_its_std():
+    camera, z, theta0 = _ukf_data(np.random.default_rng(72), n=400)
+    ukf = KinematicUKF(3, 2, sigma_p=1e-3, sigma_e=2e-5, p0=0.25).reset(theta0).fit(camera, z)
+    truth = np.concatenate([ANCHORS3.ravel(), OFFSETS3])
+    assert np.abs(ukf.theta_ - truth).max() < 0.02
+    assert ukf.std_.max() < 0.05
+
+
+def test_ukf_rejects_bad_hyperparameters_and_start():
+    with pytest.raises(EstimatorInputError, match="sigma_p"):
+        KinematicUKF(3, 2, sigma_p=0.0)
+    with pytest.raises(EstimatorInputError, match=r"theta0 must have shape \(9,\)"):
+        KinematicUKF(3, 2).reset(np.zeros(6))

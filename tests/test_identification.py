@@ -25,7 +25,6 @@ from cableid.identification.models import (
     whitening,
 )
 from cableid.identification.offline import fit_linear_friction
-from cableid.identification.recursive import KinematicUKF
 from cableid.identification.result import nominal_theta
 from cableid.identification.smoothing import (
     kalman_smooth,
@@ -299,19 +298,6 @@ def test_recursive_methods_converge(robot4, method):
     assert res.history.theta.shape[1] == 12
     err0 = np.abs(res.history.theta[0] - res.history.theta[-1]).max()
     assert err0 > np.abs(res.history.theta[-20] - res.history.theta[-1]).max()
-
-
-def test_ukf_interface_matches_update_loop(robot3):
-    run = synthetic_run(robot3, duration=5.0, seed=1, noise=Noise(outlier_fraction=0.0),
-                        cable_rate=100.0)
-    lay = Layout(robot3.cable_names, 2)
-    x0 = lay.pack(np.array(THESIS_3_INITIAL), np.zeros(3))
-    a = KinematicUKF(3, 2).reset(x0).fit(run.pose[:50], run.length[:50])
-    b = KinematicUKF(3, 2).reset(x0)
-    for k in range(50):
-        b.update(run.pose[k], run.length[k])
-    assert np.allclose(a.theta_, b.theta_) and np.allclose(a.P_, b.P_)
-    assert np.allclose(a.history_[-1], a.theta_)
 
 
 def test_linear_friction_closed_form():

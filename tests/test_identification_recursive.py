@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import THESIS_4_ACTUAL, THESIS_4_INITIAL, make_robot
 
-import cableid.estimators as estimators_module
+from cableid.estimators import use_engine
 from cableid.identification.data import align
 from cableid.identification.recursive import run_recursive
 from cableid.simulation.synthetic import synthetic_run
@@ -28,14 +28,13 @@ def aligned(robot4_module):
 
 @pytest.mark.parametrize("model", ["lengths", "forces"])
 @pytest.mark.parametrize("method", ["rls", "gradient", "kalman"])
-def test_run_recursive_same_on_compiled_and_numpy_paths(aligned, robot4_module, method, model,
-                                                       monkeypatch):
+def test_run_recursive_same_on_compiled_and_numpy_paths(aligned, robot4_module, method, model):
     data = aligned if model == "lengths" else dataclasses.replace(aligned, encoder=None)
     nominal = robot4_module.with_anchors(np.array(THESIS_4_INITIAL))
     fits = {}
     for engine in ("compiled", "numpy"):
-        monkeypatch.setattr(estimators_module, "_ENGINE", engine)
-        fits[engine] = run_recursive(method, data, nominal)
+        with use_engine(engine):
+            fits[engine] = run_recursive(method, data, nominal)
     a, b = fits["compiled"], fits["numpy"]
     assert a.layout == b.layout
     # metres: the squared kinematic model is ill-conditioned (offsets vs anchors), so the two

@@ -1,11 +1,4 @@
-"""Recursive estimators run over a whole run, and the unscented Kalman filter on the nonlinear
-kinematic model.
-
-:class:`KinematicUKF` follows the interface of :mod:`cableid.estimators` (hyperparameters in
-``__init__``, ``reset``, ``update(phi, z)``, ``fit(Phi, Z)``, ``theta_``, ``P_``, ``history_``)
-with ``phi`` the platform position ``p`` (d,) and ``z`` the encoder lengths (n,); the parameter
-vector is ``[anchors (n*d), offsets (n)]`` and the measurement model ``|a_i - p| - o_i``
-(filterpy :class:`~filterpy.kalman.UnscentedKalmanFilter` with Merwe sigma points).
+"""Recursive estimators of :mod:`cableid.estimators` run over a whole run.
 
 :func:`run_recursive` runs one of ``rls``, ``gradient``, ``kalman`` (the linear estimators of
 :mod:`cableid.estimators`) or ``ukf`` over a run:
@@ -13,10 +6,10 @@ vector is ``[anchors (n*d), offsets (n)]`` and the measurement model ``|a_i - p|
 * with encoder lengths, the squared kinematic model per cable
   (:func:`cableid.model.parametric.squared_length_regressor`, unknowns ``[a_i, o_i, c_i]``);
 * with tensions only, the normalised force balance
-  (:func:`cableid.model.parametric.force_balance_regressor`), one estimator sharing ``phi`` across the
-  d coordinates (the thesis' arrangement), cable lengths from the current anchor estimate;
-* ``ukf``: :class:`KinematicUKF` on decimated camera samples, two passes (the second from the
-  first's estimate).
+  (:func:`cableid.model.parametric.force_balance_regressor`), one estimator sharing ``phi``
+  across the d coordinates (the thesis' arrangement), cable lengths from the current anchors;
+* ``ukf``: :class:`~cableid.estimators.KinematicUKF` on decimated camera samples, two passes
+  (the second from the first's estimate).
 
 Camera glitches flagged by the smoother are left out (these estimators have no robust loss).
 """
@@ -27,11 +20,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 from cableid.errors import IdentificationError
+from cableid.estimators import RLS, KalmanRW, KinematicUKF, NormalisedGradient
 from cableid.identification.data import AlignedData
-from cableid.identification.models import Layout, cable_units, kinematic_covariance
+from cableid.identification.models import Layout, cable_units
 from cableid.identification.result import History
 from cableid.model.robot import Robot
 
@@ -40,116 +33,6 @@ UKF_MAX_STEPS = 1000
 
 HISTORY_POINTS = 200
 """Rows kept in the estimate history of a recursive run."""
-
-
-class KinematicUKF:
-    """Unscented Kalman filter on anchors and offsets with the kinematic measurement model.
-
-    Parameters
-    ----------
-    n_cables, dimension : int
-    sigma_p : float
-        Camera noise per axis [m].
-    sigma_e : float
-        Encoder noise [m].
-    q : float
-        Random-walk variance of every parameter per step [m^2] (0: constant parameters).
-    p0 : float
-        Initial variance of every parameter [m^2] when ``reset`` gets no ``P0``.
-    alpha : float
-        Spread of the sigma points (Merwe).
-    """
-
-    _param_names = ("n_cables", "dimension", "sigma_p", "sigma_e", "q", "p0", "alpha")
-
-    def __init__(self, n_cables: int, dimension: int, sigma_p: float = 1e-3,
-                 sigma_e: float = 2e-5, q: float = 0.0, p0: float = 1.0,
-                 alpha: float = 1.0) -> None:
-        if sigma_p <= 0 or sigma_e <= 0 or p0 <= 0 or q < 0:
-            raise ValueError(
-                f"need sigma_p, sigma_e, p0 > 0 and q >= 0; got {sigma_p}, {sigma_e}, {p0}, {q}"
-            )
-        self.n_cables = n_cables
-        self.dimension = dimension
-        self.sigma_p = sigma_p
-        self.sigma_e = sigma_e
-        self.q = q
-        self.p0 = p0
-        self.alpha = alpha
-
-    def get_params(self) -> dict[str, Any]:
-        """Hyperparameters given to ``__init__``."""
-        return {k: getattr(self, k) for k in self._param_names}
-
-    def _hx(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
-        n, d = self.n_cables, self.dimension
-        a = x[: n * d].reshape(n, d)
-        return np.linalg.norm(a - p, axis=1) - x[n * d :]
-
-    def reset(self, theta0: np.ndarray, P0: np.ndarray | float | None = None) -> KinematicUKF:
-        """Initial ``theta0`` = [anchors (n*d), offsets (n)] and covariance ``P0``."""
-        theta = np.array(theta0, dtype=float)
-        P = theta.shape[0]
-        if P != self.n_cables * (self.dimension + 1):
-            raise ValueError(
-                f"theta0 must have {self.n_cables * (self.dimension + 1)} entries, got {P}"
-            )
-        pts = MerweScaledSigmaPoints(P, alpha=self.alpha, beta=2.0, kappa=0.0)
-        ukf = UnscentedKalmanFilter(dim_x=P, dim_z=self.n_cables, dt=1.0, hx=self._hx,
-                                    fx=lambda x, dt: x, points=pts)
-        ukf.x = theta.copy()
-        if P0 is None:
-            ukf.P = self.p0 * np.eye(P)
-        else:
-            P0a = np.asarray(P0, dtype=float)
-            ukf.P = P0a * np.eye(P) if P0a.ndim == 0 else P0a.copy()
-        ukf.Q = self.q * np.eye(P)
-        self._ukf = ukf
-        self.theta_ = ukf.x.copy()
-        self.P_ = ukf.P.copy()
-        self.n_updates_ = 0
-        self.history_: np.ndarray | None = None
-        return self
-
-    def update(self, phi: np.ndarray, z: np.ndarray) -> KinematicUKF:
-        """One camera sample ``phi = p`` (d,) with encoder lengths ``z`` (n,)."""
-        p = np.asarray(phi, dtype=float)
-        z = np.asarray(z, dtype=float)
-        if p.shape != (self.dimension,) or z.shape != (self.n_cables,):
-            raise ValueError(
-                f"phi must be ({self.dimension},) and z ({self.n_cables},); got {p.shape}, "
-                f"{z.shape}"
-            )
-        n, d = self.n_cables, self.dimension
-        u, _ = cable_units(self._ukf.x[: n * d].reshape(n, d), p[None])
-        R = kinematic_covariance(u, self.sigma_p, self.sigma_e)[0]
-        self._ukf.predict()
-        self._ukf.update(z, R=R, p=p)
-        self.theta_ = self._ukf.x.copy()
-        self.P_ = self._ukf.P.copy()
-        self.n_updates_ += 1
-        return self
-
-    def fit(self, Phi: np.ndarray, Z: np.ndarray) -> KinematicUKF:
-        """Run over positions ``Phi`` (N, d) and lengths ``Z`` (N, n); records ``history_``."""
-        Phi = np.asarray(Phi, dtype=float)
-        Z = np.asarray(Z, dtype=float)
-        hist = np.empty((Phi.shape[0], self.theta_.shape[0]))
-        for k in range(Phi.shape[0]):
-            self.update(Phi[k], Z[k])
-            hist[k] = self.theta_
-        self.history_ = hist
-        return self
-
-    @property
-    def cov_(self) -> np.ndarray:
-        """Covariance of ``theta_`` (P, P)."""
-        return self.P_
-
-    @property
-    def std_(self) -> np.ndarray:
-        """Standard deviations of ``theta_`` (P,)."""
-        return np.sqrt(np.clip(np.diag(self.P_), 0, None))
 
 
 @dataclass(frozen=True)
@@ -170,8 +53,6 @@ def _thin(t: np.ndarray, hist: np.ndarray, std: np.ndarray | None, names: tuple[
 
 
 def _make(method: str, dt: float, noise_var: float) -> Any:
-    from cableid.estimators import RLS, KalmanRW, NormalisedGradient
-
     if method == "rls":
         return RLS(forgetting=1.0, p0=1e6)
     if method == "gradient":
@@ -260,4 +141,4 @@ def run_recursive(method: str, data: AlignedData, robot: Robot) -> RecursiveFit:
                         history=_thin(t, hist, None, layout.names))
 
 
-__all__ = ["HISTORY_POINTS", "UKF_MAX_STEPS", "KinematicUKF", "RecursiveFit", "run_recursive"]
+__all__ = ["HISTORY_POINTS", "UKF_MAX_STEPS", "RecursiveFit", "run_recursive"]

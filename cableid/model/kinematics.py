@@ -70,12 +70,43 @@ def wrench(anchors: np.ndarray, p: np.ndarray, tension: np.ndarray) -> np.ndarra
     return np.einsum("...nd,...n->...d", u, np.asarray(tension, dtype=float))
 
 
+def unit_vectors_and_lengths(anchors: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit vectors ``u_i`` (n, d) or (N, n, d) and lengths ``|a_i - p|`` [m] (n,) or (N, n),
+    from one evaluation of the cable vectors (what :func:`unit_vectors` and
+    :func:`cable_lengths` give)."""
+    v = cable_vectors(anchors, p)
+    lengths = np.linalg.norm(v, axis=-1)
+    return v / lengths[..., None], lengths
+
+
+def length_covariance(u: np.ndarray, sigma_p: float, sigma_e: float) -> np.ndarray:
+    """Covariance [m^2] of cable lengths computed from a measured platform position and read
+    by encoders: ``sigma_p^2 U U^T + sigma_e^2 I`` (position noise ``sigma_p`` per axis
+    propagated through ``dl/dp = -U``, encoder noise ``sigma_e`` in every cable).
+
+    Parameters
+    ----------
+    u : ndarray, shape (N, n, d)
+        Unit vectors.
+    sigma_p, sigma_e : float
+        Position and encoder noise [m].
+
+    Returns
+    -------
+    ndarray, shape (N, n, n)
+    """
+    n = u.shape[1]
+    return sigma_p**2 * np.einsum("kid,kjd->kij", u, u) + sigma_e**2 * np.eye(n)
+
+
 __all__ = [
     "cable_lengths",
     "cable_vectors",
     "jacobian",
+    "length_covariance",
     "length_rates",
     "structure_matrix",
     "unit_vectors",
+    "unit_vectors_and_lengths",
     "wrench",
 ]
