@@ -131,6 +131,28 @@ def test_rls_equals_batch_least_squares_with_honest_covariance():
     assert 0.85 < np.sqrt(np.mean(z_scores**2)) < 1.15
 
 
+@pytest.mark.parametrize("block", [1, 10])
+@pytest.mark.parametrize("r", [0.05**2, 1.0])
+def test_kalman_covariance_is_the_least_squares_covariance(r, block):
+    # q = 0: the filter is least squares with prior P0, whatever r; P_ carries r, and cov_
+    # rescales it by the estimated noise (or takes it as it is when r is known)
+    rng = np.random.default_rng(8)
+    theta, sigma = np.array([1.0, -2.0, 0.5]), 0.05
+    Phi = rng.normal(size=(600, 3))
+    z = Phi @ theta + sigma * rng.normal(size=600)
+    ls = RLS(p0=1e6).reset(np.zeros(3)).fit(Phi, z)
+    est = KalmanRW(q=0.0, r=r, p0=1e6, block=block).reset(np.zeros(3)).fit(Phi, z)
+    # the block filter takes each sample's innovation under its block's prior: a slightly
+    # different (still consistent) noise estimate; per sample, the first innovations (under
+    # P0 = 1e6 I, i.e. 4e8 r for the small r) round to a few 1e-6 of the sum
+    np.testing.assert_allclose(est.noise_var_, ls.noise_var_, rtol=3e-5 if block == 1 else 0.02)
+    assert_cov_close(est.cov_ / est.noise_var_, ls.cov_ / ls.noise_var_, 1e-6)
+    known = KalmanRW(q=0.0, r=r, p0=1e6, block=block, estimate_noise=False)
+    known.reset(np.zeros(3)).fit(Phi, z)
+    assert_cov_close(known.cov_, r * np.linalg.inv(Phi.T @ Phi), 1e-6)
+    np.testing.assert_array_equal(known.cov_, known.P_)
+
+
 def test_continuous_rls_forgets_a_parameter_jump():
     rng = np.random.default_rng(5)
     Phi = rng.normal(size=(8000, 2))

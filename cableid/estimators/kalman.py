@@ -15,8 +15,9 @@ class KalmanRW(RecursiveEstimator):
 
     Model: ``theta_{k+1} = theta_k + w`` (``Q = q I``), ``z_k = theta_k^T phi_k + v`` (``R = r``),
     each of the m output columns an independent filter with the same ``P`` (the outputs share
-    ``phi``). ``cov_`` uses ``r`` as the noise variance when ``r`` is known (``estimate_noise =
-    False``) and the normalised innovations otherwise.
+    ``phi``). ``P_`` is the filter's posterior covariance for measurement noise ``r``; ``cov_``
+    is ``P_`` when ``r`` is known (``estimate_noise = False``) and ``P_`` rescaled by
+    ``noise_var_ / r`` (the normalised innovations' estimate of the noise variance) otherwise.
 
     Parameters
     ----------
@@ -119,6 +120,10 @@ class KalmanRW(RecursiveEstimator):
         if self.estimate_noise:
             return super().noise_var_
         return np.full(self._sse.shape, self.r)
+
+    def _cov_scale(self) -> Array:
+        # P_ is already in units of the noise variance r (unlike RLS's P)
+        return np.asarray(self.noise_var_) / self.r
 
 
 __all__ = ["KalmanRW"]
