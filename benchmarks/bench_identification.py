@@ -34,14 +34,14 @@ from conftest import (  # noqa: E402
 
 from cableid.identification import identify  # noqa: E402
 from cableid.identification.data import window_mean  # noqa: E402
+from cableid.identification.layout import Layout  # noqa: E402
 from cableid.identification.models import (  # noqa: E402
-    Layout,
     cable_stiffness,
-    cable_units,
     force_jacobian,
     whitening,
 )
 from cableid.identification.result import nominal_theta  # noqa: E402
+from cableid.model.kinematics import unit_vectors_and_lengths  # noqa: E402
 from cableid.model.robot import StribeckFriction  # noqa: E402
 from cableid.simulation.synthetic import Noise, synthetic_run, trajectory_states  # noqa: E402
 
@@ -87,12 +87,12 @@ def crb(truth, run, noise: Noise, duration: float, force: bool = True) -> np.nda
     the anchors and offsets is the Schur complement over each sample's ``p_k``. Accelerations
     are taken as known, so the bound is still optimistic where the force model matters.
     """
-    lay = Layout(truth.cable_names, truth.dimension, offsets=True)
+    lay = Layout(truth.cable_names, truth.dimension, ("anchors", "offsets"))
     P = lay.size
     n, d = truth.n_cables, truth.dimension
     p, _, a = trajectory_states(truth, run.pose_t, duration=duration, seed=0)
     N = p.shape[0]
-    u, _ = cable_units(truth.anchors, p)
+    u, _ = unit_vectors_and_lengths(truth.anchors, p)
     sp, se = noise.pose, noise.encoder * np.sqrt(2 / 3)
     # rows: camera (d), lengths (n), force (d); columns: theta (P) and p_k (d)
     A = [np.zeros((N, d, P))]
@@ -100,7 +100,7 @@ def crb(truth, run, noise: Noise, duration: float, force: bool = True) -> np.nda
     Jl = np.zeros((N, n, P))
     for i in range(n):
         Jl[:, i, i * d:(i + 1) * d] = u[:, i] / se
-        Jl[:, i, lay.n_anchor + i] = -1.0 / se
+        Jl[:, i, lay.slice("offsets").start + i] = -1.0 / se
     A.append(Jl)
     B.append(-u / se)
     if run.tension is not None and force:
@@ -153,7 +153,7 @@ def accuracy(seeds: int) -> dict:
                 z.append(err / bound)
                 zk.append(err / bound_k)
                 errs.append(err)
-                stds.append(res.std[:P])
+                stds.append(res.std.to_numpy()[:P])
                 bounds.append(bound)
             z = np.array(z)
             zk = np.array(zk)

@@ -17,6 +17,11 @@ class InputFileNotFoundError(CableidError, FileNotFoundError):
     """An input file does not exist or cannot be read."""
 
 
+class OutputPathError(CableidError, OSError):
+    """An output file cannot be written: the path is a directory, a parent is a regular file,
+    the directory is not writable, or writing failed (disk full ...)."""
+
+
 class RobotFileError(CableidError, ValueError):
     """A robot file is missing keys, has wrong vector sizes or impossible values."""
 
@@ -105,6 +110,7 @@ __all__ = [
     "MissingStreamError",
     "NotIdentifiableError",
     "NotMcapError",
+    "OutputPathError",
     "PipelineError",
     "RobotFileError",
     "SimulationError",

@@ -10,13 +10,12 @@ from hypothesis import strategies as st
 
 from cableid.errors import CableNameError, NotIdentifiableError
 from cableid.identification import METHODS, MethodError, identify
+from cableid.identification.friction import fit_linear_friction
+from cableid.identification.layout import Layout
 from cableid.identification.models import (
-    Layout,
     autocorrelation_time,
-    cable_units,
     force_jacobian,
     force_residuals,
-    kinematic_covariance,
     kinematic_jacobian,
     kinematic_noise,
     kinematic_residuals,
@@ -24,13 +23,14 @@ from cableid.identification.models import (
     length_positions,
     whitening,
 )
-from cableid.identification.offline import fit_linear_friction
 from cableid.identification.result import nominal_theta
 from cableid.identification.smoothing import (
     kalman_smooth,
     smooth_pose,
     steady_state_smooth,
 )
+from cableid.model.kinematics import length_covariance
+from cableid.model.kinematics import unit_vectors_and_lengths as cable_units
 from cableid.model.robot import StribeckFriction
 from cableid.simulation.synthetic import NO_NOISE, Noise, synthetic_run, trajectory_states
 
@@ -62,16 +62,15 @@ def _numjac(f, x, h=1e-6):
 
 def test_kinematic_jacobian_matches_finite_differences():
     rng = np.random.default_rng(1)
-    lay = Layout(("a", "b", "c"), 2, offsets=True)
+    lay = Layout(("a", "b", "c"), 2, ("anchors", "offsets"))
     anchors = np.array([[-15.0, -14.0], [17.0, -13.0], [0.5, 14.0]])
     p = rng.uniform(-3, 3, (5, 2))
     e = rng.uniform(10, 20, (5, 3))
     W = np.broadcast_to(np.eye(3), (5, 3, 3))
-    theta = lay.pack(anchors, np.array([0.1, 0.2, 0.3]))
+    theta = lay.pack(anchors=anchors, offsets=np.array([0.1, 0.2, 0.3]))
 
     def f(x):
-        a, o, _ = lay.unpack(x)
-        return kinematic_residuals(a, o, p, e)
+        return kinematic_residuals(lay.get(x, "anchors"), lay.get(x, "offsets"), p, e)
 
     u, _ = cable_units(anchors, p)
     J = kinematic_jacobian(W, u, lay).reshape(-1, lay.size)
@@ -80,7 +79,7 @@ def test_kinematic_jacobian_matches_finite_differences():
 
 def test_force_jacobian_matches_finite_differences():
     rng = np.random.default_rng(2)
-    lay = Layout(("a", "b", "c", "d"), 3, offsets=False)
+    lay = Layout(("a", "b", "c", "d"), 3, ("anchors",))
     anchors = np.array([[0, 0, 4], [6, 0, 4], [6, 5, 0], [0, 5, 1.0]])
     p = rng.uniform(2, 3, (4, 3))
     tau = rng.uniform(100, 500, (4, 4))
@@ -89,8 +88,7 @@ def test_force_jacobian_matches_finite_differences():
     Wf = np.linalg.cholesky(np.array([[2, 0.3, 0], [0.3, 1, 0], [0, 0, 3.0]]))
 
     def f(x):
-        a, _, _ = lay.unpack(x)
-        return force_residuals(a, p, acc, tau, 20.0, g) @ Wf.T
+        return force_residuals(lay.get(x, "anchors"), p, acc, tau, 20.0, g) @ Wf.T
 
     J = force_jacobian(anchors, p, tau, Wf, lay).reshape(-1, lay.size)
     assert np.allclose(J, _numjac(f, anchors.ravel().astype(float)), atol=1e-6)
@@ -105,7 +103,7 @@ def test_force_jacobian_through_length_positions_matches_finite_differences(anch
     # Jacobian carries dp*/dtheta
     rng = np.random.default_rng(4)
     n, d = anchors.shape
-    lay = Layout(tuple("abcde"[:n]), d, offsets=True)
+    lay = Layout(tuple("abcde"[:n]), d, ("anchors", "offsets"))
     N = 5
     p_true = rng.uniform(1, 3, (N, d))
     offsets = rng.uniform(-0.3, 0.3, n)
@@ -117,10 +115,10 @@ def test_force_jacobian_through_length_positions_matches_finite_differences(anch
     g = np.zeros(d)
     g[-1] = -9.81
     Wf = np.linalg.cholesky(np.eye(d) + 0.2)
-    theta = lay.pack(anchors, offsets)
+    theta = lay.pack(anchors=anchors, offsets=offsets)
 
     def f(x):
-        a, o, _ = lay.unpack(x)
+        a, o = lay.get(x, "anchors"), lay.get(x, "offsets")
         ps = length_positions(a, o, enc, p0, iterations=8)
         return force_residuals(a, ps, acc, tau, 20.0, g) @ Wf.T
 
@@ -142,7 +140,7 @@ def test_whitening_and_noise_decomposition():
     anchors = np.array([[-15.0, -14.0], [17.0, -13.0], [12.0, 14.0], [-13.0, 16.0]])
     p = rng.uniform(-3, 3, (20000, 2))
     u, _ = cable_units(anchors, p)
-    cov = kinematic_covariance(u, 1e-3, 2e-5)
+    cov = length_covariance(u, 1e-3, 2e-5)
     W = whitening(cov)
     assert np.allclose(np.einsum("kji,kjl,klm->kim", W, W, cov)[0], np.eye(4), atol=1e-8)
     # residuals of the errors-in-variables model: r = -U dp + de
@@ -220,8 +218,13 @@ def test_joint_identification_recovers_truth_and_friction(robot4):
     h = res.history
     assert np.allclose(h.theta[-1], res.theta[:geo], atol=1e-9)
     assert np.nanmax(h.std[5]) > np.nanmax(h.std[-1])
-    df = res.to_frame()
-    assert list(df.columns) == ["estimate", "std", "nominal", "change"]
+    df = res.to_pandas()
+    assert list(df.columns) == ["nominal", "estimate", "std", "change", "unit", "determined"]
+    assert df.index.name == "parameter" and list(df.index) == list(res.names)
+    assert df.loc["c1.anchor_x", "unit"] == "m" and df.loc["c1.viscous", "unit"] == "N s/m"
+    assert df["determined"].all()
+    np.testing.assert_array_equal(df["std"], res.std)
+    assert res.std["c2.length_offset"] == res.estimate("c2.length_offset")[1]
 
 
 def test_auto_fuses_force_only_where_it_adds_information(robot4):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cableid.identification.offline import fit_linear_friction
+from cableid.identification.friction import fit_linear_friction
 from cableid.model.friction import stribeck_regressor
 from cableid.model.robot import StribeckFriction
 

@@ -1,4 +1,4 @@
-"""Recursive identification runs (``run_recursive``) on the compiled and numpy batch paths."""
+"""Recursive identification runs (``fit_recursive``) on the compiled and numpy batch paths."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from conftest import THESIS_4_ACTUAL, THESIS_4_INITIAL, make_robot
 
 from cableid.estimators import use_engine
 from cableid.identification.data import align
-from cableid.identification.recursive import run_recursive
+from cableid.identification.plan import plan_for
+from cableid.identification.recursive import fit_recursive
 from cableid.simulation.synthetic import synthetic_run
 
 
@@ -28,13 +29,13 @@ def aligned(robot4_module):
 
 @pytest.mark.parametrize("model", ["lengths", "forces"])
 @pytest.mark.parametrize("method", ["rls", "gradient", "kalman"])
-def test_run_recursive_same_on_compiled_and_numpy_paths(aligned, robot4_module, method, model):
+def test_fit_recursive_same_on_compiled_and_numpy_paths(aligned, robot4_module, method, model):
     data = aligned if model == "lengths" else dataclasses.replace(aligned, encoder=None)
     nominal = robot4_module.with_anchors(np.array(THESIS_4_INITIAL))
     fits = {}
     for engine in ("compiled", "numpy"):
         with use_engine(engine):
-            fits[engine] = run_recursive(method, data, nominal)
+            fits[engine] = fit_recursive(plan_for(method, data, nominal), data, nominal)
     a, b = fits["compiled"], fits["numpy"]
     assert a.layout == b.layout
     # metres: the squared kinematic model is ill-conditioned (offsets vs anchors), so the two

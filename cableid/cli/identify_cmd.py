@@ -26,15 +26,8 @@ def identify(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar or summary."),
 ) -> None:
     """Identify anchors, length offsets and friction from LOG; write the calibrated robot."""
-    from cableid.io.files import check_readable
-    from cableid.io.robotfile import load_robot
-
-    # cheap checks first: bad input fails before the numerical stack is imported
-    load_robot(robot)
-    check_readable(log, "log")
-    if topics is not None:
-        check_readable(topics, "topic map")
-    from cableid.identification import identify_files
+    # identify_files checks every input before it loads the numerical stack
+    from cableid.identification.api import identify_files
 
     identify_files(
         log, robot, output, topics=topics, method=method, report=report, progress=not quiet

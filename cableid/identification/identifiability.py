@@ -11,11 +11,15 @@ run with too little motion.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from cableid.errors import NotIdentifiableError
+from cableid.identification.layout import Layout
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 MAX_STD_M = 0.05
 """Anchors and offsets with a standard deviation above this [m] are 'not determined'."""
@@ -76,30 +80,30 @@ class Identifiability:
             "undetermined": list(self.undetermined),
         }
 
-    def to_frame(self) -> pd.DataFrame:
+    def to_pandas(self) -> pd.DataFrame:
         """Standard deviation and determined flag per parameter."""
+        import pandas as pd
+
         return pd.DataFrame(
             {"std": self.std, "determined": [n not in self.undetermined for n in self.names]},
             index=pd.Index(self.names, name="parameter"),
         )
 
 
-def analyse(info: np.ndarray, cov: np.ndarray, names: tuple[str, ...], n_cables: int,
-            dimension: int, offsets: bool, *, max_std: float = MAX_STD_M) -> Identifiability:
+def analyse(info: np.ndarray, cov: np.ndarray, layout: Layout, *,
+            max_std: float = MAX_STD_M) -> Identifiability:
     """Identifiability from the information matrix ``info`` (P, P) and covariance ``cov``.
 
     Parameters
     ----------
     info, cov : ndarray, shape (P, P)
-    names : tuple of str
-        Parameter names in :class:`~cableid.identification.models.Layout` order.
-    n_cables, dimension : int
-    offsets : bool
-        Whether offsets follow the anchors in the parameter vector.
+    layout : Layout
+        The parameters' names, groups and units.
     max_std : float
-        Threshold [m] for anchors and offsets; friction parameters are 'not determined' when
-        their std exceeds 50 % of their magnitude plus 1 N (or N s/m).
+        Threshold [m] for the parameters in metres (anchors, offsets); the others are 'not
+        determined' when their std is not finite (in the null space of ``info``).
     """
+    names = layout.names
     P = info.shape[0]
     diag = np.diag(info)
     scale = np.sqrt(np.where(diag > 0, diag, 1.0))
@@ -111,17 +115,19 @@ def analyse(info: np.ndarray, cov: np.ndarray, names: tuple[str, ...], n_cables:
     condition = float(top / ev[0]) if ev[0] > 1e-12 * top else float("inf")
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
     std = np.where(diag > 0, std, np.inf)
-    nad = n_cables * dimension
-    corr = np.zeros(n_cables)
-    if offsets:
-        for i in range(n_cables):
-            o = nad + i
-            for j in range(dimension):
-                a = i * dimension + j
+    n, d = layout.n, layout.dimension
+    corr = np.zeros(n)
+    if "anchors" in layout and "offsets" in layout:
+        first_a, first_o = layout.slice("anchors").start, layout.slice("offsets").start
+        for i in range(n):
+            o = first_o + i
+            for j in range(d):
+                a = first_a + i * d + j
                 den = np.sqrt(cov[a, a] * cov[o, o])
                 if den > 0:
                     corr[i] = max(corr[i], abs(cov[a, o]) / den)
-    geometric = nad + (n_cables if offsets else 0)
+    geometric = np.zeros(P, dtype=bool)
+    geometric[layout.indices("m")] = True
     # parameters in the null space of a singular information matrix are not determined, however
     # small the pseudo-inverse makes their std
     null = np.zeros(P, dtype=bool)
@@ -129,8 +135,8 @@ def analyse(info: np.ndarray, cov: np.ndarray, names: tuple[str, ...], n_cables:
         null |= np.abs(vecs[:, k]) > 0.1
     null |= diag <= 0
     std = np.where(null, np.inf, std)
-    bad = [names[k] for k in range(min(geometric, P)) if not std[k] <= max_std]
-    bad += [names[k] for k in range(geometric, P) if not np.isfinite(std[k])]
+    bad = [names[k] for k in range(P) if geometric[k] and not std[k] <= max_std]
+    bad += [names[k] for k in range(P) if not geometric[k] and not np.isfinite(std[k])]
     return Identifiability(names=names, std=std, rank=rank, condition=condition,
                            anchor_offset_correlation=corr, undetermined=tuple(bad))
 

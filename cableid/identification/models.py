@@ -1,16 +1,19 @@
 """Measurement models of identification: residuals, Jacobians and noise models, vectorised.
 
-Parameters are packed in one vector ``theta`` described by a :class:`Layout`:
-``[anchors (n*d, cable-major), length offsets (n, optional), friction (5*n, optional)]``.
+Parameters are packed in one vector ``theta`` described by a
+:class:`~cableid.identification.layout.Layout` of named groups (``anchors`` (n, d),
+``offsets`` (n,), ``friction`` (n, 5)); the Jacobians fill the columns of the groups they
+differentiate by (:meth:`Layout.slice <cableid.identification.layout.Layout.slice>`).
 
 Models (shapes: N samples, n cables, d dimensions):
 
 * **kinematic** ``r_ki = |a_i - p_k| - e_ki - o_i`` [m] with camera position ``p`` and encoder
   length ``e``. Its noise is ``-u_k . dp + de``, so per sample the covariance is
-  ``sigma_p^2 U U^T + sigma_e^2 I`` (n, n): camera noise along the cable directions, encoder noise
-  in every cable. Whitening with it is the first-order errors-in-variables maximum likelihood:
-  the part of the residual the camera cannot explain (orthogonal to the columns of ``U``) is
-  weighted by the encoder noise and carries most of the information when ``n > d``.
+  ``sigma_p^2 U U^T + sigma_e^2 I`` (n, n) (:func:`cableid.model.kinematics.length_covariance`):
+  camera noise along the cable directions, encoder noise in every cable. Whitening with it is
+  the first-order errors-in-variables maximum likelihood: the part of the residual the camera
+  cannot explain (orthogonal to the columns of ``U``) is weighted by the encoder noise and
+  carries most of the information when ``n > d``.
 * **force** ``r_k = sum_i tau_ki u_ki - m (p_ddot_k - g)`` [N] (contract dynamics), with
   ``u_i = (a_i - p)/|a_i - p|`` exact, for any n and d, with gravity and during motion. The
   tension is measured, or ``command + friction(l_dot)`` when the run has no load cells (friction
@@ -26,91 +29,13 @@ Models (shapes: N samples, n cables, d dimensions):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from scipy import stats
 
+from cableid.identification.layout import Layout
 from cableid.model.friction import stribeck_regressor
-from cableid.model.robot import FRICTION_IDENTIFIED, Robot
-
-AXES = ("x", "y", "z")
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Which parameters are estimated and where they sit in ``theta``.
-
-    Attributes
-    ----------
-    cable_names : tuple of str
-    dimension : int
-    offsets : bool
-        Length offsets estimated (the run has encoder lengths).
-    friction : bool
-        Friction parameters estimated inside the nonlinear fit (from the dynamics).
-    """
-
-    cable_names: tuple[str, ...]
-    dimension: int
-    offsets: bool = True
-    friction: bool = False
-
-    @property
-    def n(self) -> int:
-        """Number of cables."""
-        return len(self.cable_names)
-
-    @property
-    def n_anchor(self) -> int:
-        """Number of anchor coordinates ``n*d``."""
-        return self.n * self.dimension
-
-    @property
-    def size(self) -> int:
-        """Length of ``theta``."""
-        extra = (self.n if self.offsets else 0) + (5 * self.n if self.friction else 0)
-        return self.n_anchor + extra
-
-    @property
-    def offset_slice(self) -> slice:
-        """Slice of the offsets in ``theta`` (empty when not estimated)."""
-        return slice(self.n_anchor, self.n_anchor + (self.n if self.offsets else 0))
-
-    @property
-    def friction_slice(self) -> slice:
-        """Slice of the friction parameters in ``theta`` (empty when not estimated)."""
-        start = self.offset_slice.stop
-        return slice(start, start + (5 * self.n if self.friction else 0))
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        """Parameter names: ``c1.anchor_x``, ``c1.length_offset``, ``c1.viscous`` ..."""
-        out = [f"{c}.anchor_{AXES[j]}" for c in self.cable_names for j in range(self.dimension)]
-        if self.offsets:
-            out += [f"{c}.length_offset" for c in self.cable_names]
-        if self.friction:
-            out += [f"{c}.{k}" for c in self.cable_names for k in FRICTION_IDENTIFIED]
-        return tuple(out)
-
-    def pack(self, anchors: np.ndarray, offsets: np.ndarray | None = None,
-             friction: np.ndarray | None = None) -> np.ndarray:
-        """``theta`` from anchors (n, d), offsets (n,), friction (n, 5)."""
-        parts = [np.asarray(anchors, dtype=float).reshape(-1)]
-        if self.offsets:
-            parts.append(np.zeros(self.n) if offsets is None else np.asarray(offsets, float))
-        if self.friction:
-            parts.append(np.zeros(5 * self.n) if friction is None
-                         else np.asarray(friction, float).reshape(-1))
-        return np.concatenate(parts)
-
-    def unpack(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """Anchors (n, d), offsets (n,) (zeros when not estimated), friction (n, 5) or None."""
-        theta = np.asarray(theta, dtype=float)
-        anchors = theta[: self.n_anchor].reshape(self.n, self.dimension)
-        offsets = theta[self.offset_slice] if self.offsets else np.zeros(self.n)
-        fr = theta[self.friction_slice].reshape(self.n, 5) if self.friction else None
-        return anchors, offsets, fr
+from cableid.model.kinematics import unit_vectors_and_lengths
+from cableid.model.robot import Robot
 
 
 # -- kinematic -------------------------------------------------------------------------------
@@ -118,19 +43,6 @@ def kinematic_residuals(anchors: np.ndarray, offsets: np.ndarray, p: np.ndarray,
                         encoder: np.ndarray) -> np.ndarray:
     """``|a_i - p_k| - e_ki - o_i`` [m], shape (N, n)."""
     return np.linalg.norm(anchors[None] - p[:, None, :], axis=-1) - encoder - offsets
-
-
-def cable_units(anchors: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit vectors ``u`` (N, n, d) from platform to anchors and lengths ``l`` (N, n) [m]."""
-    v = anchors[None] - p[:, None, :]
-    lengths = np.linalg.norm(v, axis=-1)
-    return v / lengths[..., None], lengths
-
-
-def kinematic_covariance(u: np.ndarray, sigma_p: float, sigma_e: float) -> np.ndarray:
-    """Per-sample residual covariance ``sigma_p^2 U U^T + sigma_e^2 I`` [m^2], (N, n, n)."""
-    n = u.shape[1]
-    return sigma_p**2 * np.einsum("kid,kjd->kij", u, u) + sigma_e**2 * np.eye(n)
 
 
 def whitening(cov: np.ndarray) -> np.ndarray:
@@ -172,9 +84,9 @@ def kinematic_jacobian(W: np.ndarray, u: np.ndarray, layout: Layout) -> np.ndarr
     """
     N, n, d = u.shape
     J = np.zeros((N, n, layout.size))
-    J[:, :, : layout.n_anchor] = (W[:, :, :, None] * u[:, None, :, :]).reshape(N, n, n * d)
-    if layout.offsets:
-        J[:, :, layout.offset_slice] = -W
+    J[:, :, layout.slice("anchors")] = (W[:, :, :, None] * u[:, None, :, :]).reshape(N, n, n * d)
+    if "offsets" in layout:
+        J[:, :, layout.slice("offsets")] = -W
     return J
 
 
@@ -182,7 +94,7 @@ def kinematic_jacobian(W: np.ndarray, u: np.ndarray, layout: Layout) -> np.ndarr
 def force_residuals(anchors: np.ndarray, p: np.ndarray, p_ddot: np.ndarray, tension: np.ndarray,
                     mass: float, gravity: np.ndarray) -> np.ndarray:
     """``sum_i tau_i u_i - m (p_ddot - g)`` [N], shape (N, d)."""
-    u, _ = cable_units(anchors, p)
+    u, _ = unit_vectors_and_lengths(anchors, p)
     return np.einsum("kid,ki->kd", u, tension) - mass * (p_ddot - gravity)
 
 
@@ -197,7 +109,7 @@ def _tension_projections(u: np.ndarray, lengths: np.ndarray, tension: np.ndarray
 def cable_stiffness(anchors: np.ndarray, p: np.ndarray, tension: np.ndarray) -> np.ndarray:
     """``K = sum_i tau_i (I - u_i u_i^T) / l_i`` [N/m], (N, d, d): the force balance's
     residual changes by ``-K dp`` when the platform moves by ``dp`` at fixed tensions."""
-    u, lengths = cable_units(anchors, p)
+    u, lengths = unit_vectors_and_lengths(anchors, p)
     return _tension_projections(u, lengths, tension).sum(axis=1)
 
 
@@ -206,14 +118,15 @@ def _force_jacobian_terms(anchors: np.ndarray, p: np.ndarray, tension: np.ndarra
                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`force_jacobian`, plus the unit vectors (N, n, d) and the tension projections
     (N, n, d, d) it was built from."""
-    u, lengths = cable_units(anchors, p)
+    u, lengths = unit_vectors_and_lengths(anchors, p)
     N, n, d = u.shape
     Ja = _tension_projections(u, lengths, tension)  # (N, n, d(out), d(param))
     J = np.zeros((N, d, layout.size))
-    J[:, :, : layout.n_anchor] = np.einsum("ef,kifj->keij", Wf, Ja).reshape(N, d, n * d)
-    if layout.friction and friction_phi is not None:
+    J[:, :, layout.slice("anchors")] = np.einsum("ef,kifj->keij", Wf, Ja).reshape(N, d, n * d)
+    if "friction" in layout and friction_phi is not None:
         Jf = u[..., :, None] * friction_phi[..., None, :]  # (N, n, d, 5)
-        J[:, :, layout.friction_slice] = np.einsum("ef,kifm->keim", Wf, Jf).reshape(N, d, 5 * n)
+        J[:, :, layout.slice("friction")] = np.einsum("ef,kifm->keim", Wf, Jf).reshape(
+            N, d, 5 * n)
     return J, u, Ja
 
 
@@ -249,7 +162,7 @@ def length_positions(anchors: np.ndarray, offsets: np.ndarray, encoder: np.ndarr
     """
     p = np.array(p0, dtype=float)
     for _ in range(iterations):
-        u, lengths = cable_units(anchors, p)
+        u, lengths = unit_vectors_and_lengths(anchors, p)
         r = lengths - encoder - offsets
         UtU = np.einsum("kid,kie->kde", u, u)
         p = p + np.linalg.solve(UtU, np.einsum("kid,ki->kd", u, r)[..., None])[..., 0]
@@ -274,9 +187,9 @@ def length_position_jacobian(anchors: np.ndarray, p: np.ndarray, tension: np.nda
     WK = np.einsum("ef,kfg->keg", Wf, K)  # (N, d, d)
     WKM = np.einsum("keg,kgi->kei", WK, M)  # (N, d, n)
     # anchors: -K M_i u_i^T ; offsets: +K M_i
-    J[:, :, : layout.n_anchor] -= (WKM[..., None] * u[:, None, :, :]).reshape(N, d, n * d)
-    if layout.offsets:
-        J[:, :, layout.offset_slice] += WKM
+    J[:, :, layout.slice("anchors")] -= (WKM[..., None] * u[:, None, :, :]).reshape(N, d, n * d)
+    if "offsets" in layout:
+        J[:, :, layout.slice("offsets")] += WKM
     return J
 
 
@@ -324,15 +237,11 @@ def autocorrelation_time(x: np.ndarray, max_lag: int = 500) -> float:
 
 
 __all__ = [
-    "AXES",
-    "Layout",
     "autocorrelation_time",
     "cable_stiffness",
-    "cable_units",
     "force_jacobian",
     "force_residuals",
     "friction_phi",
-    "kinematic_covariance",
     "kinematic_jacobian",
     "kinematic_noise",
     "kinematic_residuals",

@@ -1,9 +1,8 @@
-"""Offline estimators: weighted (nonlinear) least squares with robust loss, outlier rejection
-and an honest covariance.
+"""The offline fit: weighted (nonlinear) least squares with robust loss, outlier rejection and
+an honest covariance, and the executor that carries out an offline :class:`FitPlan`.
 
-:func:`fit_nls` fits anchors, length offsets and (optionally) friction from the kinematic and
-force models of :mod:`cableid.identification.models`, each whitened by its noise model, with
-``scipy.optimize.least_squares``:
+:func:`fit_nls` fits ``theta`` to residual blocks (:mod:`cableid.identification.blocks`), each
+whitened by its noise model, with ``scipy.optimize.least_squares``:
 
 1. a robust pass (``soft_l1`` loss) from the starting point, with isotropic length noise;
 2. noise re-estimated from the residuals (camera and encoder noise from the kinematic
@@ -14,8 +13,10 @@ force models of :mod:`cableid.identification.models`, each whitened by its noise
 3. plain least squares on the inliers, twice, the covariance ``(J^T J)^-1`` of the whitened
    Jacobian at the solution.
 
-:func:`fit_linear_friction` fits friction from load cells (``measured - command``) per cable by
-weighted linear least squares with covariance.
+:func:`fit_offline` carries out a plan: it builds the plan's blocks, picks the starting point,
+fits the lengths first when the plan is staged (then weighs the force model against them and,
+under the ``informative`` rule, drops it when it adds too little), fits, and records the
+growing-window history.
 """
 
 from __future__ import annotations
@@ -25,263 +26,21 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import optimize
 
-from cableid.identification.models import (
-    Layout,
-    autocorrelation_time,
-    cable_units,
-    force_jacobian,
-    force_residuals,
-    kinematic_covariance,
-    kinematic_jacobian,
-    kinematic_noise,
-    kinematic_residuals,
-    length_position_jacobian,
-    length_positions,
-    whitening,
-)
-
-REJECT_TAIL = 1e-4
-"""Samples whose whitened squared residual is beyond this chi-square tail are outliers."""
+from cableid.identification.blocks import Block, ForceBlock, KinematicBlock
+from cableid.identification.data import AlignedData
+from cableid.identification.history import History
+from cableid.identification.layout import Layout
+from cableid.identification.models import friction_phi
+from cableid.identification.plan import FORCE_GAIN, FitPlan
+from cableid.identification.result import Estimate
+from cableid.model.kinematics import length_rates, unit_vectors_and_lengths
+from cableid.model.parametric import force_balance_regressor, squared_length_regressor
+from cableid.model.robot import Robot
 
 ROBUST_SAMPLES = 1000
 """At most this many samples per block enter the first, robust pass."""
-
-
-def robust_cov(r: np.ndarray) -> np.ndarray:
-    """Robust covariance (d, d) of residual rows ``r`` (N, d): MAD scales, 5-sigma clipped."""
-    med = np.median(r, axis=0)
-    mad = 1.4826 * np.median(np.abs(r - med), axis=0)
-    mad = np.maximum(mad, 1e-12)
-    ok = np.all(np.abs(r - med) < 5 * mad, axis=1)
-    x = r[ok] if ok.sum() > r.shape[1] + 2 else r
-    c = np.cov(x, rowvar=False).reshape(r.shape[1], r.shape[1])
-    # 5-sigma clipping of a Gaussian loses almost nothing: no correction needed
-    return c + 1e-18 * np.eye(r.shape[1])
-
-
-class KinematicBlock:
-    """Whitened kinematic residuals at the pose stamps.
-
-    Parameters
-    ----------
-    p : ndarray, shape (N, d)
-        Camera positions [m].
-    encoder : ndarray, shape (N, n)
-        Encoder lengths at the pose stamps [m].
-    layout : Layout
-    sigma_p, sigma_e : float
-        Initial camera and encoder noise [m].
-    """
-
-    name = "kinematic"
-
-    def __init__(self, p: np.ndarray, encoder: np.ndarray, layout: Layout, sigma_p: float,
-                 sigma_e: float) -> None:
-        self.p = p
-        self.e = encoder
-        self.layout = layout
-        self.sigma_p = sigma_p
-        self.sigma_e = sigma_e
-        self.keep = np.ones(p.shape[0], dtype=bool)
-        self.tau = 1.0
-        self.W: np.ndarray = np.broadcast_to(np.eye(encoder.shape[1]),
-                                             (p.shape[0], encoder.shape[1], encoder.shape[1]))
-        self.t = np.arange(p.shape[0], dtype=float)
-
-    def set_whitening(self, theta: np.ndarray) -> None:
-        a, _, _ = self.layout.unpack(theta)
-        u, _ = cable_units(a, self.p[self.keep])
-        self.W = whitening(kinematic_covariance(u, self.sigma_p, self.sigma_e))
-
-    def raw(self, theta: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
-        """Unwhitened residuals [m] (N_kept, n)."""
-        a, o, _ = self.layout.unpack(theta)
-        k = self.keep if keep is None else keep
-        return kinematic_residuals(a, o, self.p[k], self.e[k])
-
-    def residual(self, theta: np.ndarray) -> np.ndarray:
-        r = self.raw(theta)
-        return (np.einsum("kij,kj->ki", self.W, r) / np.sqrt(self.tau)).ravel()
-
-    def jacobian(self, theta: np.ndarray) -> np.ndarray:
-        a, _, _ = self.layout.unpack(theta)
-        u, _ = cable_units(a, self.p[self.keep])
-        J = kinematic_jacobian(self.W, u, self.layout) / np.sqrt(self.tau)
-        return J.reshape(-1, self.layout.size)
-
-    def refine(self, theta: np.ndarray) -> None:
-        """Re-estimate the noise, reject outliers, set the autocorrelation time."""
-        a, _, _ = self.layout.unpack(theta)
-        everything = np.ones(self.p.shape[0], dtype=bool)
-        r = self.raw(theta, everything)
-        u, _ = cable_units(a, self.p)
-        sp, se = kinematic_noise(r[self.keep], u[self.keep])
-        self.sigma_p, self.sigma_e = max(sp, 1e-7), max(se, 1e-8)
-        W = whitening(kinematic_covariance(u, self.sigma_p, self.sigma_e))
-        w = np.einsum("kij,kj->ki", W, r)
-        chi2 = np.sum(w * w, axis=1)
-        n = self.layout.n
-        self.keep = chi2 < stats.chi2.isf(REJECT_TAIL, n)
-        self.W = W[self.keep]
-        self.tau = 1.0
-        self.tau = max(autocorrelation_time(w[self.keep]),
-                       score_inflation(self.jacobian(theta), self.residual(theta), self.n_used))
-
-    @property
-    def n_used(self) -> int:
-        return int(self.keep.sum())
-
-    def rms(self, theta: np.ndarray) -> float:
-        """RMS of the unwhitened residuals of the inliers [m]."""
-        return float(np.sqrt(np.mean(self.raw(theta) ** 2)))
-
-
-class ForceBlock:
-    """Whitened force-balance residuals at the pose stamps.
-
-    Parameters
-    ----------
-    p, p_ddot : ndarray, shape (N, d)
-        Smoothed position [m] and acceleration [m/s^2].
-    tension : ndarray, shape (N, n)
-        Measured tensions [N]; or, with ``phi`` given, commanded tensions (the friction the
-        model adds is then estimated).
-    mass : float
-    gravity : ndarray, shape (d,)
-    layout : Layout
-    phi : ndarray, shape (N, n, 5), optional
-        Stribeck regressors (friction from the dynamics).
-    encoder : ndarray, shape (N, n), optional
-        Encoder lengths: the cable directions then use the positions the lengths give for the
-        current anchors and offsets (:func:`~cableid.identification.models.length_positions`),
-        not ``p``, which is only the starting point; requires ``layout.offsets``.
-    """
-
-    name = "force"
-
-    def __init__(self, p: np.ndarray, p_ddot: np.ndarray, tension: np.ndarray, mass: float,
-                 gravity: np.ndarray, layout: Layout, phi: np.ndarray | None = None,
-                 encoder: np.ndarray | None = None) -> None:
-        self.p = p
-        self.encoder = encoder if layout.offsets else None
-        self.acc = p_ddot
-        self.tension0 = tension
-        self.mass = mass
-        self.gravity = gravity
-        self.layout = layout
-        self.phi = phi
-        self.keep = np.ones(p.shape[0], dtype=bool)
-        self.tau = 1.0
-        self.Wf = np.eye(p.shape[1])
-        self.cov = np.eye(p.shape[1])
-        self.t = np.arange(p.shape[0], dtype=float)
-        self.inflation = 1.0
-
-    def tension(self, theta: np.ndarray, keep: np.ndarray) -> np.ndarray:
-        t = self.tension0[keep]
-        if self.phi is not None and self.layout.friction:
-            _, _, fr = self.layout.unpack(theta)
-            assert fr is not None
-            t = t + np.einsum("kim,im->ki", self.phi[keep], fr)
-        return t
-
-    def positions(self, theta: np.ndarray, keep: np.ndarray) -> np.ndarray:
-        """Platform positions [m] (N_kept, d) in the cable directions."""
-        if self.encoder is None:
-            return self.p[keep]
-        a, o, _ = self.layout.unpack(theta)
-        return length_positions(a, o, self.encoder[keep], self.p[keep])
-
-    def raw(self, theta: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
-        """Unwhitened residuals [N] (N_kept, d)."""
-        k = self.keep if keep is None else keep
-        a, _, _ = self.layout.unpack(theta)
-        return force_residuals(a, self.positions(theta, k), self.acc[k],
-                               self.tension(theta, k), self.mass, self.gravity)
-
-    def residual(self, theta: np.ndarray) -> np.ndarray:
-        return (self.raw(theta) @ self.Wf.T / np.sqrt(self.tau * self.inflation)).ravel()
-
-    def jacobian(self, theta: np.ndarray) -> np.ndarray:
-        a, _, _ = self.layout.unpack(theta)
-        phi = None if self.phi is None else self.phi[self.keep]
-        jac = force_jacobian if self.encoder is None else length_position_jacobian
-        J = jac(a, self.positions(theta, self.keep), self.tension(theta, self.keep), self.Wf,
-                self.layout, phi)
-        return (J / np.sqrt(self.tau * self.inflation)).reshape(-1, self.layout.size)
-
-    def set_whitening(self, theta: np.ndarray) -> None:
-        self.cov = robust_cov(self.raw(theta))
-        self.Wf = whitening(self.cov)
-
-    def refine(self, theta: np.ndarray) -> None:
-        everything = np.ones(self.p.shape[0], dtype=bool)
-        r = self.raw(theta, everything)
-        self.cov = robust_cov(r[self.keep])
-        self.Wf = whitening(self.cov)
-        w = r @ self.Wf.T
-        chi2 = np.sum(w * w, axis=1)
-        self.keep = chi2 < stats.chi2.isf(REJECT_TAIL, self.p.shape[1])
-        self.tau = 1.0
-        self.tau = max(autocorrelation_time(w[self.keep]),
-                       score_inflation(self.jacobian(theta), self.residual(theta), self.n_used)
-                       / self.inflation)
-
-    @property
-    def n_used(self) -> int:
-        return int(self.keep.sum())
-
-    def rms(self, theta: np.ndarray) -> float:
-        """RMS of the unwhitened residuals of the inliers [N]."""
-        return float(np.sqrt(np.mean(self.raw(theta) ** 2)))
-
-
-Block = KinematicBlock | ForceBlock
-
-
-def score_inflation(J: np.ndarray, r: np.ndarray, n_samples: int, batches: int = 20) -> float:
-    """How much more the per-sample scores ``J_k^T r_k`` vary than white residuals would make
-    them (batch means over ``batches`` contiguous stretches of the run).
-
-    With whitened white residuals the covariance of the summed score is the information
-    ``I = J^T J``; slowly varying model errors (smoother lag, tension filtering) add
-    correlated scores that the per-sample residual autocorrelation misses when white noise
-    dominates the residuals. Returns ``max(1, trace(I^-1 S) / rank)`` with ``S`` the
-    batch-means covariance of the score: the factor by which the block's covariance must grow.
-    """
-    if n_samples < 4 * batches:
-        return 1.0
-    rows = J.shape[0] // n_samples
-    g = np.einsum("krp,kr->kp", J.reshape(n_samples, rows, -1), r.reshape(n_samples, rows))
-    edges = np.linspace(0, n_samples, batches + 1).astype(int)
-    G = np.add.reduceat(g, edges[:-1], axis=0)
-    G = G - G.mean(axis=0)
-    S = G.T @ G * batches / (batches - 1)
-    info = J.T @ J
-    Ci = np.linalg.pinv(info, hermitian=True)
-    rank = max(1, int(np.linalg.matrix_rank(info, hermitian=True)))
-    return max(1.0, float(np.trace(Ci @ S)) / rank)
-
-
-def birge_ratio(force: ForceBlock, theta: np.ndarray, cov: np.ndarray, n_anchor: int) -> float:
-    """Consistency of the force model with an estimate from the other models.
-
-    The Gauss-Newton step the force block alone would take from ``theta`` (estimated without
-    it, covariance ``cov``) is compared with its expected size: ``H = d^T (C_f + C_0)^-1 d``
-    over the anchor coordinates is chi-square with ``n*d`` degrees of freedom when both agree.
-    Returns ``max(1, H / (n*d))``, the factor by which the force block's covariance must grow
-    to be consistent (unmodelled acceleration or tension errors show up here).
-    """
-    J = force.jacobian(theta)[:, :n_anchor]
-    r = force.residual(theta)
-    info = J.T @ J
-    Cf = np.linalg.pinv(info, hermitian=True)
-    step = -Cf @ (J.T @ r)
-    C = Cf + cov[:n_anchor, :n_anchor]
-    H = float(step @ np.linalg.pinv(C, hermitian=True) @ step)
-    return max(1.0, H / n_anchor)
 
 
 @dataclass
@@ -413,109 +172,243 @@ def fit_nls(
                   message=str(res.message), nfev=nfev, cost=float(res.cost), history=history)
 
 
-@dataclass(frozen=True)
-class FrictionFit:
-    """Per-cable friction from load cells (``measured - command = phi theta``).
-
-    Attributes
-    ----------
-    theta : ndarray, shape (n, 5)
-        ``[static_neg, coulomb_neg, static_pos, coulomb_pos, viscous]`` per cable [N, N s/m].
-    std : ndarray, shape (n, 5)
-    cov : ndarray, shape (n, 5, 5)
-    noise : ndarray, shape (n,)
-        Residual standard deviation [N].
-    rms : ndarray, shape (n,)
-    samples : ndarray of int, shape (n,)
-        Samples used (outside the deadband, inliers).
-    fitted : ndarray of bool, shape (n,)
-        Cables whose five parameters the data determined.
-    """
-
-    theta: np.ndarray
-    std: np.ndarray
-    cov: np.ndarray
-    noise: np.ndarray
-    rms: np.ndarray
-    samples: np.ndarray
-    fitted: np.ndarray
+# ---------------------------------------------------------------------------------------------
+# the executor of an offline plan
+# ---------------------------------------------------------------------------------------------
+def _quiet(stage: str) -> None:
+    del stage
 
 
-def fit_linear_friction(z: np.ndarray, phi: np.ndarray, valid: np.ndarray,
-                        theta0: np.ndarray) -> FrictionFit:
-    """Weighted linear least squares of the stribeck parameters, cable by cable.
+def fit_offline(plan: FitPlan, data: AlignedData, robot: Robot, *,
+                say: Callable[[str], None] = _quiet, history_points: int = 40) -> Estimate:
+    """Carry out an offline plan on the aligned run ``data`` of ``robot`` (the nominal one).
 
     Parameters
     ----------
-    z : ndarray, shape (N, n)
-        ``measured - command`` [N].
-    phi : ndarray, shape (N, n, 5)
-        Stribeck regressors at the cable rates.
-    valid : ndarray of bool, shape (N, n)
-        Samples outside the deadband with finite data.
-    theta0 : ndarray, shape (n, 5)
-        Values kept for cables, or parameters, the data do not determine (a cable that only
-        paid out determines ``static_pos``, ``coulomb_pos`` and ``viscous``; its ``*_neg``
-        terms keep ``theta0`` and a NaN std).
+    plan : FitPlan
+        An offline plan (:func:`~cableid.identification.plan.make_plan`).
+    data : AlignedData
+    robot : Robot
+        Nominal robot: starting values, mass, gravity, friction constants.
+    say : callable
+        Receives stage names (progress).
+    history_points : int
+        Points of the growing-window estimate history (0: none).
 
     Returns
     -------
-    FrictionFit
+    Estimate
     """
-    N, n = z.shape
-    theta = np.array(theta0, dtype=float)
-    std = np.full((n, 5), np.nan)
-    cov = np.full((n, 5, 5), np.nan)
-    noise = np.full(n, np.nan)
-    rms = np.full(n, np.nan)
-    samples = np.zeros(n, dtype=int)
-    fitted = np.zeros(n, dtype=bool)
-    for i in range(n):
-        ok = valid[:, i] & np.isfinite(z[:, i])
-        if ok.sum() < 20:
+    layout = plan.layout
+    blocks = build_blocks(plan, data, robot)
+    theta0 = starting_point(plan, blocks, data, robot)
+    estimator, notes = plan.estimator, list(plan.notes)
+    if plan.staged:
+        # lengths first; then the force model, weighted by its noise and by how well it
+        # agrees with the lengths (Birge ratio), refines the fit
+        say("fitting (kinematic)")
+        kin_fit = fit_nls([blocks[0]], theta0, callback=say)
+        theta0 = kin_fit.theta
+        for b in blocks[1:]:
+            if b.name == "force" and isinstance(b, ForceBlock):
+                b.weigh(theta0, kin_fit.cov)  # (friction from the dynamics is unknown here yet)
+        if plan.fusion == "informative":
+            force = next(b for b in blocks if b.name == "force")
+            gain = std_gain(force, kin_fit, theta0, layout)
+            if np.min(gain) > 1.0 - FORCE_GAIN:
+                # the force model rests on smoothed accelerations whose slow errors the noise
+                # model cannot fully see: fuse it only where it adds information
+                blocks = [b for b in blocks if b is not force]
+                notes.append(f"force model not fused: it would shrink no anchor/offset std "
+                             f"by {FORCE_GAIN:.0%} (best {1 - np.min(gain):.1%})")
+                estimator = "kinematic"
+    say(f"fitting ({estimator})")
+    fit = fit_nls(blocks, theta0, callback=say, robust=not plan.staged)
+    return Estimate(theta=fit.theta, cov=fit.cov, info=fit.info, layout=layout,
+                    estimator=estimator, blocks=tuple(blocks),
+                    history=growing_window_history(blocks, fit, layout, history_points),
+                    converged=fit.success, message=fit.message, notes=tuple(notes))
+
+
+def build_blocks(plan: FitPlan, data: AlignedData, robot: Robot) -> list[Block]:
+    """The plan's residual blocks on the aligned run, complete (samples, times, names)."""
+    layout = plan.layout
+    blocks: list[Block] = []
+    kinematic = "kinematic" in plan.blocks
+    if kinematic:
+        ok = data.encoder_ok
+        assert data.encoder is not None  # the plan has lengths
+        blocks.append(KinematicBlock(data.pose[ok], data.encoder[ok], layout,
+                                     data.smooth.noise, data.smooth.noise, t=data.t[ok]))
+    fo = data.force_ok
+    enc_f = None
+    if kinematic:
+        # cable directions from the positions the lengths give (see ForceBlock)
+        assert data.encoder is not None
+        fo = fo & data.encoder_ok
+        enc_f = data.encoder[fo]
+    p, acc = data.smooth.p[fo], data.smooth.a[fo]
+    if "force" in plan.blocks:
+        assert data.tension is not None  # the plan has tensions
+        blocks.append(ForceBlock(p, acc, data.tension[fo], robot.mass, robot.gravity, layout,
+                                 encoder=enc_f, t=data.t[fo], name="force"))
+    if "dynamics" in plan.blocks:
+        assert data.command is not None  # the plan has commands
+        if data.ldot is not None:
+            ld = data.ldot[fo]
+        else:
+            ld = length_rates(robot.anchors, p, data.smooth.v[fo])
+        phi, valid = friction_phi(robot, ld)
+        blocks.append(ForceBlock(p, acc, data.command[fo], robot.mass, robot.gravity, layout,
+                                 phi=phi * valid[..., None], encoder=enc_f, t=data.t[fo],
+                                 name="dynamics"))
+    return blocks
+
+
+def starting_point(plan: FitPlan, blocks: list[Block], data: AlignedData,
+                   robot: Robot) -> np.ndarray:
+    """``theta`` to start from: the nominal robot, replaced by each of the plan's other starts
+    that exists and leaves smaller residuals (its block's robust size)."""
+    fr0 = (np.stack([c.friction.theta for c in robot.cables])  # type: ignore[union-attr]
+           if "friction" in plan.layout else None)
+    theta0 = plan.layout.pack(anchors=robot.anchors, offsets=robot.length_offsets,
+                              friction=fr0)
+    for start in plan.starts[1:]:
+        if start == "squared_lengths":
+            sq = squared_lengths_start(data, robot)
+            if sq is None:
+                continue
+            alt = plan.layout.pack(anchors=sq[0], offsets=sq[1], friction=fr0)
+            cost = _kinematic_cost
+        else:
+            a = force_balance_start(data, robot)
+            if a is None:
+                continue
+            alt = plan.layout.pack(anchors=a, friction=fr0)
+            cost = _force_cost
+        if cost(blocks, alt) < cost(blocks, theta0):
+            theta0 = alt
+    return theta0
+
+
+def squared_lengths_start(data: AlignedData, robot: Robot
+                          ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Closed-form anchors (n, d) and offsets (n,) from the squared-length model, or None if
+    ill-posed."""
+    ok = data.encoder_ok & ~data.smooth.outlier
+    if ok.sum() < 3 * (robot.dimension + 2) or data.encoder is None:
+        return None
+    anchors = np.empty((robot.n_cables, robot.dimension))
+    offsets = np.empty(robot.n_cables)
+    for i in range(robot.n_cables):
+        H, y = squared_length_regressor(data.encoder[ok, i], data.smooth.p[ok])
+        s = np.linalg.svd(H / np.linalg.norm(H, axis=0), compute_uv=False)
+        if s[-1] < 1e-6 * s[0]:
+            return None
+        x, *_ = np.linalg.lstsq(H, y, rcond=None)
+        anchors[i], offsets[i] = x[: robot.dimension], x[robot.dimension]
+    return anchors, offsets
+
+
+def force_balance_start(data: AlignedData, robot: Robot) -> np.ndarray | None:
+    """Anchors (n, d) from the linear force-balance model (lengths from the current anchors,
+    three fixed-point iterations), or None if ill-posed."""
+    ok = data.force_ok
+    if data.tension is None or ok.sum() < 3 * robot.n_cables:
+        return None
+    p, acc, tau = data.smooth.p[ok], data.smooth.a[ok], data.tension[ok]
+    anchors = robot.anchors.copy()
+    for _ in range(3):
+        _, lengths = unit_vectors_and_lengths(anchors, p)
+        W, Z = force_balance_regressor(tau, lengths, p, acc, robot.mass, robot.gravity)
+        s = np.linalg.svd(W, compute_uv=False)
+        if s[-1] < 1e-9 * s[0]:
+            return None
+        anchors, *_ = np.linalg.lstsq(W, Z, rcond=None)
+    return np.asarray(anchors)
+
+
+def _kinematic_cost(blocks: list[Block], theta: np.ndarray) -> float:
+    """Robust size of the raw kinematic residuals at ``theta``."""
+    for b in blocks:
+        if isinstance(b, KinematicBlock):
+            return float(np.median(np.abs(b.raw(theta))))
+    return 0.0
+
+
+def _force_cost(blocks: list[Block], theta: np.ndarray) -> float:
+    """Robust size of the raw force residuals at ``theta``."""
+    for b in blocks:
+        if isinstance(b, ForceBlock):
+            return float(np.median(np.linalg.norm(b.raw(theta), axis=1)))
+    return 0.0
+
+
+def std_gain(force: Block, kin_fit: NLSFit, theta: np.ndarray, layout: Layout) -> np.ndarray:
+    """Ratio of each anchor/offset std with the force block fused to its std from the lengths
+    alone (a first-order estimate at ``theta``)."""
+    Jf = force.jacobian(theta)
+    geo = layout.indices("m")
+    joint_cov = np.linalg.pinv(kin_fit.info + Jf.T @ Jf, hermitian=True)
+    return np.asarray(np.sqrt(np.diag(joint_cov)[geo] / np.diag(kin_fit.cov)[geo]))
+
+
+def growing_window_history(blocks: list[Block], fit: NLSFit, layout: Layout,
+                           points: int) -> History | None:
+    """Growing-window estimates: one Gauss-Newton step from the final estimate on the data
+    up to each time, with its covariance (``(sum J^T J)^-1`` of the window)."""
+    if points < 2 or not blocks:
+        return None
+    theta = fit.theta
+    rows_t, Js, rs = [], [], []
+    for b in blocks:
+        J = b.jacobian(theta)
+        r = b.residual(theta)
+        per = J.shape[0] // max(b.n_used, 1)
+        rows_t.append(np.repeat(b.t[b.keep], per))
+        Js.append(J)
+        rs.append(r)
+    t_all = np.concatenate(rows_t)
+    J = np.concatenate(Js)
+    r = np.concatenate(rs)
+    order = np.argsort(t_all, kind="stable")
+    t_all, J, r = t_all[order], J[order], r[order]
+    t_end = np.linspace(t_all[0], t_all[-1], points + 1)[1:]
+    idx = np.searchsorted(t_all, t_end, side="right")
+    P = layout.size
+    hist = np.full((points, P), np.nan)
+    hstd = np.full((points, P), np.nan)
+    info = np.zeros((P, P))
+    grad = np.zeros(P)
+    lo = 0
+    for k, hi in enumerate(idx):
+        Jk = J[lo:hi]
+        info += Jk.T @ Jk
+        grad += Jk.T @ r[lo:hi]
+        lo = hi
+        diag = np.diag(info)
+        if np.any(diag <= 0):
             continue
-        H, y = phi[ok, i], z[ok, i]
-        # a cable that moved one way only determines that side's terms (and the viscous one):
-        # fit the columns the data excite, keep the others at theta0 (their std stays unknown)
-        cols = np.flatnonzero(np.count_nonzero(H, axis=0) >= 10)
-        if cols.size == 0:
+        s = np.sqrt(diag)
+        S = info / np.outer(s, s)
+        if np.linalg.cond(S) > 1e12:
             continue
-        Hc = H[:, cols]
-        x, *_ = np.linalg.lstsq(Hc, y, rcond=None)
-        r = y - Hc @ x
-        s = 1.4826 * np.median(np.abs(r - np.median(r)))
-        inl = np.abs(r) < max(5 * s, 1e-12)
-        Hc, y = Hc[inl], y[inl]
-        info = Hc.T @ Hc
-        k = cols.size
-        if np.linalg.matrix_rank(info, tol=1e-9 * max(np.trace(info), 1e-300)) < k:
-            continue
-        x = np.linalg.solve(info, Hc.T @ y)
-        r = y - Hc @ x
-        var = float(r @ r / max(r.shape[0] - k, 1))
-        tau = autocorrelation_time(r)
-        c = np.linalg.inv(info) * var * tau
-        theta[i, cols] = x
-        cov[i][np.ix_(cols, cols)] = c
-        std[i, cols] = np.sqrt(np.diag(c))
-        noise[i], rms[i] = np.sqrt(var), np.sqrt(np.mean(r * r))
-        samples[i] = r.shape[0]
-        fitted[i] = True
-    return FrictionFit(theta=theta, std=std, cov=cov, noise=noise, rms=rms, samples=samples,
-                       fitted=fitted)
+        c = np.linalg.inv(S) / np.outer(s, s)
+        hist[k] = theta - c @ grad
+        hstd[k] = np.sqrt(np.clip(np.diag(c), 0, None))
+    return History(t=t_end, theta=hist, std=hstd, names=layout.names, units=layout.units)
 
 
 __all__ = [
-    "REJECT_TAIL",
-    "Block",
-    "ForceBlock",
-    "FrictionFit",
-    "KinematicBlock",
+    "ROBUST_SAMPLES",
     "NLSFit",
-    "birge_ratio",
+    "build_blocks",
     "covariance",
-    "fit_linear_friction",
     "fit_nls",
-    "robust_cov",
-    "score_inflation",
+    "fit_offline",
+    "force_balance_start",
+    "growing_window_history",
+    "squared_lengths_start",
+    "starting_point",
+    "std_gain",
 ]

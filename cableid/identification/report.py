@@ -1,6 +1,6 @@
 """Identification report: PNG plots, a Markdown summary and an MCAP of the estimate histories.
 
-``write_report(result, run, directory)`` writes
+``write_report(result, directory)`` (or ``result.write_report(directory)``) writes
 
 * ``history.png`` - every estimate over time (growing-window or recursive) with its +-2 sigma
   band, relative to the final value;
@@ -16,11 +16,49 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from cableid.identification.result import IdentificationResult
-from cableid.io.run import Run
+from cableid.identification.history import History
+from cableid.identification.identifiability import Identifiability
+from cableid.io.files import atomic_output
+from cableid.io.run import DamageReport
+from cableid.model.robot import Robot
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+
+class ReportSource(Protocol):
+    """What a report is written from (an :class:`~cableid.identification.result.
+    IdentificationResult`; a protocol, so that the result can call the report without an
+    import cycle)."""
+
+    @property
+    def robot(self) -> Robot: ...
+    @property
+    def nominal(self) -> Robot: ...
+    @property
+    def method(self) -> str: ...
+    @property
+    def history(self) -> History | None: ...
+    @property
+    def residuals(self) -> dict[str, np.ndarray]: ...
+    @property
+    def residual_t(self) -> dict[str, np.ndarray]: ...
+    @property
+    def noise(self) -> dict[str, float]: ...
+    @property
+    def identifiability(self) -> Identifiability: ...
+    @property
+    def damage(self) -> DamageReport | None: ...
+    @property
+    def t0_ns(self) -> int: ...
+
+    def summary_lines(self) -> list[str]: ...
+
+    def to_pandas(self) -> pd.DataFrame: ...
 
 ESTIMATES_TOPIC = "/identification/estimates"
 """Topic of the estimate-history MCAP."""
@@ -44,7 +82,7 @@ def _key(name: str) -> str:
     return name.replace(".", "_")
 
 
-def write_estimates_mcap(result: IdentificationResult, t0_ns: int, path: Path) -> Path:
+def write_estimates_mcap(result: ReportSource, t0_ns: int, path: Path) -> Path:
     """The estimate history as an MCAP file (JSON encoding) at ``path``."""
     from mcap.writer import Writer
 
@@ -75,74 +113,26 @@ def write_estimates_mcap(result: IdentificationResult, t0_ns: int, path: Path) -
     return path
 
 
-def _plots(result: IdentificationResult, directory: Path) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def _plots(result: ReportSource, directory: Path) -> list[str]:
+    from cableid.plotting.identification import anchors_plot, history_plot, residuals_plot
 
     files = []
     hist = result.history
     if hist is not None and hist.t.size:
-        P = len(hist.names)
-        cols = min(4, P)
-        rows = int(np.ceil(P / cols))
-        fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.2 * rows), squeeze=False,
-                                 sharex=True)
-        final = hist.theta[-1]
-        for k in range(P):
-            ax = axes[k // cols][k % cols]
-            y = hist.theta[:, k] - final[k]
-            ax.plot(hist.t, y, lw=1.2)
-            s = hist.std[:, k]
-            if np.any(np.isfinite(s)):
-                ax.fill_between(hist.t, y - 2 * s, y + 2 * s, alpha=0.3, lw=0)
-            ax.axhline(0, color="k", lw=0.5)
-            ax.set_title(hist.names[k], fontsize=8)
-            ax.tick_params(labelsize=7)
-        for k in range(P, rows * cols):
-            axes[k // cols][k % cols].axis("off")
-        fig.suptitle(f"estimate - final value, +-2 sigma ({result.method})", fontsize=9)
-        fig.tight_layout()
-        fig.savefig(directory / "history.png", dpi=90)
-        plt.close(fig)
+        history_plot(directory / "history.png", hist.t, hist.theta, hist.std, hist.names,
+                     hist.units, title=result.method)
         files.append("history.png")
     if result.residuals:
-        fig, axes = plt.subplots(len(result.residuals), 1,
-                                 figsize=(8, 2.2 * len(result.residuals)), squeeze=False)
-        for ax, (name, r) in zip(axes[:, 0], result.residuals.items(), strict=True):
-            t = result.residual_t[name]
-            unit = "m" if name == "kinematic" else "N"
-            ax.plot(t, r, ".", ms=1)
-            ax.set_ylabel(f"{name} [{unit}]", fontsize=8)
-        axes[-1, 0].set_xlabel("t [s]")
-        fig.tight_layout()
-        fig.savefig(directory / "residuals.png", dpi=90)
-        plt.close(fig)
+        residuals_plot(directory / "residuals.png", result.residuals, result.residual_t)
         files.append("residuals.png")
-    fig, ax = plt.subplots(figsize=(5, 5))
-    a0, a1 = result.nominal.anchors, result.robot.anchors
-    ax.plot(a0[:, 0], a0[:, 1], "o", mfc="none", label="nominal")
-    ax.plot(a1[:, 0], a1[:, 1], "x", label="calibrated")
-    for c in result.robot.cables:
-        if c.anchor_std is not None:
-            ax.errorbar(c.anchor[0], c.anchor[1], xerr=2 * c.anchor_std[0],
-                        yerr=2 * c.anchor_std[1], fmt="none", ecolor="k", lw=0.8)
-        ax.annotate(c.name, (float(c.anchor[0]), float(c.anchor[1])), fontsize=8)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(directory / "anchors.png", dpi=90)
-    plt.close(fig)
+    anchors_plot(directory / "anchors.png", result.nominal, result.robot)
     files.append("anchors.png")
     return files
 
 
-def markdown(result: IdentificationResult, run: Run, plots: list[str]) -> str:
+def markdown(result: ReportSource, plots: list[str]) -> str:
     """The Markdown summary."""
-    df = result.to_frame()
+    df = result.to_pandas()
     lines = ["# cableid identification report", ""]
     lines += [f"- {s}" for s in result.summary_lines()]
     lines += ["", "## Parameters", "", "| parameter | estimate | std | nominal | change |",
@@ -153,21 +143,21 @@ def markdown(result: IdentificationResult, run: Run, plots: list[str]) -> str:
     lines += ["", "## Noise estimates", ""]
     lines += [f"- {k}: {v:.4g}" for k, v in result.noise.items()]
     lines += ["", "## Identifiability", "", result.identifiability.summary(), ""]
-    damage = run.report.lines()
+    damage = result.damage.lines() if result.damage is not None else []
     lines += ["## Log repairs", ""] + ([f"- {d}" for d in damage] or ["none"]) + [""]
     lines += [f"![{p}]({p})" for p in plots]
     return "\n".join(lines) + "\n"
 
 
-def write_report(result: IdentificationResult, run: Run, directory: str | os.PathLike[str]
-                 ) -> Path:
+def write_report(result: ReportSource, directory: str | os.PathLike[str]) -> Path:
     """Write the report files into ``directory`` (created); returns its path."""
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     plots = _plots(result, out)
-    (out / "report.md").write_text(markdown(result, run, plots), encoding="utf-8")
-    write_estimates_mcap(result, run.t0_ns, out / "estimates.mcap")
+    with atomic_output(out / "report.md") as tmp:
+        tmp.write_text(markdown(result, plots), encoding="utf-8")
+    write_estimates_mcap(result, result.t0_ns, out / "estimates.mcap")
     return out
 
 
-__all__ = ["ESTIMATES_TOPIC", "markdown", "write_estimates_mcap", "write_report"]
+__all__ = ["ESTIMATES_TOPIC", "ReportSource", "markdown", "write_estimates_mcap", "write_report"]

@@ -1,44 +1,67 @@
-"""The result of an identification: estimates, covariance, residuals, history, diagnostics."""
+"""The result of an identification: estimates, covariance, residuals, history, diagnostics.
+
+* :class:`IdentificationResult` — what :func:`cableid.identification.identify` returns:
+  ``theta``, ``cov``, ``names``, ``std`` (a pandas Series by parameter name), ``to_pandas()``,
+  ``robot`` (the calibrated robot), ``save(path)``, ``write_report(directory)``,
+  ``summary_lines()``;
+* :class:`Estimate` — what an executor (offline or recursive) hands to ``identify``.
+"""
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from cableid.identification.blocks import Block
+from cableid.identification.history import History
 from cableid.identification.identifiability import Identifiability
+from cableid.identification.layout import Layout
+from cableid.io.run import DamageReport
 from cableid.model.robot import Robot
 
 
 @dataclass(frozen=True)
-class History:
-    """Estimates over time.
+class Estimate:
+    """What an executor found: the estimate of the plan's parameter groups.
 
     Attributes
     ----------
-    t : ndarray, shape (K,)
-        Times [s] (relative to the run's ``t0_ns``).
-    theta : ndarray, shape (K, P)
-        Estimate using the data up to ``t``.
-    std : ndarray, shape (K, P)
-        Its standard deviation (NaN when the estimator gives none).
-    names : tuple of str
+    theta : ndarray, shape (P,)
+    cov : ndarray, shape (P, P)
+    info : ndarray, shape (P, P)
+        Information matrix (offline: ``J^T J``; recursive: ``pinv(cov)``).
+    layout : Layout
+    estimator : str
+        The estimator that produced it (``joint`` may have become ``kinematic``).
+    blocks : tuple of Block
+        The fitted residual blocks (offline; empty for the recursive estimators).
+    history : History or None
+    converged : bool or None
+        The optimiser's verdict (offline), None where the identifiability decides (recursive).
+    message : str
+    notes : tuple of str
+        Notes for the ``[identification]`` table.
     """
 
-    t: np.ndarray
     theta: np.ndarray
-    std: np.ndarray
-    names: tuple[str, ...]
+    cov: np.ndarray
+    info: np.ndarray
+    layout: Layout
+    estimator: str
+    blocks: tuple[Block, ...] = ()
+    history: History | None = None
+    converged: bool | None = None
+    message: str = ""
+    notes: tuple[str, ...] = ()
 
-    def to_frame(self) -> pd.DataFrame:
-        """Columns ``<name>`` and ``<name>_std`` indexed by ``t``."""
-        data: dict[str, np.ndarray] = {}
-        for k, n in enumerate(self.names):
-            data[n] = self.theta[:, k]
-            data[f"{n}_std"] = self.std[:, k]
-        return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
+
+def _unit(name: str) -> str:
+    return "m" if name == "kinematic" else "N"
 
 
 @dataclass(frozen=True)
@@ -55,11 +78,12 @@ class IdentificationResult:
         Estimated parameters (see ``names``).
     cov : ndarray, shape (P, P)
     names : tuple of str
+        Parameter names (``c1.anchor_x``, ``c1.length_offset``, ``c1.viscous`` ...).
     method : str
         Estimator actually used (``auto`` resolved).
     residuals : dict of str to ndarray
         Unwhitened residuals of the inliers per model (``kinematic`` (N, n) [m], ``force``
-        (N, d) [N], ``friction`` (N, n) [N]).
+        (N, d) [N], ``dynamics`` (N, d) [N], ``friction`` (N, n) [N]).
     residual_t : dict of str to ndarray
         Their times [s].
     residual_rms : dict of str to float
@@ -73,6 +97,12 @@ class IdentificationResult:
     message : str
     info : dict
         Anything else worth recording (outliers rejected, autocorrelation times ...).
+    units : tuple of str
+        Unit of each parameter (``m``, ``N``, ``N s/m``).
+    damage : DamageReport or None
+        What was repaired while reading the log.
+    t0_ns : int
+        The run's epoch [ns] (times are relative to it).
     """
 
     robot: Robot
@@ -91,33 +121,60 @@ class IdentificationResult:
     success: bool = True
     message: str = ""
     info: dict[str, Any] = field(default_factory=dict)
+    units: tuple[str, ...] = ()
+    damage: DamageReport | None = None
+    t0_ns: int = 0
 
     @property
-    def std(self) -> np.ndarray:
-        """Standard deviations of ``theta``, shape (P,)."""
+    def std(self) -> pd.Series:
+        """Standard deviations of ``theta`` as a Series indexed by parameter name
+        (``r.std["c1.anchor_x"]``; arithmetic with arrays is element-wise in ``names`` order)."""
+        return pd.Series(self._std, index=pd.Index(self.names, name="parameter"), name="std")
+
+    @property
+    def _std(self) -> np.ndarray:
         return np.sqrt(np.clip(np.diag(self.cov), 0, None))
 
     def estimate(self, name: str) -> tuple[float, float]:
         """Estimate and standard deviation of the parameter called ``name``."""
         k = self.names.index(name)
-        return float(self.theta[k]), float(self.std[k])
+        return float(self.theta[k]), float(self._std[k])
 
-    def to_frame(self) -> pd.DataFrame:
-        """One row per parameter: ``estimate``, ``std``, ``nominal``, ``change``."""
+    def to_pandas(self) -> pd.DataFrame:
+        """One row per parameter (index ``parameter``): ``nominal``, ``estimate``, ``std``,
+        ``change`` (estimate - nominal), ``unit`` and ``determined`` (the run determines it)."""
         nominal = nominal_theta(self.nominal, self.names)
+        std = self._std
+        undetermined = set(self.identifiability.undetermined)
+        determined = [n not in undetermined and bool(np.isfinite(s))
+                      for n, s in zip(self.names, std, strict=True)]
+        units = self.units if len(self.units) == len(self.names) else ("",) * len(self.names)
         return pd.DataFrame(
-            {"estimate": self.theta, "std": self.std, "nominal": nominal,
-             "change": self.theta - nominal},
+            {"nominal": nominal, "estimate": self.theta, "std": std,
+             "change": self.theta - nominal, "unit": list(units), "determined": determined},
             index=pd.Index(self.names, name="parameter"),
         )
 
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the calibrated robot file (TOML) to ``path``, atomically; returns the path."""
+        from cableid.io.robotfile import save_robot
+
+        return save_robot(self.robot, Path(path))
+
+    def write_report(self, directory: str | os.PathLike[str]) -> Path:
+        """Write the report (PNG plots, Markdown, estimate-history MCAP) into ``directory``
+        (created); returns its path. See :mod:`cableid.identification.report`."""
+        from cableid.identification.report import write_report
+
+        return write_report(self, directory)
+
     def summary_lines(self) -> list[str]:
         """A short human summary (a few lines)."""
-        determined = int(np.isfinite(self.std).sum())
+        determined = int(np.isfinite(self._std).sum())
         lines = [f"identified {determined} parameters with {self.method} "
                  f"from {sum(self.n_samples.values())} samples"]
         rms = ", ".join(
-            f"{k} {v * 1000:.3g} mm" if k == "kinematic" else f"{k} {v:.3g} N"
+            f"{k} {v * 1000:.3g} mm" if _unit(k) == "m" else f"{k} {v:.3g} N"
             for k, v in self.residual_rms.items()
         )
         if rms:
@@ -152,4 +209,4 @@ def nominal_theta(robot: Robot, names: tuple[str, ...]) -> np.ndarray:
     return out
 
 
-__all__ = ["History", "IdentificationResult", "nominal_theta"]
+__all__ = ["Estimate", "IdentificationResult", "nominal_theta"]

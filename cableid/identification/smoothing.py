@@ -23,6 +23,8 @@ import pandas as pd
 import scipy.signal
 from filterpy.kalman import KalmanFilter
 
+from cableid.errors import IdentificationError, MethodError
+
 EXACT_MAX_SAMPLES = 2_000
 """Above this many pose samples :func:`smooth_pose` uses the steady-state path by default."""
 
@@ -273,7 +275,7 @@ class SmoothedPose:
     q: float
     method: str
 
-    def to_frame(self) -> pd.DataFrame:
+    def to_pandas(self) -> pd.DataFrame:
         """Columns ``p0.., v0.., a0.., outlier`` indexed by ``t``."""
         d = self.p.shape[1]
         data = {}
@@ -334,11 +336,12 @@ def smooth_pose(
     z = np.asarray(pose, dtype=float)
     N = z.shape[0]
     if N < 8:
-        raise ValueError(f"need at least 8 pose samples to smooth, got {N}")
+        raise IdentificationError(f"need at least 8 pose samples to smooth, got {N}")
     if method == "auto":
         method = "kalman" if N <= EXACT_MAX_SAMPLES else "steady"
     if method not in ("kalman", "steady"):
-        raise ValueError(f"method must be 'auto', 'kalman' or 'steady', got {method!r}")
+        raise MethodError(
+            f"smoother method must be 'auto', 'kalman' or 'steady', got {method!r}")
     if noise is None:
         # third differences of a smooth signal are pure noise: var = 20 r^2
         d3 = np.diff(z, 3, axis=0)

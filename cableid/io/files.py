@@ -8,7 +8,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from cableid.errors import InputFileNotFoundError
+from cableid.errors import InputFileNotFoundError, OutputPathError
 
 
 def check_readable(path: str | os.PathLike[str], what: str = "file") -> Path:
@@ -29,6 +29,24 @@ def check_readable(path: str | os.PathLike[str], what: str = "file") -> Path:
             pass
     except OSError as err:
         raise InputFileNotFoundError(f"{what} cannot be read: {p} ({err.strerror})") from err
+    return p
+
+
+def check_writable(path: str | os.PathLike[str], what: str = "output") -> Path:
+    """Return ``path`` as a :class:`Path` after checking a file can be written there (minimal
+    version: the path is not a directory and its parent, where it exists, is one).
+
+    Raises
+    ------
+    OutputPathError
+        If the path is a directory or its parent is a regular file.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise OutputPathError(f"{what} is a directory, expected a file path: {p}")
+    parent = p.parent
+    if parent.exists() and not parent.is_dir():
+        raise OutputPathError(f"{what} cannot be written: {parent} is a file, not a directory")
     return p
 
 

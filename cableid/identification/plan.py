@@ -1,0 +1,263 @@
+"""The fit plan: what an identification will do, decided once, before any fitting.
+
+:func:`make_plan` turns the requested method, what the aligned run carries (:class:`Carries`)
+and the nominal robot into a frozen :class:`FitPlan`: the estimator, the residual blocks, the
+parameter groups (a :class:`~cableid.identification.layout.Layout`), where friction comes from,
+the starting points to try and the fusion rule. The executors
+(:func:`cableid.identification.offline.fit_offline`,
+:func:`cableid.identification.recursive.fit_recursive`) carry it out and do not look at the
+method name again; :func:`cableid.identification.identify` reads it top to bottom.
+
+The decisions (``--method`` in docs/identification.md):
+
+=============  ==========================  ==================================================
+method         the run carries             plan
+=============  ==========================  ==================================================
+``auto``       lengths and tensions        ``joint``: kinematic + force blocks, the force
+                                           block fused only if it shrinks some anchor/offset
+                                           std by :data:`FORCE_GAIN` (``informative``)
+``auto``       lengths                     ``kinematic``
+``auto``       tensions                    ``force``
+``kinematic``  lengths                     kinematic block; anchors, offsets
+``force``      tensions                    force block; anchors only
+``joint``      lengths and tensions        kinematic + force blocks, always fused
+``dynamics``   lengths and commands        ``kinematic``, plus friction inside the fit from
+                                           the dynamics when the run has no load cells
+``rls`` ...    lengths, or tensions        a recursive estimator on the squared kinematic
+                                           model (lengths) or the force balance (tensions)
+``ukf``        lengths                     the unscented filter on the kinematic model
+=============  ==========================  ==================================================
+
+Friction (robots with ``friction`` tables, runs with commands): ``load_cells`` when the run
+has measured tensions (a linear fit after the geometry), ``dynamics`` (a parameter group of the
+fit) for ``--method dynamics`` without load cells, otherwise ``nominal`` (kept, with a note);
+``none`` without tables or commands, and for the recursive estimators.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+from cableid.errors import IdentificationError, MethodError
+from cableid.identification.layout import Layout
+from cableid.model.robot import Robot
+
+if TYPE_CHECKING:
+    from cableid.identification.data import AlignedData
+
+METHODS = ("auto", "kinematic", "force", "joint", "dynamics", "rls", "gradient", "kalman", "ukf")
+"""Estimators of ``--method``: ``auto`` fuses everything the run carries; ``dynamics`` is the
+kinematic fit plus friction from the dynamics (commands without load cells)."""
+
+OFFLINE = ("kinematic", "force", "joint")
+"""Estimators of the offline (nonlinear least-squares) fit."""
+
+RECURSIVE = ("rls", "gradient", "kalman", "ukf")
+"""Estimators run recursively over the run."""
+
+FORCE_GAIN = 0.5
+"""``auto`` fuses the force model with the lengths only if it shrinks some anchor/offset
+standard deviation by at least this fraction."""
+
+Friction = Literal["none", "load_cells", "dynamics", "nominal"]
+Fusion = Literal["all", "informative"]
+Start = Literal["nominal", "squared_lengths", "force_balance"]
+
+NOTE_FRICTION_KEPT = ("friction kept from the nominal file: the log has no measured tensions "
+                      "(--method dynamics estimates it from the dynamics)")
+
+
+@dataclass(frozen=True)
+class Carries:
+    """What an aligned run carries, as far as the plan is concerned.
+
+    Attributes
+    ----------
+    lengths : bool
+        Encoder lengths at (some of) the pose stamps.
+    tension : bool
+        Measured tensions (load cells).
+    command : bool
+        Commanded tensions.
+    """
+
+    lengths: bool
+    tension: bool
+    command: bool
+
+    @classmethod
+    def of(cls, data: AlignedData) -> Carries:
+        """What ``data`` carries."""
+        return cls(lengths=data.has_lengths, tension=data.has_tension, command=data.has_command)
+
+
+@dataclass(frozen=True)
+class FitPlan:
+    """What an identification does (see the module docstring for the rules).
+
+    Attributes
+    ----------
+    method : str
+        The method asked for (one of :data:`METHODS`).
+    estimator : str
+        The estimator it stands for on this run: ``kinematic``, ``force``, ``joint`` (offline)
+        or ``rls``, ``gradient``, ``kalman``, ``ukf`` (recursive). (``joint`` under the
+        ``informative`` rule may end as ``kinematic``; the result says.)
+    blocks : tuple of str
+        Offline: the residual blocks in fit order (``kinematic``, ``force``, ``dynamics``).
+        Recursive: the measurement model (``kinematic``: lengths; ``force``: force balance).
+    layout : Layout
+        The parameter groups estimated and their place in ``theta``.
+    friction : str
+        ``none``, ``load_cells``, ``dynamics`` or ``nominal`` (see the module docstring).
+    starts : tuple of str
+        Starting points, the first (``nominal``) then alternatives kept when their residuals
+        are smaller: ``squared_lengths`` (closed form of the squared kinematic model),
+        ``force_balance`` (linear force-balance fit).
+    fusion : str
+        ``all``: every block enters the fit; ``informative``: the force block only if it
+        shrinks some anchor/offset std by :data:`FORCE_GAIN`.
+    notes : tuple of str
+        Notes known before fitting (for the ``[identification]`` table).
+    """
+
+    method: str
+    estimator: str
+    blocks: tuple[str, ...]
+    layout: Layout
+    friction: Friction
+    starts: tuple[Start, ...]
+    fusion: Fusion
+    notes: tuple[str, ...] = ()
+
+    @property
+    def recursive(self) -> bool:
+        """A recursive estimator (else the offline fit)."""
+        return self.estimator in RECURSIVE
+
+    @property
+    def staged(self) -> bool:
+        """Offline with the kinematic block and others: lengths first, then the other blocks
+        weighted by their noise and agreement with it, then all together."""
+        return not self.recursive and self.blocks[0] == "kinematic" and len(self.blocks) > 1
+
+
+def check_method(method: str) -> str:
+    """Return ``method`` if it is one of :data:`METHODS`; raise :class:`MethodError` otherwise."""
+    if method not in METHODS:
+        raise MethodError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+    return method
+
+
+def _estimator(method: str, carries: Carries) -> str:
+    """The estimator ``method`` stands for on a run that carries ``carries``; raise if the run
+    lacks the data for it."""
+    lengths, tension = carries.lengths, carries.tension
+    if method == "dynamics":
+        if not lengths:
+            raise MethodError("method 'dynamics' needs encoder lengths; the run has none")
+        if not carries.command:
+            raise MethodError("method 'dynamics' needs the command stream; the run has none")
+        return "kinematic"
+    if method == "auto":
+        if lengths and tension:
+            return "joint"
+        if lengths:
+            return "kinematic"
+        if tension:
+            return "force"
+        raise IdentificationError("the run has neither encoder lengths nor tensions to identify")
+    if method in ("kinematic", "joint", "ukf") and not lengths:
+        raise MethodError(f"method {method!r} needs encoder lengths; the run has none")
+    if method in ("force", "joint") and not tension:
+        raise MethodError(
+            f"method {method!r} needs measured tensions (effort in the cable state); the run "
+            "has none"
+        )
+    if method in ("rls", "gradient", "kalman") and not (lengths or tension):
+        raise MethodError(f"method {method!r} needs encoder lengths or tensions")
+    return method
+
+
+def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
+    """The plan for ``method`` on a run that carries ``carries``, for ``robot``.
+
+    Raises
+    ------
+    MethodError
+        Unknown method, or one the run lacks the data for.
+    IdentificationError
+        ``auto`` on a run with neither encoder lengths nor tensions.
+    """
+    check_method(method)
+    estimator = _estimator(method, carries)
+    names, d = robot.cable_names, robot.dimension
+    if estimator in RECURSIVE:
+        on_lengths = estimator == "ukf" or carries.lengths
+        return FitPlan(
+            method=method, estimator=estimator,
+            blocks=("kinematic",) if on_lengths else ("force",),
+            layout=Layout(names, d, ("anchors", "offsets") if on_lengths else ("anchors",)),
+            friction="none", starts=("nominal",), fusion="all")
+    kinematic = estimator in ("kinematic", "joint")
+    force = estimator in ("force", "joint")
+    friction: Friction = "none"
+    if robot.has_friction and carries.command:
+        # CONTRACT: friction where the log carries tension and command; from the dynamics (no
+        # load cells) only on request, since the static terms are often weak there
+        if carries.tension:
+            friction = "load_cells"
+        else:
+            friction = "dynamics" if method == "dynamics" else "nominal"
+    blocks = (("kinematic",) if kinematic else ()) + (("force",) if force else ()) + (
+        ("dynamics",) if friction == "dynamics" else ())
+    groups = ("anchors",) + (("offsets",) if kinematic else ()) + (
+        ("friction",) if friction == "dynamics" else ())
+    starts: tuple[Start, ...] = ("nominal", "squared_lengths") if kinematic else (
+        ("nominal", "force_balance"))
+    return FitPlan(
+        method=method, estimator=estimator, blocks=blocks, layout=Layout(names, d, groups),
+        friction=friction, starts=starts,
+        fusion="informative" if method == "auto" and kinematic and force else "all",
+        notes=(NOTE_FRICTION_KEPT,) if friction == "nominal" else ())
+
+
+def plan_for(method: str, data: AlignedData, robot: Robot) -> FitPlan:
+    """:func:`make_plan` for the aligned run ``data``."""
+    return make_plan(method, Carries.of(data), robot)
+
+
+_DESCRIPTIONS = {
+    "joint": "joint kinematic + force nonlinear least squares (robust, noise-weighted)",
+    "kinematic": "kinematic nonlinear least squares (robust, noise-weighted)",
+    "force": "force-balance nonlinear least squares (robust, noise-weighted)",
+    "rls": "recursive least squares",
+    "gradient": "normalised gradient law",
+    "kalman": "Kalman filter on random-walk parameters",
+    "ukf": "unscented Kalman filter on the kinematic model",
+}
+
+
+def describe(estimator: str, friction: Friction) -> str:
+    """The ``estimator`` line of the ``[identification]`` table."""
+    base = _DESCRIPTIONS[estimator]
+    if friction == "dynamics":
+        base += "; friction from the dynamics"
+    elif friction == "load_cells":
+        base += "; friction by weighted linear least squares on measured - command"
+    return base
+
+
+__all__ = [
+    "FORCE_GAIN",
+    "METHODS",
+    "OFFLINE",
+    "RECURSIVE",
+    "Carries",
+    "FitPlan",
+    "check_method",
+    "describe",
+    "make_plan",
+    "plan_for",
+]
