@@ -1,7 +1,8 @@
 """Identification benchmarks: accuracy against the Cramer-Rao bound, friction, thesis
 comparison, speed. Prints the figures quoted in docs/identification.md.
 
-Usage: ``python benchmarks/bench_identification.py [accuracy] [friction] [thesis] [speed]``
+Usage: ``python benchmarks/bench_identification.py [accuracy] [friction] [thesis] [speed]
+[recursive]``
 (all sections by default). ``--seeds N`` sets the Monte Carlo size (default 6); ``--json``
 also prints the figures as JSON; ``BENCH_ROBOTS=0,3`` picks robots for the accuracy section,
 ``BENCH_METHOD=joint`` the ``identify`` method (default ``auto``).
@@ -335,13 +336,40 @@ def speed() -> dict:
             "peak_mib": peak, "rates": rates, "messages": n}
 
 
+def recursive(seeds: int) -> dict:
+    """Honesty of the recursive methods' std: normalised errors of anchors and offsets on
+    20 s runs of the planar 4-cable robot (seeds 5, 6, ...), next to the offline fit."""
+    t4 = make_robot(THESIS_4_ACTUAL, tmin=50.0, offsets=[0.3, -0.2, 0.5, 0.1])
+    nominal = t4.with_anchors(np.array(THESIS_4_INITIAL)).with_length_offsets(np.zeros(4))
+    z: dict[str, list[np.ndarray]] = {}
+    err: dict[str, list[float]] = {}
+    for seed in range(5, 5 + seeds):
+        run = synthetic_run(t4, duration=20.0, seed=seed, cable_rate=200.0)
+        for method in ("kinematic", "rls", "kalman", "ukf", "gradient"):
+            res = identify(run, nominal, method=method, history_points=0)
+            tr = nominal_theta(t4, res.names)
+            geo = slice(0, 12)
+            z.setdefault(method, []).append(((res.theta - tr) / res.std.to_numpy())[geo])
+            err.setdefault(method, []).append(float(np.abs(res.theta - tr)[geo].max()))
+    print(f"recursive methods, {seeds} seeds: RMS and max |error / reported std|, max error")
+    out = {}
+    for method, zs in z.items():
+        a = np.abs(np.array(zs))
+        out[method] = {"rms_z": float(np.sqrt(np.mean(a**2))), "max_z": float(a.max()),
+                       "max_err_m": max(err[method])}
+        print(f"  {method:10s} RMS z {out[method]['rms_z']:6.2f}  max |z| "
+              f"{out[method]['max_z']:6.2f}  max error {out[method]['max_err_m'] * 1000:7.1f} mm",
+              flush=True)
+    return out
+
+
 def main() -> int:
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     seeds = 6
     if "--seeds" in sys.argv:
         seeds = int(sys.argv[sys.argv.index("--seeds") + 1])
         args = [a for a in args if a != str(seeds)]
-    sections = args or ["accuracy", "friction", "thesis", "speed"]
+    sections = args or ["accuracy", "friction", "thesis", "speed", "recursive"]
     results = {}
     if "thesis" in sections:
         results["thesis"] = thesis()
@@ -351,6 +379,8 @@ def main() -> int:
         results["friction"] = friction(seeds)
     if "speed" in sections:
         results["speed"] = speed()
+    if "recursive" in sections:
+        results["recursive"] = recursive(seeds)
     if "--json" in sys.argv:
         print(json.dumps(results, indent=1))
     return 0
