@@ -43,7 +43,12 @@ class MissingStreamError(LogError):
 
 
 class CableNameError(LogError):
-    """Cable names in the log do not match the robot file."""
+    """Cable names in the log do not match the robot file (or each other)."""
+
+
+class RunError(CableidError, ValueError):
+    """A run's arrays do not fit together (shapes, dimension, sample times not increasing), or
+    an unknown stream or log encoding is asked for."""
 
 
 class IdentificationError(CableidError, RuntimeError):
@@ -113,6 +118,7 @@ __all__ = [
     "OutputPathError",
     "PipelineError",
     "RobotFileError",
+    "RunError",
     "SimulationError",
     "TopicMapError",
     "WorkspaceError",
