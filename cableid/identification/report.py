@@ -59,8 +59,10 @@ class ReportSource(Protocol):
 
     def to_pandas(self) -> pd.DataFrame: ...
 
+
 ESTIMATES_TOPIC = "/identification/estimates"
 """Topic of the estimate-history MCAP."""
+
 
 def _key(name: str) -> str:
     return name.replace(".", "_")
