@@ -1,11 +1,26 @@
-"""Cable kinematics of a point-mass platform, vectorised over whole runs.
+"""Cable kinematics of point-mass and rigid platforms, vectorised over whole runs.
 
-Shapes: ``anchors`` is (n, d); a pose ``p`` is (d,) or a run of poses (N, d). Functions
-broadcast: a single pose gives results without the leading N axis.
+Shapes: ``anchors`` is (n, d); a position ``p`` is (d,) or a run of positions (N, d); a
+rotation ``R`` is (d, d) or (N, d, d) (planar 2 x 2, spatial 3 x 3; see
+:mod:`cableid.model.rotation` for quaternions and yaw); ``attachments`` (the platform-frame
+points ``b_i``) are (n, d). Functions broadcast: a single pose gives results without the
+leading N axis.
 
-Conventions (``CONTRACT.md``): the unit vector ``u_i = (a_i - p) / |a_i - p|`` points from the
-platform to the anchor, the cable pulls the platform along it, and ``l_dot > 0`` pays cable out,
-so ``l_dot_i = -u_i . p_dot``.
+Conventions (``docs/contract.md``): the unit vector ``u_i = (a_i - p) / |a_i - p|`` points from
+the platform to the anchor, the cable pulls the platform along it, and ``l_dot > 0`` pays cable
+out, so ``l_dot_i = -u_i . p_dot``.
+
+Rigid platform: the cable leaves the platform at ``p + R b_i``, so the cable vector is
+``a_i - (p + R b_i)``, and the cable's force ``tension_i u_i`` acts at the moment arm
+``r_i = R b_i`` (world frame). The wrench the cables apply is ``W @ tension`` with the wrench
+matrix ``W`` (columns ``[u_i; r_i x u_i]``: (dof, n), dof = 3 planar (the moment is the scalar
+``r_x u_y - r_y u_x`` about the plane's normal) or 6 spatial). The length rates under the twist
+``(v, omega)`` (``v = p_dot``, ``omega`` the world-frame angular velocity; the yaw rate for a
+planar platform) are ``l_dot = -W^T [v; omega]``: the length Jacobian wrt the twist is
+``-W^T`` (``dl/dp = -u_i``, ``dl/domega = -(r_i x u_i)``). The point mass is the special case
+``b_i = 0``, ``R = I``, where ``W`` is the structure matrix ``A``. The same ``W`` holds for
+cables over pulleys (:mod:`cableid.model.pulley`) with ``u_i`` the straight part's direction:
+:func:`wrench_matrix` takes the unit vectors and moment arms, whatever computed them.
 """
 
 from __future__ import annotations
@@ -70,12 +85,156 @@ def wrench(anchors: np.ndarray, p: np.ndarray, tension: np.ndarray) -> np.ndarra
     return np.einsum("...nd,...n->...d", u, np.asarray(tension, dtype=float))
 
 
+# -- rigid platforms ---------------------------------------------------------------------------
+def cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Planar cross product ``a_x b_y - a_y b_x`` over the last axis (shape (..., 2) -> (...))."""
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def moment_arms(attachments: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
+    """Attachments in world orientation ``r_i = R b_i`` [m].
+
+    Parameters
+    ----------
+    attachments : ndarray, shape (n, d)
+        Platform-frame attachment points ``b_i``.
+    R : ndarray, shape (d, d) or (N, d, d), optional
+        Platform orientation; ``None`` is the identity.
+
+    Returns
+    -------
+    ndarray, shape (n, d) or (N, n, d)
+    """
+    b = np.asarray(attachments, dtype=float)
+    if R is None:
+        return b.copy()
+    return np.einsum("...jk,nk->...nj", np.asarray(R, dtype=float), b)
+
+
+def attachment_points(attachments: np.ndarray, p: np.ndarray,
+                      R: np.ndarray | None = None) -> np.ndarray:
+    """World attachment points ``p + R b_i`` [m], shape (n, d) or (N, n, d)."""
+    p = np.asarray(p, dtype=float)
+    return p[..., None, :] + moment_arms(attachments, R)
+
+
+def rigid_cable_vectors(anchors: np.ndarray, attachments: np.ndarray, p: np.ndarray,
+                        R: np.ndarray | None = None) -> np.ndarray:
+    """Cable vectors ``a_i - (p + R b_i)`` [m] from attachment to anchor, (n, d) or (N, n, d)."""
+    return np.asarray(anchors, dtype=float) - attachment_points(attachments, p, R)
+
+
+def rigid_cable_lengths(anchors: np.ndarray, attachments: np.ndarray, p: np.ndarray,
+                        R: np.ndarray | None = None) -> np.ndarray:
+    """Geometric cable lengths ``|a_i - p - R b_i|`` [m], shape (n,) or (N, n)."""
+    return np.linalg.norm(rigid_cable_vectors(anchors, attachments, p, R), axis=-1)
+
+
+def rigid_unit_vectors(anchors: np.ndarray, attachments: np.ndarray, p: np.ndarray,
+                       R: np.ndarray | None = None) -> np.ndarray:
+    """Unit vectors ``u_i`` from attachment point to anchor, shape (n, d) or (N, n, d)."""
+    v = rigid_cable_vectors(anchors, attachments, p, R)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def wrench_matrix(unit: np.ndarray, arms: np.ndarray) -> np.ndarray:
+    """Wrench matrix ``W`` from the cables' unit vectors and moment arms.
+
+    Column ``i`` is ``[u_i; r_i x u_i]``: the force and the moment about the platform's origin
+    (the centre of mass) of a unit tension in cable ``i``. The cables' wrench is ``W @ tension``.
+
+    Parameters
+    ----------
+    unit : ndarray, shape (n, d) or (N, n, d)
+        Force directions ``u_i`` (towards the anchor, or the pulley's tangent point).
+    arms : ndarray, shape (n, d) or (N, n, d)
+        Moment arms ``r_i = R b_i`` [m].
+
+    Returns
+    -------
+    ndarray, shape (dof, n) or (N, dof, n)
+        dof = 3 (planar: ``F_x, F_y, M_z``) or 6 (spatial: ``F; M``).
+    """
+    u = np.asarray(unit, dtype=float)
+    r = np.asarray(arms, dtype=float)
+    if u.shape[-1] == 2:
+        moment = cross2(r, u)[..., None]
+    else:
+        moment = np.cross(r, u)
+    return np.swapaxes(np.concatenate([u, moment], axis=-1), -1, -2)
+
+
+def rigid_wrench_matrix(anchors: np.ndarray, attachments: np.ndarray, p: np.ndarray,
+                        R: np.ndarray | None = None) -> np.ndarray:
+    """Wrench matrix of a rigid platform, (dof, n) or (N, dof, n) (see :func:`wrench_matrix`)."""
+    arms = moment_arms(attachments, R)
+    v = np.asarray(anchors, dtype=float) - (np.asarray(p, dtype=float)[..., None, :] + arms)
+    u = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    return wrench_matrix(u, arms)
+
+
+def twist_jacobian(unit: np.ndarray, arms: np.ndarray) -> np.ndarray:
+    """Length Jacobian wrt the twist ``(v, omega)``: ``-W^T``, shape (n, dof) or (N, n, dof).
+
+    ``l_dot = J @ [v; omega]`` with ``omega`` the world-frame angular velocity (planar: the yaw
+    rate); columns ``dl/dp = -u_i`` and ``dl/domega = -(r_i x u_i)``. To first order a small
+    rotation ``R -> exp([dtheta]x) R`` changes the lengths by ``J[:, d:] @ dtheta``.
+    """
+    return -np.swapaxes(wrench_matrix(unit, arms), -1, -2)
+
+
+def rigid_length_rates(anchors: np.ndarray, attachments: np.ndarray, p: np.ndarray,
+                       R: np.ndarray | None, v: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """Cable length rates [m/s] of a rigid platform, ``-u_i . (v + omega x r_i)``, (n,) or (N, n).
+
+    Parameters
+    ----------
+    v : ndarray, shape (d,) or (N, d)
+        Velocity of the platform's origin [m/s].
+    omega : ndarray, shape (3,) or (N, 3) spatial; () or (N,) planar (yaw rate)
+        World-frame angular velocity [rad/s].
+    """
+    arms = moment_arms(attachments, R)
+    vec = np.asarray(anchors, dtype=float) - (np.asarray(p, dtype=float)[..., None, :] + arms)
+    u = vec / np.linalg.norm(vec, axis=-1, keepdims=True)
+    om = np.asarray(omega, dtype=float)
+    if u.shape[-1] == 2:
+        om = om[..., None]
+    twist = np.concatenate([np.asarray(v, dtype=float), om], axis=-1)
+    return np.einsum("...nk,...k->...n", twist_jacobian(u, arms), twist)
+
+
+def length_jacobian_anchors(unit: np.ndarray) -> np.ndarray:
+    """``dl_i/da_i = u_i`` (the length of cable i depends only on anchor i), (n, d) or (N, n, d)."""
+    return np.asarray(unit, dtype=float).copy()
+
+
+def length_jacobian_attachments(unit: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
+    """``dl_i/db_i = -R^T u_i`` (platform-frame attachment), shape (n, d) or (N, n, d)."""
+    u = np.asarray(unit, dtype=float)
+    if R is None:
+        return -u
+    return -np.einsum("...kj,...nk->...nj", np.asarray(R, dtype=float), u)
+
+
 __all__ = [
+    "attachment_points",
     "cable_lengths",
     "cable_vectors",
+    "cross2",
     "jacobian",
+    "length_jacobian_anchors",
+    "length_jacobian_attachments",
     "length_rates",
+    "moment_arms",
+    "rigid_cable_lengths",
+    "rigid_cable_vectors",
+    "rigid_length_rates",
+    "rigid_unit_vectors",
+    "rigid_wrench_matrix",
     "structure_matrix",
+    "twist_jacobian",
     "unit_vectors",
     "wrench",
+    "wrench_matrix",
 ]
