@@ -63,6 +63,10 @@ def test_all_shipped_robots_exist():
         "thesis3_actual.toml", "thesis3_initial.toml", "thesis4_actual.toml",
         "thesis4_initial.toml", "lab4_vertical_actual.toml", "lab4_vertical_nominal.toml",
         "spatial8_actual.toml", "spatial8_nominal.toml",
+        "spatial8_rigid_actual.toml", "spatial8_rigid_nominal.toml",
+        "planar4_rigid_actual.toml", "planar4_rigid_nominal.toml",
+        "hangprinter4_actual.toml", "hangprinter4_nominal.toml",
+        "spatial4_pulleys_elastic_actual.toml", "spatial4_pulleys_elastic_nominal.toml",
     } <= names
 
 

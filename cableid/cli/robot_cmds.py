@@ -16,16 +16,32 @@ def check(file: Path = typer.Argument(..., help="Robot file (TOML).")) -> None:
     from cableid.io.robotfile import load_robot
 
     r = load_robot(file)
-    kind = "planar" if r.dimension == 2 else "spatial"
+    kind = ("planar" if r.dimension == 2 else "spatial") + (" rigid" if r.is_rigid else "")
+    inertia = ""
+    if r.is_rigid:
+        i = r.inertia_matrix
+        inertia = (f", inertia {i[0, 0]:g} kg m^2" if r.dimension == 2 else
+                   f", inertia {[[round(float(v), 6) for v in row] for row in i]} kg m^2")
     typer.echo(
         f"{r.name}: {kind} robot, {r.n_cables} cables, mass {r.mass:g} kg, "
-        f"gravity {[float(g) for g in r.gravity]}"
+        f"gravity {[float(g) for g in r.gravity]}{inertia}"
     )
     for c in r.cables:
         fr = " friction=stribeck" if c.friction is not None else ""
+        att = ("" if c.attachment is None else
+               f" attachment {[round(float(a), 6) for a in c.attachment]}")
+        more = ""
+        if c.pulley is not None:
+            more += f" pulley r={c.pulley.radius:g} m"
+            more += "" if c.pulley.axis is not None else " (axis to identify)"
+        if c.axial_stiffness is not None:
+            more += f" EA={c.axial_stiffness:g} N"
+        if c.spool is not None:
+            more += f" spool r={c.spool.radius:g} m x{c.spool.line_count} ({c.spool.encoder})"
         typer.echo(
-            f"  {c.name}: anchor {[round(float(a), 6) for a in c.anchor]} "
-            f"offset {c.length_offset:g} m tension [{c.tension_min:g}, {c.tension_max:g}] N{fr}"
+            f"  {c.name}: anchor {[round(float(a), 6) for a in c.anchor]}{att} "
+            f"offset {c.length_offset:g} m tension [{c.tension_min:g}, {c.tension_max:g}] N"
+            f"{fr}{more}"
         )
 
 
