@@ -289,3 +289,32 @@ def test_without_tension_elastic_cables_are_unstretched():
 def test_start_pose_quaternion():
     robot = load_robot(ROBOTS / "spatial8_rigid_actual.toml")
     np.testing.assert_allclose(quat_to_matrix(robot.start_orientation), np.eye(3))
+
+
+def test_blocked_runs_equal_one_block(monkeypatch):
+    """Long runs are computed block by block; the result is the same as in one piece."""
+    from cableid.model import cable_model, kinematics
+
+    rng = np.random.default_rng(4)
+    robot = _pulley_rigid_robot()
+    P = rng.uniform(-0.4, 0.4, (1000, 3))
+    R = so3_exp(rng.uniform(-0.3, 0.3, (1000, 3)))
+    whole = cable_geometry(robot, P, R)
+    W = rigid_wrench_matrix(robot.anchors, robot.attachments, P, R)
+    monkeypatch.setattr(cable_model, "GEOMETRY_BLOCK", 64)
+    monkeypatch.setattr(kinematics, "BLOCK", 64)
+    parts = cable_geometry(robot, P, R)
+    for name in ("lengths", "unit_vectors", "attachment_points", "moment_arms", "rotation"):
+        np.testing.assert_array_equal(getattr(parts, name), getattr(whole, name))
+    np.testing.assert_array_equal(parts.pulleys.tangent_points, whole.pulleys.tangent_points)
+    np.testing.assert_array_equal(parts.wrench_matrix, whole.wrench_matrix)
+    np.testing.assert_allclose(rigid_wrench_matrix(robot.anchors, robot.attachments, P, R), W,
+                               atol=1e-15)
+    np.testing.assert_allclose(rigid_wrench_matrix(robot.anchors, robot.attachments, P, None),
+                               rigid_wrench_matrix(robot.anchors, robot.attachments, P,
+                                                   np.eye(3)), atol=1e-15)
+    planar = load_robot(ROBOTS / "planar4_rigid_actual.toml")
+    P2 = rng.uniform(-0.5, 0.5, (300, 2))
+    R2 = yaw_to_matrix(rng.uniform(-0.3, 0.3, 300))
+    np.testing.assert_allclose(rigid_wrench_matrix(planar.anchors, planar.attachments, P2, R2),
+                               cable_geometry(planar, P2, R2).wrench_matrix, atol=1e-15)

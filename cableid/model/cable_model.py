@@ -22,7 +22,7 @@ freedom (:attr:`~cableid.model.robot.Robot.dof`). Lengths in m, tensions in N.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -126,6 +126,10 @@ class CableGeometry:
         return ok
 
 
+GEOMETRY_BLOCK = 4096
+"""Poses per block of :func:`cable_geometry` over a run (the temporaries stay in cache)."""
+
+
 def cable_geometry(robot: Robot, position: np.ndarray,
                    rotation: np.ndarray | None = None) -> CableGeometry:
     """The cables of ``robot`` at positions (and, for a rigid platform, orientations).
@@ -143,13 +147,45 @@ def cable_geometry(robot: Robot, position: np.ndarray,
     Returns
     -------
     CableGeometry
+        Runs longer than :data:`GEOMETRY_BLOCK` poses are computed block by block.
     """
     p = np.asarray(position, dtype=float)
-    anchors = robot.anchors
-    R = None
-    if robot.is_rigid:
-        R = None if rotation is None else np.asarray(rotation, dtype=float)
-        arms = moment_arms(robot.attachments, R)
+    R = None if rotation is None or not robot.is_rigid else np.asarray(rotation, dtype=float)
+    static = _Static.of(robot)
+    lead = np.broadcast_shapes(p.shape[:-1], () if R is None else R.shape[:-2])
+    if len(lead) != 1 or lead[0] <= GEOMETRY_BLOCK:
+        return _geometry(static, p, R)
+    N, d = lead[0], robot.dimension
+    P = np.broadcast_to(p, (N, d))
+    Rs = None if R is None else np.broadcast_to(R, (N, d, d))
+    parts = [_geometry(static, P[s:s + GEOMETRY_BLOCK],
+                       None if Rs is None else Rs[s:s + GEOMETRY_BLOCK])
+             for s in range(0, N, GEOMETRY_BLOCK)]
+    return _concatenate(parts)
+
+
+@dataclass(frozen=True)
+class _Static:
+    """What :func:`cable_geometry` needs of the robot, gathered once per call."""
+
+    anchors: np.ndarray
+    attachments: np.ndarray | None
+    index: np.ndarray
+    axes: np.ndarray
+    radii: np.ndarray
+
+    @classmethod
+    def of(cls, robot: Robot) -> _Static:
+        index = np.flatnonzero(robot.pulley_radii > 0)
+        return cls(anchors=robot.anchors,
+                   attachments=robot.attachments if robot.is_rigid else None,
+                   index=index, axes=robot.pulley_axes[index], radii=robot.pulley_radii[index])
+
+
+def _geometry(st: _Static, p: np.ndarray, R: np.ndarray | None) -> CableGeometry:
+    anchors = st.anchors
+    if st.attachments is not None:
+        arms = moment_arms(st.attachments, R)
         if arms.ndim < p.ndim + 1:
             arms = np.broadcast_to(arms, (*p.shape[:-1], *arms.shape))
         points = p[..., None, :] + arms
@@ -159,16 +195,35 @@ def cable_geometry(robot: Robot, position: np.ndarray,
     vec = anchors - points
     lengths = np.linalg.norm(vec, axis=-1)
     unit = vec / lengths[..., None]
-    index = np.flatnonzero(robot.pulley_radii > 0)
     pc = None
-    if index.size:
-        pc = pulley_cables(anchors[index], robot.pulley_axes[index],
-                           robot.pulley_radii[index], points[..., index, :])
-        lengths[..., index] = pc.length
-        unit[..., index, :] = pc.unit_vectors
+    if st.index.size:
+        pc = pulley_cables(anchors[st.index], st.axes, st.radii, points[..., st.index, :])
+        lengths[..., st.index] = pc.length
+        unit[..., st.index, :] = pc.unit_vectors
     return CableGeometry(
         lengths=lengths, unit_vectors=unit, attachment_points=points, moment_arms=arms,
-        rotation=R, pulleys=pc, pulley_index=index, rigid=robot.is_rigid,
+        rotation=R, pulleys=pc, pulley_index=st.index, rigid=st.attachments is not None,
+    )
+
+
+def _concatenate(parts: list[CableGeometry]) -> CableGeometry:
+    """Join block results along the run axis."""
+
+    def cat(name: str, items: list) -> np.ndarray:
+        return np.concatenate([getattr(x, name) for x in items])
+
+    first = parts[0]
+    pc = None
+    if first.pulleys is not None:
+        blocks = [x.pulleys for x in parts]
+        pc = PulleyCables(**{
+            f.name: getattr(first.pulleys, f.name) if f.name in ("radius", "axes")
+            else cat(f.name, blocks) for f in fields(PulleyCables)})
+    return CableGeometry(
+        lengths=cat("lengths", parts), unit_vectors=cat("unit_vectors", parts),
+        attachment_points=cat("attachment_points", parts), moment_arms=cat("moment_arms", parts),
+        rotation=None if first.rotation is None else cat("rotation", parts),
+        pulleys=pc, pulley_index=first.pulley_index, rigid=first.rigid,
     )
 
 

@@ -155,22 +155,72 @@ def wrench_matrix(unit: np.ndarray, arms: np.ndarray) -> np.ndarray:
     ndarray, shape (dof, n) or (N, dof, n)
         dof = 3 (planar: ``F_x, F_y, M_z``) or 6 (spatial: ``F; M``).
     """
-    u = np.asarray(unit, dtype=float)
-    r = np.asarray(arms, dtype=float)
-    if u.shape[-1] == 2:
-        moment = cross2(r, u)[..., None]
+    u, r = np.broadcast_arrays(np.asarray(unit, dtype=float), np.asarray(arms, dtype=float))
+    d = u.shape[-1]
+    out = np.empty((*u.shape[:-2], 3 if d == 2 else 6, u.shape[-2]))
+    for k in range(d):
+        out[..., k, :] = u[..., k]
+    if d == 2:
+        out[..., 2, :] = r[..., 0] * u[..., 1] - r[..., 1] * u[..., 0]
     else:
-        moment = np.cross(r, u)
-    return np.swapaxes(np.concatenate([u, moment], axis=-1), -1, -2)
+        out[..., 3, :] = r[..., 1] * u[..., 2] - r[..., 2] * u[..., 1]
+        out[..., 4, :] = r[..., 2] * u[..., 0] - r[..., 0] * u[..., 2]
+        out[..., 5, :] = r[..., 0] * u[..., 1] - r[..., 1] * u[..., 0]
+    return out
+
+
+BLOCK = 1024
+"""Poses per block of the rigid wrench matrix over a run (the temporaries stay in cache)."""
 
 
 def rigid_wrench_matrix(anchors: np.ndarray, attachments: np.ndarray, p: np.ndarray,
                         R: np.ndarray | None = None) -> np.ndarray:
-    """Wrench matrix of a rigid platform, (dof, n) or (N, dof, n) (see :func:`wrench_matrix`)."""
-    arms = moment_arms(attachments, R)
-    v = np.asarray(anchors, dtype=float) - (np.asarray(p, dtype=float)[..., None, :] + arms)
-    u = v / np.linalg.norm(v, axis=-1, keepdims=True)
-    return wrench_matrix(u, arms)
+    """Wrench matrix of a rigid platform, (dof, n) or (N, dof, n) (see :func:`wrench_matrix`).
+
+    Runs are processed in blocks of :data:`BLOCK` poses.
+    """
+    a = np.asarray(anchors, dtype=float)
+    b = np.asarray(attachments, dtype=float)
+    p = np.asarray(p, dtype=float)
+    R = None if R is None else np.asarray(R, dtype=float)
+    lead = np.broadcast_shapes(p.shape[:-1], () if R is None else R.shape[:-2])
+    if len(lead) != 1 or lead[0] <= BLOCK:
+        arms = moment_arms(b, R)
+        v = a - (p[..., None, :] + arms)
+        return wrench_matrix(v / np.linalg.norm(v, axis=-1, keepdims=True), arms)
+    N = lead[0]
+    d = a.shape[-1]
+    P = np.broadcast_to(p, (N, d))
+    Rs = None if R is None else np.broadcast_to(R, (N, d, d))
+    out = np.empty((N, 3 if d == 2 else 6, a.shape[0]))
+    for s in range(0, N, BLOCK):
+        blk = slice(s, s + BLOCK)
+        _rigid_wrench_block(a, b, P[blk], None if Rs is None else Rs[blk], out[blk])
+    return out
+
+
+def _rigid_wrench_block(a: np.ndarray, b: np.ndarray, P: np.ndarray, R: np.ndarray | None,
+                        out: np.ndarray) -> None:
+    """``out[k] = W(P[k], R[k])`` computed in the (pose, coordinate, cable) layout."""
+    d = a.shape[-1]
+    if R is None:
+        arms = np.broadcast_to(b.T, (P.shape[0], d, b.shape[0]))
+    else:  # arms[k, j, i] = sum_m R[k, j, m] b[i, m]
+        arms = R[:, :, 0, None] * b[:, 0]
+        for m in range(1, d):
+            arms = arms + R[:, :, m, None] * b[:, m]
+    v = a.T - P[:, :, None] - arms
+    sq = v[:, 0] * v[:, 0]
+    for m in range(1, d):
+        sq += v[:, m] * v[:, m]
+    u = v / np.sqrt(sq)[:, None, :]
+    out[:, :d] = u
+    if d == 2:
+        out[:, 2] = arms[:, 0] * u[:, 1] - arms[:, 1] * u[:, 0]
+    else:
+        out[:, 3] = arms[:, 1] * u[:, 2] - arms[:, 2] * u[:, 1]
+        out[:, 4] = arms[:, 2] * u[:, 0] - arms[:, 0] * u[:, 2]
+        out[:, 5] = arms[:, 0] * u[:, 1] - arms[:, 1] * u[:, 0]
 
 
 def twist_jacobian(unit: np.ndarray, arms: np.ndarray) -> np.ndarray:
