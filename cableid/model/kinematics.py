@@ -108,7 +108,7 @@ def moment_arms(attachments: np.ndarray, R: np.ndarray | None = None) -> np.ndar
     b = np.asarray(attachments, dtype=float)
     if R is None:
         return b.copy()
-    return np.einsum("...jk,nk->...nj", np.asarray(R, dtype=float), b)
+    return np.matmul(b, np.swapaxes(np.asarray(R, dtype=float), -1, -2))
 
 
 def attachment_points(attachments: np.ndarray, p: np.ndarray,
