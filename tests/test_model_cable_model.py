@@ -249,7 +249,7 @@ def test_encoder_model_round_trip_and_derivatives(stem, seed):
     np.testing.assert_allclose(
         der.tension, (encoder_to_length(robot, pos, T + ht)
                       - encoder_to_length(robot, pos, T - ht)) / (2 * ht), atol=1e-10)
-    hp = 1e-3 if robot.has_spools else 1e-6
+    hp = 10.0  # lengths are quadratic (spools) or linear in the reading: central FD is exact
     np.testing.assert_allclose(
         der.position, (encoder_to_length(robot, pos + hp, T)
                        - encoder_to_length(robot, pos - hp, T)) / (2 * hp), rtol=1e-6)
@@ -265,12 +265,13 @@ def test_encoder_model_round_trip_and_derivatives(stem, seed):
                                       for s in robot.spools])
 
         np.testing.assert_allclose(der.spool_radius, fd(lambda s: spools(s, 0.0)),
-                                   rtol=1e-6)
+                                   rtol=1e-6, atol=8 * np.finfo(float).eps * np.max(geo_len) / h)
         hb = 1e-6  # the payout is linear in the buildup: no truncation error
         np.testing.assert_allclose(
             der.spool_buildup, (encoder_to_length(spools(0.0, hb), pos, T)
                                 - encoder_to_length(spools(0.0, -hb), pos, T)) / (2 * hb),
-            rtol=1e-5)
+            # rounding of the ~2 m lengths in the difference: eps * l / hb ~ 4e-10
+            rtol=1e-5, atol=8 * np.finfo(float).eps * np.max(geo_len) / hb)
 
 
 def test_without_tension_elastic_cables_are_unstretched():
