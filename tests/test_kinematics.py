@@ -182,26 +182,32 @@ def test_planar_rigid_wrench_matrix_by_hand():
     np.testing.assert_allclose(rigid_cable_lengths(anchors, att, p, R)[0], n1, rtol=1e-15)
 
 
-def test_rigid_with_zero_attachments_is_the_point_mass():
-    rng = np.random.default_rng(5)
-    anchors = np.array(THESIS_4_ACTUAL)
-    P = rng.uniform(-5, 5, (20, 2))
-    R = yaw_to_matrix(rng.uniform(-1, 1, 20))
-    zero = np.zeros((4, 2))
+def _rotation(d, angles):
+    return yaw_to_matrix(angles[0]) if d == 2 else so3_exp(angles)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), d=st.sampled_from([2, 3]), n=st.integers(3, 8))
+def test_rigid_with_zero_attachments_is_the_point_mass(seed, d, n):
+    """b = 0: whatever the orientation, the rigid functions are the point-mass ones, with zero
+    moment rows."""
+    rng = np.random.default_rng(seed)
+    anchors = rng.uniform(-10, 10, (n, d))
+    P = rng.uniform(-5, 5, (20, d))
+    k = 1 if d == 2 else 3
+    R = np.stack([_rotation(d, rng.uniform(-3, 3, k)) for _ in range(20)])
+    zero = np.zeros((n, d))
     np.testing.assert_array_equal(rigid_cable_vectors(anchors, zero, P, R),
                                   cable_vectors(anchors, P))
     np.testing.assert_array_equal(rigid_cable_lengths(anchors, zero, P, None),
                                   cable_lengths(anchors, P))
     W = rigid_wrench_matrix(anchors, zero, P, R)
-    np.testing.assert_array_equal(W[:, :2], structure_matrix(anchors, P))
-    np.testing.assert_array_equal(W[:, 2], 0.0)
-    Pd = rng.normal(size=(20, 2))
-    np.testing.assert_allclose(rigid_length_rates(anchors, zero, P, R, Pd, rng.normal(size=20)),
-                               length_rates(anchors, P, Pd), rtol=1e-13)
-
-
-def _rotation(d, angles):
-    return yaw_to_matrix(angles[0]) if d == 2 else so3_exp(angles)
+    np.testing.assert_allclose(W[:, :d], structure_matrix(anchors, P), rtol=1e-15, atol=1e-15)
+    np.testing.assert_array_equal(W[:, d:], 0.0)
+    Pd = rng.normal(size=(20, d))
+    om = rng.normal(size=20) if d == 2 else rng.normal(size=(20, 3))
+    np.testing.assert_allclose(rigid_length_rates(anchors, zero, P, R, Pd, om),
+                               length_rates(anchors, P, Pd), rtol=1e-12, atol=1e-12)
 
 
 @settings(max_examples=60, deadline=None)
