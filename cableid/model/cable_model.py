@@ -158,10 +158,13 @@ def cable_geometry(robot: Robot, position: np.ndarray,
     N, d = lead[0], robot.dimension
     P = np.broadcast_to(p, (N, d))
     Rs = None if R is None else np.broadcast_to(R, (N, d, d))
-    parts = [_geometry(static, P[s:s + GEOMETRY_BLOCK],
-                       None if Rs is None else Rs[s:s + GEOMETRY_BLOCK])
-             for s in range(0, N, GEOMETRY_BLOCK)]
-    return _concatenate(parts)
+    blocks = [slice(s, s + GEOMETRY_BLOCK) for s in range(0, N, GEOMETRY_BLOCK)]
+    part = _geometry(static, P[blocks[0]], None if Rs is None else Rs[blocks[0]])
+    out = _allocate(part, N, Rs)
+    _assign(out, part, blocks[0])
+    for blk in blocks[1:]:
+        _assign(out, _geometry(static, P[blk], None if Rs is None else Rs[blk]), blk)
+    return out
 
 
 @dataclass(frozen=True)
@@ -206,25 +209,34 @@ def _geometry(st: _Static, p: np.ndarray, R: np.ndarray | None) -> CableGeometry
     )
 
 
-def _concatenate(parts: list[CableGeometry]) -> CableGeometry:
-    """Join block results along the run axis."""
+_PER_POSE = ("lengths", "unit_vectors", "attachment_points", "moment_arms")
+_PULLEY_CONSTANT = ("radius", "axes")
 
-    def cat(name: str, items: list) -> np.ndarray:
-        return np.concatenate([getattr(x, name) for x in items])
 
-    first = parts[0]
+def _allocate(part: CableGeometry, N: int, R: np.ndarray | None) -> CableGeometry:
+    """Empty arrays for a run of ``N`` poses shaped like the block ``part``."""
+
+    def like(a: np.ndarray) -> np.ndarray:
+        return np.empty((N, *a.shape[1:]))
+
     pc = None
-    if first.pulleys is not None:
-        blocks = [x.pulleys for x in parts]
+    if part.pulleys is not None:
         pc = PulleyCables(**{
-            f.name: getattr(first.pulleys, f.name) if f.name in ("radius", "axes")
-            else cat(f.name, blocks) for f in fields(PulleyCables)})
+            f.name: getattr(part.pulleys, f.name) if f.name in _PULLEY_CONSTANT
+            else like(getattr(part.pulleys, f.name)) for f in fields(PulleyCables)})
     return CableGeometry(
-        lengths=cat("lengths", parts), unit_vectors=cat("unit_vectors", parts),
-        attachment_points=cat("attachment_points", parts), moment_arms=cat("moment_arms", parts),
-        rotation=None if first.rotation is None else cat("rotation", parts),
-        pulleys=pc, pulley_index=first.pulley_index, rigid=first.rigid,
+        **{name: like(getattr(part, name)) for name in _PER_POSE},
+        rotation=R, pulleys=pc, pulley_index=part.pulley_index, rigid=part.rigid,
     )
+
+
+def _assign(out: CableGeometry, part: CableGeometry, blk: slice) -> None:
+    for name in _PER_POSE:
+        getattr(out, name)[blk] = getattr(part, name)
+    if out.pulleys is not None and part.pulleys is not None:
+        for f in fields(PulleyCables):
+            if f.name not in _PULLEY_CONSTANT:
+                getattr(out.pulleys, f.name)[blk] = getattr(part.pulleys, f.name)
 
 
 def cable_model_lengths(robot: Robot, position: np.ndarray,
