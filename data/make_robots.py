@@ -17,12 +17,12 @@
   anchors are 3-5 cm off, the attachments 5 mm, the offsets guessed as zero.
 - ``planar4_rigid_actual.toml`` / ``planar4_rigid_nominal.toml``: a planar 4-cable rigid
   platform (0.3 m x 0.2 m, 3 kg) in a vertical 3 m x 2 m frame, gravity [0, -9.81], the upper and
-  the lower pair of cables crossed; 5-200 N; nominal anchors 1-3 cm off, attachments 5 mm.
+  the lower pair of cables crossed; 5-200 N; nominal anchors 1.8-2.8 cm off, attachments 5 mm.
 - ``hangprinter4_actual.toml`` / ``hangprinter4_nominal.toml``: a Hangprinter-like spatial
   point-mass robot: three low anchors A, B, C on a ~3 m triangle, D 2.45 m above the origin (the
   home position, where the encoders are zeroed), 1.2 kg, spools with line buildup, 2:1 (A, B,
   C) and 4:1 (D) pulley blocks, 12.75:1 gearing, 8192-count encoders; the nominal file has
-  anchors 2-5 cm off (anchor C 75.5 mm below home, known exactly), priors for what is
+  anchors 3.4-4.4 cm off (anchor C 75.5 mm below home, known exactly), priors for what is
   tape-measured, and the spools' radius and buildup to identify.
 - ``spatial4_pulleys_elastic_actual.toml`` / ``..._nominal.toml``: a suspended spatial
   point-mass robot with four masts on a 12 m x 10 m site, 7 m high, pulleys of radius 25-50 mm
@@ -97,7 +97,7 @@ RIGID8_ANCHOR_ERROR = [
     [-0.023, -0.020, 0.027], [0.031, 0.012, -0.022], [-0.018, -0.030, 0.016],
     [0.024, -0.021, -0.025], [-0.027, 0.022, 0.019],
 ]
-"""Nominal minus actual anchors [m] (norms 3.4-4.2 cm)."""
+"""Nominal minus actual anchors [m] (norms 3.6-4.1 cm)."""
 RIGID8_ATTACHMENT_ERROR = [
     [0.003, -0.003, 0.002], [-0.003, 0.002, -0.003], [0.002, 0.003, 0.003],
     [-0.003, -0.003, -0.002], [0.003, 0.002, -0.003], [-0.002, -0.003, 0.003],
