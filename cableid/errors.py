@@ -53,8 +53,17 @@ class InfeasibleTensionError(CableidError, ValueError):
     """No tension vector within the bounds produces the requested wrench."""
 
 
+class TensionInputError(CableidError, ValueError):
+    """Invalid input to a tension distribution: array shapes, bounds or method."""
+
+
 class SimulationError(CableidError, RuntimeError):
-    """The simulation could not be run (diverged, invalid set-up)."""
+    """The simulation could not be run (diverged, integration failed)."""
+
+
+class SimulationInputError(SimulationError, ValueError):
+    """Invalid simulation set-up: duration, step, target, trajectory, sensors, robots that do
+    not match."""
 
 
 class PipelineError(CableidError, ValueError):
@@ -108,6 +117,8 @@ __all__ = [
     "PipelineError",
     "RobotFileError",
     "SimulationError",
+    "SimulationInputError",
+    "TensionInputError",
     "TopicMapError",
     "WorkspaceError",
 ]

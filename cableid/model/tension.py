@@ -41,6 +41,7 @@ from typing import Literal
 import numpy as np
 import pandas as pd
 
+from cableid.errors import TensionInputError
 from cableid.model.kinematics import cable_vectors
 
 Method = Literal["closed_form", "improved", "qp", "min_norm"]
@@ -59,9 +60,10 @@ def _planar_vectors(anchors: np.ndarray, p: np.ndarray, n: int) -> tuple[np.ndar
     anchors = np.asarray(anchors, dtype=float)
     p = np.atleast_2d(np.asarray(p, dtype=float))
     if anchors.shape[-2:] != (n, 2):
-        raise ValueError(f"anchors must have shape ({n}, 2) or (N, {n}, 2), got {anchors.shape}")
+        raise TensionInputError(
+            f"anchors must have shape ({n}, 2) or (N, {n}, 2), got {anchors.shape}")
     if p.shape[-1] != 2:
-        raise ValueError(f"p must have shape (2,) or (N, 2), got {p.shape}")
+        raise TensionInputError(f"p must have shape (2,) or (N, 2), got {p.shape}")
     b = cable_vectors(anchors, p) if anchors.ndim == 2 else anchors - p[..., None, :]
     return b, np.linalg.norm(b, axis=-1)
 
@@ -231,14 +233,16 @@ def _prepare(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
     A = np.asarray(A, dtype=float)
     if A.ndim not in (2, 3):
-        raise ValueError(f"A must have shape (d, n) or (N, d, n), got {A.shape}")
+        raise TensionInputError(f"A must have shape (d, n) or (N, d, n), got {A.shape}")
     single = A.ndim == 2
     d, n = A.shape[-2:]
     if n < d:
-        raise ValueError(f"A must have at least as many cables as dimensions, got shape {A.shape}")
+        raise TensionInputError(
+            f"A must have at least as many cables as dimensions, got shape {A.shape}")
     w = np.asarray(wrench, dtype=float)
     if w.shape[-1:] != (d,):
-        raise ValueError(f"wrench must have shape (d,) or (N, d) with d = {d}, got {w.shape}")
+        raise TensionInputError(
+            f"wrench must have shape (d,) or (N, d) with d = {d}, got {w.shape}")
     single = single and w.ndim == 1
     A3 = A if A.ndim == 3 else A[None]
     w2 = np.atleast_2d(w)
@@ -248,9 +252,9 @@ def _prepare(
     lo = np.broadcast_to(np.asarray(tmin, dtype=float), (N, n))
     hi = np.broadcast_to(np.asarray(tmax, dtype=float), (N, n))
     if np.any(lo > hi):
-        raise ValueError("tmin must not exceed tmax")
+        raise TensionInputError("tmin must not exceed tmax")
     if not np.all(np.isfinite(lo)):
-        raise ValueError("tmin must be finite")
+        raise TensionInputError("tmin must be finite")
     return A3, w2, lo, hi, single
 
 
@@ -621,11 +625,11 @@ def distribute(
 
     Raises
     ------
-    ValueError
-        On inconsistent shapes, ``tmin > tmax`` or an unknown method.
+    TensionInputError
+        On inconsistent shapes, ``tmin > tmax`` or an unknown method (a ``ValueError``).
     """
     if method not in _METHODS:
-        raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
+        raise TensionInputError(f"method must be one of {_METHODS}, got {method!r}")
     if (
         isinstance(reference, str)
         and reference in ("mid", "zero")
@@ -649,7 +653,8 @@ def distribute(
         elif reference == "zero":
             ref = np.zeros((N, n))
         else:
-            raise ValueError(f"reference must be 'mid', 'zero' or an array, got {reference!r}")
+            raise TensionInputError(
+                f"reference must be 'mid', 'zero' or an array, got {reference!r}")
     else:
         ref = np.array(np.broadcast_to(np.asarray(reference, dtype=float), (N, n)))
     if N > _CHUNK:
