@@ -74,9 +74,11 @@ def test_internal_tensions_match_foundation_homogeneous_solutions():
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.floats(-5, 5), st.floats(-5, 5), st.sampled_from(["thesis", "closed_form"]),
+@given(st.floats(-12, 12), st.floats(-12, 12), st.sampled_from(["thesis", "closed_form"]),
        st.booleans(), st.floats(0.9, 1.1))
 def test_internal_tensions_lie_in_the_models_nullspace(x, y, method, four, lscale):
+    # A^ tau_0 = 0 at any pose of the frame (|p| <= 12 m stays > 1 m from every anchor), also
+    # where tau_0 is not positive
     anchors = np.array(THESIS_4_INITIAL if four else THESIS_3_INITIAL)
     p = np.array([x, y])
     b = anchors - p
@@ -84,7 +86,44 @@ def test_internal_tensions_lie_in_the_models_nullspace(x, y, method, four, lscal
     t0 = internal_tensions(anchors, p, Gains(tau0=method), 50, 2000, lengths)
     A = (b / lengths[:, None]).T
     assert np.abs(A @ t0).max() <= 1e-9 * np.abs(t0).max()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0, 1), st.floats(0, 1), st.sampled_from(["thesis", "closed_form"]),
+       st.booleans(), st.floats(0.9, 1.1))
+def test_internal_tensions_are_positive_inside_the_anchor_triangle(u, v, method, actual,
+                                                                  lscale):
+    # 3 cables: inside the triangle the b_j x b_k of eq. 3.5 share one sign and the nullspace
+    # is spanned by a positive vector, so both methods pull on every cable. The pose is drawn
+    # by barycentric weights >= 0.01 (inside, 1 % of the way from the edges at least).
+    anchors = np.array(THESIS_3_ACTUAL if actual else THESIS_3_INITIAL)
+    if u + v > 1:
+        u, v = 1 - u, 1 - v
+    w = 0.01 + 0.97 * np.array([u, v, 1 - u - v])
+    p = w @ anchors
+    lengths = np.linalg.norm(anchors - p, axis=1) * lscale
+    t0 = internal_tensions(anchors, p, Gains(tau0=method), 200, 2000, lengths)
     assert np.all(t0 > 0)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.floats(0, 1), st.sampled_from(["thesis", "closed_form"]), st.booleans())
+def test_four_cable_internal_tensions_are_positive_on_the_thesis_path(s, method, actual):
+    # 4 cables: eq. 3.9 (alpha1 = alpha2) is positive only in part of the anchor hull, so the
+    # claim is for the thesis' task, the straight path from the origin to (6, -10)
+    anchors = np.array(THESIS_4_ACTUAL if actual else THESIS_4_INITIAL)
+    t0 = internal_tensions(anchors, s * np.array([6.0, -10.0]), Gains(tau0=method), 50, 2000)
+    assert np.all(t0 > 0)
+
+
+def test_four_cable_thesis_internal_tensions_push_somewhere_inside_the_hull():
+    # 2 m inside the hull of Table 4.3's initial anchors eq. 3.9 asks cable 4 to push with
+    # ~740 N, where the closed form still pulls on every cable: the simulator refuses such a
+    # start and clips to tension_min during a run
+    anchors, p = np.array(THESIS_4_INITIAL), np.array([13.0, -3.5])
+    t0 = internal_tensions(anchors, p, Gains(tau0="thesis"), 50, 2000)
+    assert t0[3] < -700 and np.all(t0[:3] > 0)
+    assert np.all(internal_tensions(anchors, p, Gains(tau0="closed_form"), 50, 2000) > 0)
 
 
 @settings(max_examples=40, deadline=None)
