@@ -43,7 +43,8 @@ from cableid.identification.models import (  # noqa: E402
 )
 from cableid.identification.result import nominal_theta  # noqa: E402
 from cableid.model.robot import StribeckFriction  # noqa: E402
-from cableid.simulation.synthetic import Noise, synthetic_run, trajectory_states  # noqa: E402
+from cableid.simulation.sensors import SensorNoise  # noqa: E402
+from cableid.simulation.synthetic import synthetic_run, trajectory_states  # noqa: E402
 
 FR = StribeckFriction(static_neg=-3.0, coulomb_neg=-5.0, static_pos=3.0, coulomb_pos=5.0,
                       viscous=20.0, stribeck_velocity_1=0.01, stribeck_velocity_2=0.05,
@@ -76,7 +77,7 @@ def robots():
     return out
 
 
-def crb(truth, run, noise: Noise, duration: float, force: bool = True) -> np.ndarray:
+def crb(truth, run, noise: SensorNoise, duration: float, force: bool = True) -> np.ndarray:
     """Cramer-Rao bound (covariance) of anchors and offsets for the run's sampling.
 
     Every camera sample ``k`` measures the platform position ``p_k`` (camera noise), the cable
@@ -93,7 +94,7 @@ def crb(truth, run, noise: Noise, duration: float, force: bool = True) -> np.nda
     p, _, a = trajectory_states(truth, run.pose_t, duration=duration, seed=0)
     N = p.shape[0]
     u, _ = cable_units(truth.anchors, p)
-    sp, se = noise.pose, noise.encoder * np.sqrt(2 / 3)
+    sp, se = noise.pose, noise.length * np.sqrt(2 / 3)
     # rows: camera (d), lengths (n), force (d); columns: theta (P) and p_k (d)
     A = [np.zeros((N, d, P))]
     B = [np.broadcast_to(np.eye(d) / sp, (N, d, d))]
@@ -130,8 +131,8 @@ def accuracy(seeds: int) -> dict:
     print("== accuracy near the physical limit (joint fit, 60 s runs, "
           f"{seeds} seeds per noise level)")
     out = {}
-    levels = [Noise(pose=1e-3, tension=1.0), Noise(pose=2e-3, tension=2.0),
-              Noise(pose=0.5e-3, tension=0.5)]
+    levels = [SensorNoise(pose=1e-3, tension=1.0), SensorNoise(pose=2e-3, tension=2.0),
+              SensorNoise(pose=0.5e-3, tension=0.5)]
     pick = [int(a) for a in os.environ.get("BENCH_ROBOTS", "0,1,2,3").split(",")]
     for label, truth, nominal in [r for k, r in enumerate(robots()) if k in pick]:
         rows = []

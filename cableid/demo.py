@@ -58,9 +58,13 @@ def main(argv: list[str] | None = None) -> int:
 
     from cableid.errors import CableidError
     from cableid.pipeline import run_pipeline
+    from cableid.simulation import warm_up
 
     out = args.out / "demo"
     try:
+        # compile the closed-loop simulator here, once and announced (first use: about a
+        # minute), rather than silently in every worker at the same time
+        warm_up(progress=not args.quiet)
         batch = run_pipeline(args.pipeline, out, executor=args.executor, workers=args.workers,
                              progress=not args.quiet)
     except CableidError as err:

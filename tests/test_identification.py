@@ -33,7 +33,8 @@ from cableid.identification.smoothing import (
     steady_state_smooth,
 )
 from cableid.model.robot import StribeckFriction
-from cableid.simulation.synthetic import NO_NOISE, Noise, synthetic_run, trajectory_states
+from cableid.simulation.sensors import SensorNoise
+from cableid.simulation.synthetic import synthetic_run, trajectory_states
 
 FR = StribeckFriction(static_neg=-3.0, coulomb_neg=-5.0, static_pos=3.0, coulomb_pos=5.0,
                       viscous=20.0, stribeck_velocity_1=0.01, stribeck_velocity_2=0.05,
@@ -302,7 +303,7 @@ def test_recursive_methods_converge(robot4, method):
 
 
 def test_ukf_interface_matches_update_loop(robot3):
-    run = synthetic_run(robot3, duration=5.0, seed=1, noise=Noise(outlier_fraction=0.0),
+    run = synthetic_run(robot3, duration=5.0, seed=1, noise=SensorNoise(outlier_fraction=0.0),
                         cable_rate=100.0)
     lay = Layout(robot3.cable_names, 2)
     x0 = lay.pack(np.array(THESIS_3_INITIAL), np.zeros(3))
@@ -379,7 +380,7 @@ def test_bad_method_and_cable_names(robot3):
 
 def test_noise_free_run_gives_exact_anchors(robot4):
     truth = robot4.with_length_offsets(np.array([0.3, -0.2, 0.5, 0.1]))
-    run = synthetic_run(truth, duration=10.0, noise=NO_NOISE, cable_rate=100.0,
+    run = synthetic_run(truth, duration=10.0, noise=SensorNoise.ideal(), cable_rate=100.0,
                         tension=False, command=False)
     res = identify(run, robot4.with_anchors(np.array(THESIS_4_INITIAL)))
     assert np.allclose(res.robot.anchors, truth.anchors, atol=1e-6)
@@ -394,7 +395,7 @@ def test_identification_is_frame_invariant(dx, dy, seed):
     shift = np.array([dx * 10, dy * 10])
     moved = base.with_anchors(base.anchors + shift)
     kw = dict(duration=4.0, seed=seed, cable_rate=100.0, pose_rate=50.0, tension=False,
-              command=False, noise=Noise(outlier_fraction=0.0))
+              command=False, noise=SensorNoise(outlier_fraction=0.0))
     r1 = identify(synthetic_run(base, **kw), base, history_points=0)
     r2 = identify(synthetic_run(moved, **kw), moved, history_points=0)
     assert np.allclose(r2.robot.anchors - shift, r1.robot.anchors, atol=2e-5)

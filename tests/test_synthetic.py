@@ -12,14 +12,9 @@ from cableid.errors import InfeasibleTensionError
 from cableid.model.friction import stribeck_force
 from cableid.model.kinematics import cable_lengths, length_rates, wrench
 from cableid.model.robot import StribeckFriction
-from cableid.simulation.synthetic import (
-    NO_NOISE,
-    Noise,
-    realising_tensions,
-    synthetic_run,
-    trajectory_states,
-    workspace_centre,
-)
+from cableid.simulation.sensors import SensorNoise
+from cableid.simulation.synthetic import realising_tensions, synthetic_run, trajectory_states
+from cableid.simulation.trajectories import workspace_centre
 
 FR = StribeckFriction(static_neg=-3.0, coulomb_neg=-5.0, static_pos=3.0, coulomb_pos=5.0,
                       viscous=20.0, stribeck_velocity_1=0.01, stribeck_velocity_2=0.05,
@@ -44,7 +39,7 @@ def test_trajectory_derivatives_match_finite_differences(robot4, traj):
 def test_noise_free_run_holds_the_truth(robot4):
     truth = robot4.with_length_offsets(np.array([0.3, -0.2, 0.5, 0.1]))
     truth = truth.with_friction([FR] * 4)
-    run = synthetic_run(truth, duration=10.0, noise=NO_NOISE, cable_rate=200.0)
+    run = synthetic_run(truth, duration=10.0, noise=SensorNoise.ideal(), cable_rate=200.0)
     # regular stamps, time 0 at the first sample, epoch t0
     assert run.pose_t[0] == 0.0 and np.allclose(np.diff(run.pose_t), 0.01)
     assert run.t0_ns > 1_700_000_000 * 10**9
@@ -62,7 +57,7 @@ def test_noise_free_run_holds_the_truth(robot4):
 
 
 def test_noise_levels_and_outliers(robot3):
-    noise = Noise(pose=2e-3, tension=1.5, encoder=2e-5, outlier_fraction=0.02,
+    noise = SensorNoise(pose=2e-3, tension=1.5, length=2e-5, outlier_fraction=0.02,
                   outlier_size=0.05, jitter=0.0)
     run = synthetic_run(robot3, duration=20.0, noise=noise, seed=4, friction=False)
     p, _, _ = trajectory_states(robot3, run.pose_t, duration=20.0)
@@ -96,3 +91,28 @@ def test_realising_tensions_property(x, y, ax, ay):
     tau = realising_tensions(robot, p, acc)
     assert np.allclose(wrench(robot.anchors, p, tau), robot.mass * acc, atol=1e-8)
     assert np.all(tau >= 50.0) and np.all(tau <= 2000.0)
+
+
+def test_one_sensor_type_latency_and_dropouts(robot3):
+    # the closed loop's sensor options act on synthetic runs too: the stamped pose is the true
+    # one 30 ms earlier, and 20 % of the messages of each stream are lost
+    sens = SensorNoise.ideal().replace(pose_latency=0.03, dropout=0.2)
+    run = synthetic_run(robot3, duration=20.0, noise=sens, seed=5, cable_rate=200.0)
+    p, _, _ = trajectory_states(robot3, run.pose_t - 0.03, duration=20.0)
+    np.testing.assert_allclose(run.pose[run.pose_t >= 0.03], p[run.pose_t >= 0.03], atol=1e-12)
+    assert 0.75 * 2001 < run.pose_t.size < 0.85 * 2001
+    assert 0.75 * 4001 < run.cable_t.size < 0.85 * 4001
+    assert run.command_t is not None and run.command_t.size != run.cable_t.size
+
+
+def test_bad_runs_raise_cableid_errors(robot3):
+    from cableid.errors import SimulationInputError
+
+    with pytest.raises(SimulationInputError, match="duration"):
+        synthetic_run(robot3, duration=0.0)
+    with pytest.raises(SimulationInputError, match="cable_rate"):
+        synthetic_run(robot3, duration=1.0, cable_rate=-1.0)
+    with pytest.raises(SimulationInputError, match="trajectory must be one of"):
+        synthetic_run(robot3, duration=1.0, trajectory="circle")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="outlier_fraction"):  # also a ValueError
+        SensorNoise(outlier_fraction=1.0)

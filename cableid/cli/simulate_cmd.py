@@ -42,6 +42,7 @@ def simulate(
         encoding=encoding,
         plot=plot,
         echo=not quiet,
+        progress=True,
     )
 
 

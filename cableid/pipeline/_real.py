@@ -22,7 +22,6 @@ validate
 
 from __future__ import annotations
 
-import inspect
 import math
 from typing import TYPE_CHECKING, Any
 
@@ -54,7 +53,8 @@ def simulate_step(ctx: RunContext, encoding: str | None = None) -> None:
         return
     assert inp.simulate is not None  # noqa: S101 - guaranteed by InputSpec.kind
     from cableid.io import write_run
-    from cableid.simulation.synthetic import Noise, synthetic_run
+    from cableid.simulation.sensors import SensorNoise
+    from cableid.simulation.synthetic import synthetic_run
 
     sim = inp.simulate
     kwargs: dict[str, Any] = dict(sim.extra)
@@ -63,7 +63,7 @@ def simulate_step(ctx: RunContext, encoding: str | None = None) -> None:
         if not isinstance(noise, dict):
             raise PipelineError(f"input {inp.name!r}: simulate.noise must be a table")
         try:
-            kwargs["noise"] = Noise(**noise)
+            kwargs["noise"] = SensorNoise(**noise)
         except (TypeError, ValueError) as err:
             raise PipelineError(f"input {inp.name!r}: simulate.noise: {err}") from None
     truth = ctx.truth()
@@ -240,7 +240,7 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
                   plot: bool = True, **options: Any) -> None:
     """Closed-loop validation: the truth plant with the nominal and the calibrated model.
 
-    Runs :func:`cableid.simulation.validate_calibration` and records its results as metrics.
+    Runs :func:`cableid.simulation.validate` and records its results as metrics.
 
     The controller (PID by default, which cannot adapt, so a model error shows as an offset)
     believes first the nominal robot, then the calibrated one; both runs use the same plant,
@@ -260,7 +260,7 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
         ``compensation``, ``friction_estimation``, ``start`` ...); a ``gains`` table becomes
         :class:`cableid.simulation.controllers.Gains`.
     """
-    from cableid.simulation import simulate
+    from cableid.simulation import validate
 
     truth = ctx.truth()
     if truth is None:
@@ -280,24 +280,14 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
             raise PipelineError(f"step 'validate': gains: {err}") from None
     if target is not None:
         kwargs["target"] = np.asarray(target, dtype=float)
-    if "seed" in inspect.signature(simulate).parameters:
-        kwargs.setdefault("seed", ctx.task.seed)
+    kwargs.setdefault("seed", ctx.task.seed)
     summaries: dict[str, dict[str, Any]] = {}
     traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     paths: dict[str, np.ndarray] = {}
-    try:
-        from cableid.simulation import validate_calibration
-    except ImportError:  # older simulator without it: the same two runs, done here
-        def validate_calibration(plant, nominal, calibrated, controller, estimator, **kw):  # type: ignore[no-untyped-def]
-            from types import SimpleNamespace
-
-            return SimpleNamespace(
-                nominal=simulate(plant, nominal, controller, estimator, **kw),
-                calibrated=simulate(plant, calibrated, controller, estimator, **kw))
-    val = validate_calibration(truth, models["nominal"], models["calibrated"], controller,
-                               estimator, duration=duration, **kwargs)
+    val = validate(truth, models["nominal"], models["calibrated"], controller=controller,
+                   estimator=estimator, duration=duration, **kwargs)
     for label, res in (("nominal", val.nominal), ("calibrated", val.calibrated)):
-        summary = {k: v for k, v in res.summary().items() if k != "wall_time_s"}
+        summary = {k: v for k, v in res.summary.items() if k != "wall_time_s"}
         summaries[label] = summary
         for k, v in summary.items():
             if k in _NOT_RESULTS:

@@ -17,6 +17,9 @@ Per evaluation the kernel also writes the algebraic signals into ``alg``::
     command u (n) | actual tension (n) | friction (n) | length (n) | length rate (n) |
     acceleration (d) | slack count, saturation count (2) | desired p (d)
 
+Both layouts are defined once, by :func:`state_offsets` and :func:`alg_offsets` (compiled
+inline, so the offsets fold to constants); Python code reads them through :class:`Layout`.
+
 Parameters are passed as plain float arrays (layout in the ``C_*``, ``E_*`` constants) so
 that numba compiles one kernel for every configuration; with ``numba`` missing the same code
 runs as (slow) Python.
@@ -25,9 +28,17 @@ runs as (slow) Python.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from cableid.simulation.trajectories import (
+    TR_EXCITATION,
+    TR_MULTISINE,
+    TR_SETPOINT,
+    TR_SPIRAL,
+)
 
 try:  # numba is a dependency; fall back to plain Python if it is unavailable
     from numba import njit, prange
@@ -47,8 +58,7 @@ EST_NONE, EST_RLS, EST_GRADIENT, EST_KALMAN = 0, 1, 2, 3
 TAU0_THESIS3, TAU0_THESIS4, TAU0_CLOSED_FORM = 0, 1, 2
 # plant friction models
 FR_NONE, FR_COULOMB_VISCOUS, FR_STRIBECK, FR_DAHL, FR_LUGRE = 0, 1, 2, 3, 4
-# trajectory kinds
-TR_SETPOINT, TR_EXCITATION, TR_MULTISINE, TR_STOPGO = 0, 1, 2, 3
+# trajectory kinds: TR_* of cableid.simulation.trajectories
 
 # layout of the controller array ``ctl``
 C_KIND, C_KP, C_KV, C_KI, C_LAM, C_K1, C_EPS, C_KB, C_TAU0, C_ALPHA, C_ALPHA1, C_ALPHA2 = range(12)
@@ -62,7 +72,6 @@ N_EST = 13
 G_MASS, G_G = 0, 1
 N_GEO = 4
 N_FRP = 10  # parameters per cable of the plant friction model
-N_ALG_FIXED = 2
 
 
 def _runtime_switch() -> dict[str, bool]:
@@ -75,15 +84,108 @@ def _runtime_switch() -> dict[str, bool]:
     return {"_nrt": False} if hasattr(CPUTargetOptions, "_nrt") else {}
 
 
+def needs_compiling(dispatcher: Any, args: tuple[Any, ...]) -> bool:
+    """Whether ``dispatcher(*args)`` will compile: not in memory and not in numba's cache.
+
+    Reads numba's cache index (``__pycache__/*.nbi``) as its own loader does, through numba
+    internals (``_cache``, ``_index_key``): cheap, and False when they are not there (no
+    numba, or a numba that moved them) rather than a guess.
+    """
+    try:
+        sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+        if sig in dispatcher.overloads:
+            return False
+        cache = dispatcher._cache
+        index = cache._cache_file._load_index()
+        return cache._index_key(sig, dispatcher.targetctx.codegen()) not in index
+    except Exception:  # noqa: BLE001 - private numba API; no notice rather than a crash
+        return False
+
+
 # compiled without numba's runtime (no allocation, no reference counting; see "how the hot path
 # is kept cheap" below)
 _HOT: dict[str, Any] = {"cache": True, "error_model": "numpy", **_runtime_switch()}
 _INLINE: dict[str, Any] = {"cache": True, "error_model": "numpy", "inline": "always"}
 
 
-def state_size(n: int, d: int) -> int:
-    """Length of the augmented state for ``n`` cables in ``d`` dimensions."""
-    return 3 * d + n * d + n * n + n + 5 * n + 25 * n
+@njit(**_INLINE)
+def state_offsets(n, d):
+    """Offsets of the blocks of the augmented state ``X`` (the one definition of its layout).
+
+    Returns ``(p, v, e_int, anchors, anchor_cov, friction_state, friction_theta,
+    friction_cov, size)``: position (d), velocity (d), integral of the error (d), anchor
+    estimates (n*d, cable-major), anchor covariance (n*n), dynamic-friction states (n),
+    friction estimates (n*5), friction covariances (n*25), and the length of ``X``.
+    """
+    ia = 3 * d
+    iP = ia + n * d
+    iz = iP + n * n
+    iF = iz + n
+    iPF = iF + 5 * n
+    return 0, d, 2 * d, ia, iP, iz, iF, iPF, iPF + 25 * n
+
+
+@njit(**_INLINE)
+def alg_offsets(n, d):
+    """Offsets of the algebraic-signal vector ``alg`` (the one definition of its layout).
+
+    Returns ``(command, tension, friction, length, length_rate, acceleration, slack,
+    saturated, p_des, size)``: blocks of n (cables) and d (axes), two counts, and the length.
+    """
+    return (0, n, 2 * n, 3 * n, 4 * n, 5 * n, 5 * n + d, 5 * n + d + 1, 5 * n + d + 2,
+            5 * n + 2 * d + 2)
+
+
+def _python(f: Any) -> Any:
+    """The Python function behind a numba dispatcher (itself without numba)."""
+    return getattr(f, "py_func", f)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where every signal lives in the augmented state ``X`` and in ``alg``, for ``n`` cables in
+    ``d`` dimensions (slices into a row of the history; from :func:`state_offsets` and
+    :func:`alg_offsets`).
+
+    ``size`` is the length of ``X``, ``active`` that of the prefix that evolves without the
+    friction estimator, ``alg_size`` the length of ``alg``.
+    """
+
+    n: int
+    d: int
+    p: slice
+    v: slice
+    e_int: slice
+    anchors: slice
+    anchor_cov: slice
+    friction_state: slice
+    friction_theta: slice
+    friction_cov: slice
+    size: int
+    active: int
+    command: slice
+    tension: slice
+    friction: slice
+    length: slice
+    length_rate: slice
+    acceleration: slice
+    slack: int
+    saturated: int
+    p_des: slice
+    alg_size: int
+
+    @classmethod
+    def of(cls, n: int, d: int) -> Layout:
+        """The layout of an ``n``-cable robot in ``d`` dimensions."""
+        ip, iv, ie, ia, iP, iz, iF, iPF, nx = _python(state_offsets)(n, d)
+        ac, at, af, al, ar, aa, asl, asa, apd, na = _python(alg_offsets)(n, d)
+        return cls(n=n, d=d, p=slice(ip, iv), v=slice(iv, ie), e_int=slice(ie, ia),
+                   anchors=slice(ia, iP), anchor_cov=slice(iP, iz),
+                   friction_state=slice(iz, iF), friction_theta=slice(iF, iPF),
+                   friction_cov=slice(iPF, nx), size=nx, active=iF, command=slice(ac, at),
+                   tension=slice(at, af), friction=slice(af, al), length=slice(al, ar),
+                   length_rate=slice(ar, aa), acceleration=slice(aa, asl), slack=asl,
+                   saturated=asa, p_des=slice(apd, na), alg_size=na)
 
 
 @njit(cache=True, error_model="numpy")
@@ -91,7 +193,7 @@ def active_size(nx, n, d, est):
     """Length of the state prefix that evolves (friction-estimator states only when used)."""
     if est[E_FEST] > 0.5:
         return nx
-    return 3 * d + n * d + n * n + n
+    return state_offsets(n, d)[6]
 
 
 # ---- how the hot path is kept cheap ----------------------------------------------------------
@@ -137,11 +239,6 @@ def ws_size(n, d):
     return 12 * d + 2 * d * d + 3 * n * d + 11 * n + 16
 
 
-def alg_size(n: int, d: int) -> int:
-    """Length of the algebraic-signal vector."""
-    return 5 * n + 2 * d + N_ALG_FIXED
-
-
 @njit(**_INLINE)
 def _traj(t, kind, tp, wp, d, out, o):
     """Desired position, velocity and acceleration at time ``t`` (thesis 3.38 and others).
@@ -159,7 +256,10 @@ def _traj(t, kind, tp, wp, d, out, o):
 
 @njit(**_HOT)
 def _traj_moving(t, kind, tp, wp, d, out, o):
-    """:func:`_traj` for the moving references (excitation, multi-sine, stop-and-go)."""
+    """:func:`_traj` for the moving references (excitation, spiral, multi-sine, stop-and-go).
+
+    The maths of :mod:`cableid.simulation.trajectories` (``evaluate``), compiled.
+    """
     op = o
     ov = o + d
     oa = o + 2 * d
@@ -181,8 +281,33 @@ def _traj_moving(t, kind, tp, wp, d, out, o):
         out[oa + 1] = 2.0 * c * w * cw - c * t * w * w * sw
         if d == 3:
             out[op + 2] = tp[4]
+    elif kind == TR_SPIRAL:
+        # tp = [R, w, ws, h, wz, centre(d)]: r = R (0.15 + 0.85 (1 - cos ws t) / 2)
+        R = tp[0]
+        w = tp[1]
+        ws = tp[2]
+        cs = math.cos(ws * t)
+        ss = math.sin(ws * t)
+        r = R * (0.15 + 0.85 * 0.5 * (1.0 - cs))
+        dr = R * (0.85 * 0.5 * ws * ss)
+        ddr = R * (0.85 * 0.5 * ws * ws * cs)
+        c = math.cos(w * t)
+        sn = math.sin(w * t)
+        out[op] = tp[5] + r * c
+        out[op + 1] = tp[6] + r * sn
+        out[ov] = dr * c - r * w * sn
+        out[ov + 1] = dr * sn + r * w * c
+        out[oa] = ddr * c - 2.0 * dr * w * sn - r * w * w * c
+        out[oa + 1] = ddr * sn + 2.0 * dr * w * c - r * w * w * sn
+        if d == 3:
+            h = tp[3]
+            wz = tp[4]
+            out[op + 2] = tp[7] + h * math.sin(wz * t)
+            out[ov + 2] = h * wz * math.cos(wz * t)
+            out[oa + 2] = -h * wz * wz * math.sin(wz * t)
     elif kind == TR_MULTISINE:
-        # tp = [ramp, K, centre(d), then K rows of (omega, amp(d), phase(d))]
+        # tp = [ramp, K, centre(d), then K rows of (omega, amp(d), phase(d))]; ramp 0: no
+        # fade-in and the sines unshifted
         ramp = tp[0]
         nk = int(tp[1])
         m0 = 0.0
@@ -206,7 +331,8 @@ def _traj_moving(t, kind, tp, wp, d, out, o):
                 ph = tp[base + 1 + d + j]
                 sv = math.sin(om * t + ph)
                 cv = math.cos(om * t + ph)
-                s0 += amp * (sv - math.sin(ph))
+                sh = math.sin(ph) if ramp > 0.0 else 0.0
+                s0 += amp * (sv - sh)
                 s1 += amp * om * cv
                 s2 += -amp * om * om * sv
             out[op + j] = tp[2 + j] + m0 * s0
@@ -473,14 +599,7 @@ def _deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tm
 
     Intermediate vectors live in ``W`` at the offsets of :func:`_ws_offsets` (no views).
     """
-    ip = 0
-    iv = d
-    ie = 2 * d
-    ia = 3 * d
-    iP = ia + n * d
-    iz = iP + n * n
-    iF = iz + n
-    iPF = iF + 5 * n
+    ip, iv, ie, ia, iP, iz, iF, iPF, _ = state_offsets(n, d)
     (o_traj, o_pm, o_vm, o_e, o_ed, o_f, o_y, o_acc, o_m, o_ut, o_r, o_u,
      o_lt) = _ws_offsets(n, d)
     o_ld = o_lt + n       # plant length rates
@@ -725,17 +844,18 @@ def _deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tm
                                              - W[o_pp + q] * W[o_pp + r_] / ms2)
 
     # ---- algebraic record ----------------------------------------------------------------
+    a_cmd, a_ten, a_fr, a_len, a_rate, a_acc, a_slack, a_sat, a_pd, _ = alg_offsets(n, d)
     for i in range(n):
-        alg[i] = W[o_cmd + i]
-        alg[n + i] = W[o_ta + i]
-        alg[2 * n + i] = W[o_fr + i]
-        alg[3 * n + i] = W[o_lt + i]
-        alg[4 * n + i] = W[o_ld + i]
+        alg[a_cmd + i] = W[o_cmd + i]
+        alg[a_ten + i] = W[o_ta + i]
+        alg[a_fr + i] = W[o_fr + i]
+        alg[a_len + i] = W[o_lt + i]
+        alg[a_rate + i] = W[o_ld + i]
     for j in range(d):
-        alg[5 * n + j] = W[o_acc + j]
-        alg[5 * n + d + N_ALG_FIXED + j] = W[o_pd + j]
-    alg[5 * n + d] = nslack
-    alg[5 * n + d + 1] = nsat
+        alg[a_acc + j] = W[o_acc + j]
+        alg[a_pd + j] = W[o_pd + j]
+    alg[a_slack] = nslack
+    alg[a_sat] = nsat
 
 
 def _make_rk4_loop(n_const: int, d_const: int):
@@ -772,8 +892,7 @@ def _make_rk4_loop(n_const: int, d_const: int):
         k = S[1]
         acc = S[2]
         alg = S[3]
-        ipd = 5 * n + d + N_ALG_FIXED
-        na = 5 * n + 2 * d + N_ALG_FIXED
+        _, a_ten, _, _, a_rate, _, a_slack, _, ipd, na = alg_offsets(n, d)
         nfull = X.shape[0]
         T = nsteps * dt
         l2 = 0.0
@@ -818,13 +937,13 @@ def _make_rk4_loop(n_const: int, d_const: int):
                         e2 += ee * ee
                     pw = 0.0
                     for i in range(n):
-                        tv = alg[n + i]
-                        pw += abs(tv * alg[4 * n + i])
+                        tv = alg[a_ten + i]
+                        pw += abs(tv * alg[a_rate + i])
                         if tv < tmn:
                             tmn = tv
                         if tv > tmx:
                             tmx = tv
-                    if alg[5 * n + d] > 0.5:
+                    if alg[a_slack] > 0.5:
                         nslack += 1
                     if s > 0:
                         l2 += 0.5 * (e2 + prev_e2) * dt
@@ -865,7 +984,7 @@ def _make_rk4_loop(n_const: int, d_const: int):
                             As[r, q] = As[s, q]
                 break
         fa = 0.0
-        ia = 3 * d
+        ia = state_offsets(n, d)[3]
         for i in range(n):
             s2 = 0.0
             for j in range(d):
@@ -922,7 +1041,7 @@ def run_rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, 
     algebraic signals evaluated at the start of every step (and at the final state).
     """
     Xs = np.empty((nsteps + 1, X0.shape[0]))
-    As = np.empty((nsteps + 1, 5 * n + 2 * d + N_ALG_FIXED))
+    As = np.empty((nsteps + 1, alg_offsets(n, d)[9]))
     _rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est, fcode,
          fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, Xs, As)
     return Xs, As
@@ -938,7 +1057,7 @@ def run_rk4_metrics(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl
     final anchor error, slack samples]``, the same numbers :func:`_metrics_from` gives.
     """
     Xs = np.empty((1, X0.shape[0]))
-    As = np.empty((1, 5 * n + 2 * d + N_ALG_FIXED))
+    As = np.empty((1, alg_offsets(n, d)[9]))
     return _rk4(X0, nsteps, dt, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est,
                 fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, Xs,
                 As)
@@ -950,7 +1069,7 @@ def eval_alg(T, Xs, dt_noise, n, d, anchors, off_true, off_model, geo, ctl, tmin
     """Algebraic signals at given times and states (after a Dormand-Prince run)."""
     N = T.shape[0]
     nx = Xs.shape[1]
-    As = np.empty((N, 5 * n + 2 * d + N_ALG_FIXED))
+    As = np.empty((N, alg_offsets(n, d)[9]))
     dX = np.zeros(nx)
     W = np.empty(ws_size(n, d))
     for s in range(N):
@@ -965,7 +1084,7 @@ def deriv_only(t, X, dt_noise, n, d, anchors, off_true, off_model, geo, ctl, tmi
                fcode, fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t):
     """``dX/dt`` as a new array (the callback scipy's Dormand-Prince integrates)."""
     dX = np.zeros(X.shape[0])  # states that do not evolve (unused estimators) stay put
-    alg = np.empty(5 * n + 2 * d + N_ALG_FIXED)
+    alg = np.empty(alg_offsets(n, d)[9])
     W = np.empty(ws_size(n, d))
     deriv(t, X, dX, alg, n, d, anchors, off_true, off_model, geo, ctl, tmin, tmax, est, fcode,
           fprm, capstan, fconst, tkind, tprm, twp, noise_p, noise_v, noise_t, dt_noise, W)
@@ -1009,7 +1128,7 @@ def run_dopri(X0, T, rtol, atol, dt_noise, n, d, anchors, off_true, off_model, g
     """
     N = X0.shape[0]
     NT = T.shape[0]
-    na = 5 * n + 2 * d + N_ALG_FIXED
+    na = alg_offsets(n, d)[9]
     Xs = np.zeros((NT, N))
     Kst = np.zeros((7, N))  # stages; entries of states that do not evolve stay zero
     y = X0.copy()

@@ -2,28 +2,33 @@
 
 The plant (the truth) is a point-mass platform pulled by cables that only pull (a cable
 whose tension would be negative goes slack and is counted), with winch friction per cable and
-optional capstan pulley friction. The controller believes a *model* robot: its anchors are the
-initial guesses that adaptive controllers refine online. Anchor estimation uses the force
-balance ``sum_i w_i a_i = p + m (p_dd - g) / s`` with ``w_i = (tau_i / l_i) / s`` and
-``s = sum_i tau_i / l_i`` (measured tensions, encoder lengths plus the model's offsets, camera
-pose and the platform acceleration); with ``dynamic=False`` the acceleration term is dropped,
-which is the thesis' static model (eq. 3.10-3.14) and is biased while the platform moves.
+optional capstan pulley friction. The controller believes a *robot* (the model of the robot
+file given as ``--robot``): its anchors are the initial guesses that adaptive controllers refine
+online. Anchor estimation uses the force balance ``sum_i w_i a_i = p + m (p_dd - g) / s`` with
+``w_i = (tau_i / l_i) / s`` and ``s = sum_i tau_i / l_i`` (measured tensions, encoder lengths
+plus the model's offsets, camera pose and the platform acceleration); with ``dynamic=False`` the
+acceleration term is dropped, which is the thesis' static model (eq. 3.10-3.14) and is biased
+while the platform moves.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from cableid.errors import SimulationError
+from cableid.errors import SimulationError, SimulationInputError
+from cableid.io.run import Run
 from cableid.model.friction import Capstan, CoulombViscous, Dahl, FrictionModel, LuGre
-from cableid.model.robot import FRICTION_IDENTIFIED, Robot, StribeckFriction
+from cableid.model.robot import Cable, Robot, StribeckFriction
 from cableid.simulation import _kernel as K
 from cableid.simulation.controllers import (
     ADAPTIVE,
@@ -33,18 +38,18 @@ from cableid.simulation.controllers import (
     tau0_method,
 )
 from cableid.simulation.metrics import summary_metrics
-from cableid.simulation.sensors import SensorNoise, sample_streams
-from cableid.simulation.trajectories import SetPoint, Trajectory
+from cableid.simulation.sensors import T0_NS, SensorNoise, sample_streams
+from cableid.simulation.trajectories import SetPoint, Trajectory, TrajectoryFn, as_trajectory
 
 ESTIMATORS = ("rls", "gradient", "kalman", "none")
 """Online anchor estimators of the ``simulate`` command line."""
 INTEGRATORS = ("rk4", "dopri")
 THESIS_TARGET = (6.0, -10.0)
-"""Default set point (thesis ch. 4) [m]."""
-T0_NS = 1_765_000_000_000_000_000
-"""Epoch ns of time 0 of simulated logs (large, like real UNIX stamps)."""
+"""Default set point of planar robots (thesis ch. 4) [m]; 3-D robots default to (6, -10, 0)."""
 DEFAULT_FRICTION_CONSTANTS = (0.01, 0.05, 0.002)
 """``(vs1, vs2, psi)`` [m/s] used for compensation when the model has no friction table."""
+COMPILE_NOTICE = "cableid: compiling the simulator (once, about a minute)...\n"
+"""What ``progress=True`` writes on stderr before numba compiles the closed loop."""
 
 
 @dataclass(frozen=True)
@@ -90,35 +95,59 @@ class Adaptation:
                      "friction_p0", "friction_normalise", "friction_p_max"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise SimulationError(f"adaptation {name} must be a finite number >= 0, "
-                                      f"got {v!r}")
+                raise SimulationInputError(f"adaptation {name} must be a finite number >= 0, "
+                                           f"got {v!r}")
         if self.r <= 0 or self.p0 <= 0:
-            raise SimulationError("adaptation r and p0 must be positive")
+            raise SimulationInputError(
+                f"adaptation r and p0 must be positive, got r={self.r}, p0={self.p0}")
 
 
-def _check_estimator(name: str | None, controller: str) -> str:
+def check_estimator(name: str | None, controller: str) -> str:
+    """The estimator's canonical name (``"none"`` for a controller that does not adapt).
+
+    Raises
+    ------
+    SimulationInputError
+        On an unknown estimator.
+    """
     key = "none" if name is None else str(name).strip().lower()
     if key not in ESTIMATORS:
-        raise SimulationError(
+        raise SimulationInputError(
             f"unknown estimator {name!r}; expected one of {', '.join(ESTIMATORS)}")
     return "none" if controller not in ADAPTIVE else key
 
 
-def _match_model(plant: Robot, model: Robot) -> Robot:
-    """``model`` with its cables in the plant's order; errors on name/dimension mismatch."""
-    if plant.dimension != model.dimension:
-        raise SimulationError(
-            f"plant and model have different dimensions: {plant.dimension} vs {model.dimension}")
-    if set(plant.cable_names) != set(model.cable_names) or plant.n_cables != model.n_cables:
-        raise SimulationError(
-            f"plant and model have different cable names: {list(plant.cable_names)} vs "
-            f"{list(model.cable_names)}")
-    if plant.cable_names == model.cable_names:
-        return model
-    order = [model.cable_index(c) for c in plant.cable_names]
-    from dataclasses import replace
+def as_robot(robot: Robot | str | os.PathLike[str], what: str) -> Robot:
+    """``robot`` itself, or the robot file at that path (read by
+    :func:`cableid.io.robotfile.load_robot`)."""
+    if isinstance(robot, Robot):
+        return robot
+    if isinstance(robot, str | os.PathLike):
+        from cableid.io.robotfile import load_robot
 
-    return replace(model, cables=tuple(model.cables[i] for i in order))
+        return load_robot(Path(robot))
+    raise SimulationInputError(f"{what} must be a Robot or a robot file path, got {robot!r}")
+
+
+def match_cables(plant: Robot, robot: Robot) -> Robot:
+    """``robot`` with its cables in the plant's order.
+
+    Raises
+    ------
+    SimulationInputError
+        When the two robots differ in dimension or cable names.
+    """
+    if plant.dimension != robot.dimension:
+        raise SimulationInputError(
+            f"plant and model have different dimensions: {plant.dimension} vs {robot.dimension}")
+    if set(plant.cable_names) != set(robot.cable_names) or plant.n_cables != robot.n_cables:
+        raise SimulationInputError(
+            f"plant and model have different cable names: {list(plant.cable_names)} vs "
+            f"{list(robot.cable_names)}")
+    if plant.cable_names == robot.cable_names:
+        return robot
+    order = [robot.cable_index(c) for c in plant.cable_names]
+    return replace(robot, cables=tuple(robot.cables[i] for i in order))
 
 
 def _plant_friction(plant: Robot, friction: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -128,13 +157,13 @@ def _plant_friction(plant: Robot, friction: Any) -> tuple[np.ndarray, np.ndarray
         models: list[Any] = [c.friction for c in plant.cables]
     elif isinstance(friction, str):
         if friction != "none":
-            raise SimulationError(f"friction must be a model, a list of models or 'none', "
+            raise SimulationInputError(f"friction must be a model, a list of models or 'none', "
                                   f"got {friction!r}")
         models = [None] * n
     elif isinstance(friction, Sequence):
         models = list(friction)
         if len(models) != n:
-            raise SimulationError(f"expected {n} friction models, got {len(models)}")
+            raise SimulationInputError(f"expected {n} friction models, got {len(models)}")
     else:
         models = [friction] * n
     codes = np.zeros(n, dtype=np.int64)
@@ -156,7 +185,7 @@ def _plant_friction(plant: Robot, friction: Any) -> tuple[np.ndarray, np.ndarray
             prm[i, :6] = [m.sigma0, m.sigma1, m.sigma2, m.coulomb, m.static,
                           m.stribeck_velocity]
         else:
-            raise SimulationError(f"unsupported friction model for cable {i}: {m!r}")
+            raise SimulationInputError(f"unsupported friction model for cable {i}: {m!r}")
     return codes, prm
 
 
@@ -165,7 +194,7 @@ def _capstan(n: int, capstan: Capstan | Sequence[Capstan | None] | None) -> np.n
         return np.zeros(n)
     items = list(capstan) if isinstance(capstan, Sequence) else [capstan] * n
     if len(items) != n:
-        raise SimulationError(f"expected {n} capstan models, got {len(items)}")
+        raise SimulationInputError(f"expected {n} capstan models, got {len(items)}")
     return np.array([0.0 if c is None else c.mu * c.wrap for c in items])
 
 
@@ -177,7 +206,7 @@ def _auto_alpha(gains: Gains, model: Robot, start: np.ndarray) -> tuple[Gains, f
     if method == "closed_form":
         return gains, 1.0
     if np.min(t0) <= 0:
-        raise SimulationError(
+        raise SimulationInputError(
             f"start position {start.tolist()} is outside the workspace of the model robot "
             "(an internal tension is not positive)")
     lo, hi = model.tension_min, model.tension_max
@@ -210,11 +239,16 @@ class SimulationResult:
         Number of slack cables at each sample.
     saturated : ndarray of int, shape (N,)
         Number of commanded tensions clipped to the model's bounds.
-    plant, model : Robot
+    plant, robot : Robot
+        The plant (integrated) and the robot the controller believes (cables in the plant's
+        order).
     controller, estimator, integrator : str
     gains : Gains
+    sensors : SensorNoise
+        The sensors of the run (its feedback noise, and the default of :meth:`to_run`).
+    seed : int
     info : dict
-        Wall time, compensation, internal-tension scaling, seed, sensors.
+        Wall time, compensation, internal-tension scaling, seed, trajectory.
     """
 
     t: np.ndarray
@@ -232,7 +266,7 @@ class SimulationResult:
     slack: np.ndarray
     saturated: np.ndarray
     plant: Robot
-    model: Robot
+    robot: Robot
     controller: str
     estimator: str
     integrator: str
@@ -256,6 +290,7 @@ class SimulationResult:
         """Samples at which at least one cable was slack."""
         return int(np.count_nonzero(self.slack))
 
+    @property
     def summary(self) -> dict[str, Any]:
         """The contract's JSON summary keys plus run facts (slack, saturation, timing)."""
         out: dict[str, Any] = summary_metrics(
@@ -281,38 +316,43 @@ class SimulationResult:
         })
         return out
 
-    def to_frame(self) -> pd.DataFrame:
-        """The run as a DataFrame indexed by ``t``: positions, errors, tensions, estimates."""
+    def to_pandas(self) -> pd.DataFrame:
+        """The run as a DataFrame indexed by time ``t`` [s].
+
+        Columns (SI units; ``<ax>`` = x, y[, z], ``<c>`` = cable name): ``position.<ax>``,
+        ``velocity.<ax>``, ``acceleration.<ax>``, ``target.<ax>`` (the reference),
+        ``error.<ax>``; ``command.<c>``, ``tension.<c>``, ``friction.<c>``, ``length.<c>``
+        (geometric), ``length_rate.<c>``, ``anchor.<c>.<ax>`` (the controller's estimate);
+        ``slack``, ``saturated`` (cable counts).
+        """
         axes = "xyz"[: self.p.shape[1]]
+        err = self.error
         data: dict[str, np.ndarray] = {}
-        for j, ax in enumerate(axes):
-            data[f"p.{ax}"] = self.p[:, j]
-            data[f"v.{ax}"] = self.v[:, j]
-            data[f"p_des.{ax}"] = self.p_des[:, j]
-            data[f"e.{ax}"] = self.error[:, j]
+        for name, arr in (("position", self.p), ("velocity", self.v),
+                          ("acceleration", self.a), ("target", self.p_des), ("error", err)):
+            for j, ax in enumerate(axes):
+                data[f"{name}.{ax}"] = arr[:, j]
         for i, c in enumerate(self.plant.cable_names):
-            data[f"command.{c}"] = self.command[:, i]
-            data[f"tension.{c}"] = self.tension[:, i]
-            data[f"friction.{c}"] = self.friction[:, i]
-            data[f"length.{c}"] = self.length[:, i]
-            data[f"length_rate.{c}"] = self.length_rate[:, i]
+            for name, arr in (("command", self.command), ("tension", self.tension),
+                              ("friction", self.friction), ("length", self.length),
+                              ("length_rate", self.length_rate)):
+                data[f"{name}.{c}"] = arr[:, i]
             for j, ax in enumerate(axes):
                 data[f"anchor.{c}.{ax}"] = self.anchors[:, i, j]
         data["slack"] = self.slack
+        data["saturated"] = self.saturated
         return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
 
-    def final_model(self) -> Robot:
-        """The model robot with the controller's final anchor estimates."""
-        return self.model.with_anchors(self.anchors[-1])
+    def final_robot(self) -> Robot:
+        """The controller's robot with its final anchor estimates."""
+        return self.robot.with_anchors(self.anchors[-1])
 
-    def to_run(self, sensors: SensorNoise | None = None, seed: int | None = None) -> Any:
+    def to_run(self, sensors: SensorNoise | None = None, seed: int | None = None) -> Run:
         """The run as the log streams a robot would record (:class:`cableid.io.Run`).
 
-        Sensor noise, rates, latency and dropouts come from ``sensors`` (default: the ones the
-        simulation was run with).
+        Sensor noise, rates, latency, dropouts, glitches and jitter come from ``sensors``
+        (default: the ones the simulation was run with); ``seed`` defaults to the run's + 1.
         """
-        from cableid.io import Run
-
         sens = self.sensors if sensors is None else sensors
         rng = np.random.default_rng(self.seed + 1 if seed is None else seed)
         s = sample_streams(self.t, self.p, self.length, self.length_rate, self.tension,
@@ -329,43 +369,62 @@ class _Setup:
 
     X0: np.ndarray
     args: tuple[Any, ...]
-    n: int
-    d: int
+    layout: K.Layout
     nsteps: int
     dt: float
     gains: Gains
+    robot: Robot
     info: dict[str, Any]
 
 
-def _setup(plant: Robot, model: Robot, controller: str, estimator: str, *, target: Any,
-           duration: float, dt: float, friction: Any, compensation: bool,
-           friction_estimation: bool | None, trajectory: Trajectory | None,
-           sensors: SensorNoise, seed: int, gains: Gains, adaptation: Adaptation,
-           start: Any, capstan: Any, integrator: str) -> _Setup:
-    if not isinstance(duration, int | float) or not math.isfinite(duration) or duration <= 0:
-        raise SimulationError(f"duration must be a positive number of seconds, got {duration!r}")
-    if not isinstance(dt, int | float) or not math.isfinite(dt) or dt <= 0 or dt > duration:
-        raise SimulationError(f"dt must be positive and at most the duration, got {dt!r}")
-    if integrator not in INTEGRATORS:
-        raise SimulationError(f"unknown integrator {integrator!r}; expected rk4 or dopri")
-    model = _match_model(plant, model)
-    n, d = plant.n_cables, plant.dimension
+def _reference(trajectory: str | TrajectoryFn | Trajectory | None, target: Any, start: Any,
+               plant: Robot, duration: float, seed: int) -> tuple[Trajectory, np.ndarray]:
+    """The reference and the start position [m] (checked)."""
+    d = plant.dimension
     if trajectory is None:
-        tgt = THESIS_TARGET if target is None else target
-        tgt_arr = np.asarray(tgt, dtype=float).ravel()
-        if d == 3 and target is None:
-            tgt_arr = np.array([*THESIS_TARGET, 0.0])
+        if target is None:
+            tgt_arr = np.array(THESIS_TARGET if d == 2 else [*THESIS_TARGET, 0.0][:d])
+        else:
+            tgt_arr = np.asarray(target, dtype=float).ravel()
         if tgt_arr.shape != (d,) or not np.all(np.isfinite(tgt_arr)):
-            raise SimulationError(
-                f"target must have {d} finite components (dimension = {d}), got {tgt!r}")
-        trajectory = SetPoint(tgt_arr)
+            raise SimulationInputError(
+                f"target must have {d} finite components (dimension = {d}), got "
+                f"{THESIS_TARGET if target is None else target!r}")
+        ref: Trajectory = SetPoint(tgt_arr)
         p_start = np.zeros(d) if start is None else np.asarray(start, dtype=float)
     else:
-        p_start = trajectory.start(d) if start is None else np.asarray(start, dtype=float)
+        ref = as_trajectory(trajectory, plant, duration=duration, seed=seed)
+        p_start = ref.start(d) if start is None else np.asarray(start, dtype=float)
     if p_start.shape != (d,) or not np.all(np.isfinite(p_start)):
-        raise SimulationError(f"start must have {d} finite components, got {start!r}")
-    tkind, tprm, twp = trajectory.kernel_params(d)
-    gains, alpha_scale = _auto_alpha(gains, model, p_start)
+        raise SimulationInputError(f"start must have {d} finite components, got {start!r}")
+    return ref, p_start
+
+
+def _setup(plant: Robot, robot: Robot, controller: str, estimator: str, *, target: Any = None,
+           duration: float = 40.0, dt: float = 1e-3, friction: Any = None,
+           compensation: bool = False, friction_estimation: bool | None = None,
+           trajectory: Any = None, sensors: SensorNoise | None = None, seed: int = 0,
+           gains: Gains | None = None, adaptation: Adaptation | None = None, start: Any = None,
+           capstan: Any = None, integrator: str = "rk4") -> _Setup:
+    """Check the set-up and lay it out for the kernel (``controller``, ``estimator`` checked)."""
+    if isinstance(duration, bool) or not isinstance(duration, int | float) \
+            or not math.isfinite(duration) or duration <= 0:
+        raise SimulationInputError(
+            f"duration must be a positive number of seconds, got {duration!r}")
+    if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
+            or dt <= 0 or dt > duration:
+        raise SimulationInputError(f"dt must be positive and at most the duration, got {dt!r}")
+    if integrator not in INTEGRATORS:
+        raise SimulationInputError(f"unknown integrator {integrator!r}; expected rk4 or dopri")
+    sensors = SensorNoise.clean() if sensors is None else sensors
+    gains = Gains() if gains is None else gains
+    adaptation = Adaptation() if adaptation is None else adaptation
+    robot = match_cables(plant, robot)
+    n, d = plant.n_cables, plant.dimension
+    lay = K.Layout.of(n, d)
+    reference, p_start = _reference(trajectory, target, start, plant, duration, seed)
+    tkind, tprm, twp = reference.kernel_params(d)
+    gains, alpha_scale = _auto_alpha(gains, robot, p_start)
     method = tau0_method(gains, n, d)
     tau0_code = {"thesis3": K.TAU0_THESIS3, "thesis4": K.TAU0_THESIS4,
                  "closed_form": K.TAU0_CLOSED_FORM}[method]
@@ -389,8 +448,8 @@ def _setup(plant: Robot, model: Robot, controller: str, estimator: str, *, targe
     ctl[[K.C_KIND, K.C_KP, K.C_KV, K.C_KI, K.C_LAM, K.C_K1, K.C_EPS, K.C_KB, K.C_TAU0,
          K.C_ALPHA, K.C_ALPHA1, K.C_ALPHA2, K.C_COMP, K.C_MASS]] = [
         ckind, gains.kp, gains.kv, gains.ki, gains.lam, gains.k1, gains.eps, gains.kb,
-        tau0_code, gains.alpha, gains.alpha1, gains.alpha2, float(compensation), model.mass]
-    ctl[K.C_G:K.C_G + d] = model.gravity
+        tau0_code, gains.alpha, gains.alpha1, gains.alpha2, float(compensation), robot.mass]
+    ctl[K.C_G:K.C_G + d] = robot.gravity
     ekind = {"none": K.EST_NONE, "rls": K.EST_RLS, "gradient": K.EST_GRADIENT,
              "kalman": K.EST_KALMAN}[estimator]
     fest = compensation if friction_estimation is None else bool(friction_estimation)
@@ -403,7 +462,7 @@ def _setup(plant: Robot, model: Robot, controller: str, estimator: str, *, targe
     fcode, fprm = _plant_friction(plant, friction)
     fconst = np.zeros((n, 3))
     theta_f0 = np.zeros((n, 5))
-    for i, c in enumerate(model.cables):
+    for i, c in enumerate(robot.cables):
         if c.friction is not None:
             fconst[i] = [c.friction.stribeck_velocity_1, c.friction.stribeck_velocity_2,
                          c.friction.deadband]
@@ -412,35 +471,44 @@ def _setup(plant: Robot, model: Robot, controller: str, estimator: str, *, targe
             fconst[i] = DEFAULT_FRICTION_CONSTANTS
     cap = _capstan(n, capstan)
 
-    X0 = np.zeros(K.state_size(n, d))
-    X0[:d] = p_start
-    ia = 3 * d
-    X0[ia:ia + n * d] = model.anchors.ravel()
-    iP = ia + n * d
-    X0[iP:iP + n * n] = (adaptation.p0 * np.eye(n)).ravel()
-    iF = iP + n * n + n
-    X0[iF:iF + 5 * n] = theta_f0.ravel()
-    iPF = iF + 5 * n
-    X0[iPF:] = np.tile((adaptation.friction_p0 * np.eye(5)).ravel(), n)
+    X0 = np.zeros(lay.size)
+    X0[lay.p] = p_start
+    X0[lay.anchors] = robot.anchors.ravel()
+    X0[lay.anchor_cov] = (adaptation.p0 * np.eye(n)).ravel()
+    X0[lay.friction_theta] = theta_f0.ravel()
+    X0[lay.friction_cov] = np.tile((adaptation.friction_p0 * np.eye(5)).ravel(), n)
 
-    args = (n, d, plant.anchors.copy(), plant.length_offsets, model.length_offsets, geo, ctl,
-            model.tension_min, model.tension_max, est, fcode, fprm, cap, fconst, tkind, tprm,
+    args = (n, d, plant.anchors.copy(), plant.length_offsets, robot.length_offsets, geo, ctl,
+            robot.tension_min, robot.tension_max, est, fcode, fprm, cap, fconst, tkind, tprm,
             twp, noise_p, noise_v, noise_t)
     info = {"alpha_scale": alpha_scale, "tau0": method, "compensation": bool(compensation),
             "friction_estimation": bool(fest), "seed": seed,
-            "trajectory": type(trajectory).__name__}
-    return _Setup(X0, args, n, d, nsteps, float(dt), gains, info)
+            "trajectory": type(reference).__name__}
+    return _Setup(X0, args, lay, nsteps, float(dt), gains, robot, info)
 
 
-def _integrate(s: _Setup, integrator: str, rtol: float) -> tuple[np.ndarray, np.ndarray,
-                                                                   np.ndarray]:
+def _notice_compile(dispatcher: Any, args: tuple[Any, ...]) -> None:
+    """Write :data:`COMPILE_NOTICE` on stderr when calling ``dispatcher(*args)`` will compile."""
+    if K.needs_compiling(dispatcher, args):
+        sys.stderr.write(COMPILE_NOTICE)
+        sys.stderr.flush()
+
+
+def _integrate(s: _Setup, integrator: str, rtol: float, progress: bool
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    T = np.arange(s.nsteps + 1) * s.dt
     if integrator == "rk4":
-        Xs, As = K.run_rk4(s.X0, s.nsteps, s.dt, *s.args)
-        return np.arange(s.nsteps + 1) * s.dt, Xs, As
+        call = (s.X0, s.nsteps, s.dt, *s.args)
+        if progress:
+            _notice_compile(K.run_rk4, call)
+        Xs, As = K.run_rk4(*call)
+        return T, Xs, As
     # scipy's RK45 algorithm (solve_ivp(method="RK45", t_eval=T, rtol, atol=rtol/100)),
     # compiled around the kernel instead of calling it from Python per evaluation
-    T = np.arange(s.nsteps + 1) * s.dt
-    Xs, status = K.run_dopri(s.X0, T, rtol, rtol * 1e-2, s.dt, *s.args)
+    call = (s.X0, T, rtol, rtol * 1e-2, s.dt, *s.args)
+    if progress:
+        _notice_compile(K.run_dopri, call)
+    Xs, status = K.run_dopri(*call)
     if status != 0:
         raise SimulationError("Dormand-Prince integration failed: required step size is less "
                               "than spacing between numbers")
@@ -448,26 +516,35 @@ def _integrate(s: _Setup, integrator: str, rtol: float) -> tuple[np.ndarray, np.
     return T, Xs, As
 
 
-def simulate(plant: Robot, model: Robot, controller: str = "pda", estimator: str | None = "rls",
-             *, target: Sequence[float] | np.ndarray | None = None, duration: float = 40.0,
-             dt: float = 1e-3, friction: FrictionModel | Sequence[FrictionModel | None] | str |
-             None = None, compensation: bool = False, friction_estimation: bool | None = None,
-             trajectory: Trajectory | None = None, sensors: SensorNoise | None = None,
-             seed: int = 0, gains: Gains | None = None, adaptation: Adaptation | None = None,
+def simulate(plant: Robot | str | os.PathLike[str], robot: Robot | str | os.PathLike[str], *,
+             controller: str = "pid", estimator: str | None = "rls",
+             target: Sequence[float] | np.ndarray | None = None, duration: float = 40.0,
+             dt: float = 1e-3,
+             friction: FrictionModel | Sequence[FrictionModel | None] | str | None = None,
+             compensation: bool = False, friction_estimation: bool | None = None,
+             trajectory: str | TrajectoryFn | Trajectory | None = None,
+             sensors: SensorNoise | None = None, seed: int = 0, gains: Gains | None = None,
+             adaptation: Adaptation | None = None,
              start: Sequence[float] | np.ndarray | None = None,
              capstan: Capstan | Sequence[Capstan | None] | None = None,
-             integrator: str = "rk4", rtol: float = 1e-6) -> SimulationResult:
-    """Simulate the closed loop: ``plant`` is integrated, ``model`` is what the controller knows.
+             integrator: str = "rk4", rtol: float = 1e-6,
+             progress: bool = False) -> SimulationResult:
+    """Simulate the closed loop: ``plant`` is integrated, ``robot`` is what the controller knows.
+
+    Writes nothing and prints nothing (unless ``progress``).
 
     Parameters
     ----------
-    plant, model : Robot
-        Same dimension and cable names (the model's cable order may differ).
+    plant, robot : Robot or path
+        The truth and the model the controller believes (as ``cableid simulate --plant`` and
+        ``--robot``); robot files are read. Same dimension and cable names (the model's cable
+        order may differ).
     controller : {"pid", "pda", "smsata", "ba"}
     estimator : {"rls", "gradient", "kalman", "none"}
         Online anchor estimator of the adaptive controllers (ignored for ``pid``).
     target : sequence of d floats, optional
-        Set point [m]; default (6, -10) (thesis ch. 4). Ignored when ``trajectory`` is given.
+        Set point [m]; default :data:`THESIS_TARGET` (6, -10) (thesis ch. 4), (6, -10, 0) in
+        3-D. Ignored when ``trajectory`` is given.
     duration, dt : float
         Simulated time and step (RK4 step; output grid for Dormand-Prince) [s].
     friction : friction model, list of models (one per cable), "none" or None
@@ -477,10 +554,13 @@ def simulate(plant: Robot, model: Robot, controller: str = "pda", estimator: str
         initial estimates are the model's friction tables (zero where it has none).
     friction_estimation : bool, optional
         Run the friction RLS online (default: on when compensating).
-    trajectory : Trajectory, optional
-        Reference to track instead of the set point; the start is its initial point.
+    trajectory : Trajectory or {"excitation", "multisine", "stopgo"}, optional
+        Reference to track instead of the set point (a name is sized to the plant, see
+        :func:`~cableid.simulation.trajectories.named_trajectory`); the start is its initial
+        point.
     sensors : SensorNoise, optional
-        Logged-stream and feedback noise; default small noise, ideal feedback.
+        Logged-stream and feedback noise; default :meth:`SensorNoise.clean` (small noise,
+        ideal feedback).
     seed : int
         Seed of every random draw.
     gains : Gains, optional
@@ -492,10 +572,13 @@ def simulate(plant: Robot, model: Robot, controller: str = "pda", estimator: str
     capstan : Capstan or list, optional
         Pulley friction (thesis eq. 5.6).
     integrator : {"rk4", "dopri"}
-        Fixed-step RK4 (thesis ch. 4) or Dormand-Prince RK45 (thesis ch. 5; scipy's RK45 algorithm,
-        compiled).
+        Fixed-step RK4 (thesis ch. 4) or Dormand-Prince RK45 (thesis ch. 5; scipy's RK45
+        algorithm, compiled).
     rtol : float
         Relative tolerance of Dormand-Prince.
+    progress : bool
+        Say on stderr when the closed loop is about to be compiled (first use only, about a
+        minute; numba caches it).
 
     Returns
     -------
@@ -503,47 +586,64 @@ def simulate(plant: Robot, model: Robot, controller: str = "pda", estimator: str
 
     Raises
     ------
-    SimulationError
-        On inconsistent plant/model, unknown estimator, bad target or duration.
+    SimulationInputError
+        On inconsistent plant/robot, unknown estimator, bad target, duration or trajectory.
     ControllerError
         On an unknown controller or invalid gains.
+    SimulationError
+        When Dormand-Prince cannot continue.
     """
+    plant = as_robot(plant, "plant")
+    robot = as_robot(robot, "robot")
     ctrl = check_controller(controller)
-    est = _check_estimator(estimator, ctrl)
-    sens = SensorNoise() if sensors is None else sensors
-    g = Gains() if gains is None else gains
-    ad = Adaptation() if adaptation is None else adaptation
-    s = _setup(plant, model, ctrl, est, target=target, duration=duration, dt=dt,
+    est = check_estimator(estimator, ctrl)
+    sens = SensorNoise.clean() if sensors is None else sensors
+    s = _setup(plant, robot, ctrl, est, target=target, duration=duration, dt=dt,
                friction=friction, compensation=compensation,
                friction_estimation=friction_estimation, trajectory=trajectory, sensors=sens,
-               seed=seed, gains=g, adaptation=ad, start=start, capstan=capstan,
+               seed=seed, gains=gains, adaptation=adaptation, start=start, capstan=capstan,
                integrator=integrator)
     t0 = time.perf_counter()
-    T, Xs, As = _integrate(s, integrator, rtol)
+    T, Xs, As = _integrate(s, integrator, rtol, progress)
     wall = time.perf_counter() - t0
-    n, d = s.n, s.d
-    ia = 3 * d
-    iF = ia + n * d + n * n + n
-    model_ordered = _match_model(plant, model)
+    lay = s.layout
     info = dict(s.info, wall_time_s=wall)
     return SimulationResult(
-        t=T, p=Xs[:, :d], v=Xs[:, d:2 * d], a=As[:, 5 * n:5 * n + d],
-        p_des=As[:, 5 * n + d + K.N_ALG_FIXED:5 * n + 2 * d + K.N_ALG_FIXED],
-        command=As[:, :n], tension=As[:, n:2 * n], friction=As[:, 2 * n:3 * n],
-        length=As[:, 3 * n:4 * n], length_rate=As[:, 4 * n:5 * n],
-        anchors=Xs[:, ia:ia + n * d].reshape(-1, n, d),
-        friction_theta=Xs[:, iF:iF + 5 * n].reshape(-1, n, 5),
-        slack=As[:, 5 * n + d].astype(np.int64), saturated=As[:, 5 * n + d + 1].astype(np.int64),
-        plant=plant, model=model_ordered, controller=ctrl, estimator=est,
+        t=T, p=Xs[:, lay.p], v=Xs[:, lay.v], a=As[:, lay.acceleration], p_des=As[:, lay.p_des],
+        command=As[:, lay.command], tension=As[:, lay.tension], friction=As[:, lay.friction],
+        length=As[:, lay.length], length_rate=As[:, lay.length_rate],
+        anchors=Xs[:, lay.anchors].reshape(-1, lay.n, lay.d),
+        friction_theta=Xs[:, lay.friction_theta].reshape(-1, lay.n, 5),
+        slack=As[:, lay.slack].astype(np.int64), saturated=As[:, lay.saturated].astype(np.int64),
+        plant=plant, robot=s.robot, controller=ctrl, estimator=est,
         integrator=integrator, gains=s.gains, sensors=sens, seed=seed, info=info)
 
 
+def warm_up(*, integrator: str = "rk4", progress: bool = False) -> None:
+    """Compile the closed loop now (or load it from numba's cache): a one-step run.
+
+    For callers about to run many simulations in parallel processes (``make demo``): they then
+    load the compiled kernel instead of all compiling it at once. ``progress`` as in
+    :func:`simulate`.
+    """
+    cables = tuple(Cable(name=f"c{i + 1}", anchor=np.array(a), tension_min=10.0,
+                         tension_max=1000.0)
+                   for i, a in enumerate(([-1.0, -1.0], [1.0, -1.0], [0.0, 1.0])))
+    robot = Robot(name="warm-up", dimension=2, mass=1.0, gravity=np.zeros(2), cables=cables)
+    simulate(robot, robot, target=(0.0, 0.0), duration=1e-3, integrator=integrator,
+             progress=progress)
+
+
 __all__ = [
+    "COMPILE_NOTICE",
     "ESTIMATORS",
-    "FRICTION_IDENTIFIED",
     "INTEGRATORS",
     "THESIS_TARGET",
     "Adaptation",
     "SimulationResult",
+    "as_robot",
+    "check_estimator",
+    "match_cables",
     "simulate",
+    "warm_up",
 ]

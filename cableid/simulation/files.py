@@ -18,12 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from cableid.errors import SimulationError
+from cableid.errors import SimulationError, SimulationInputError
 from cableid.io.files import atomic_output
 from cableid.io.robotfile import load_robot
-from cableid.model.robot import Robot
 from cableid.simulation.controllers import check_controller
-from cableid.simulation.core import _check_estimator, _match_model, simulate
+from cableid.simulation.core import check_estimator, match_cables, simulate
 
 ENCODINGS = ("ros2", "json")
 
@@ -33,7 +32,7 @@ def parse_target(text: str | None, dimension: int) -> tuple[float, ...] | None:
 
     Raises
     ------
-    SimulationError
+    SimulationInputError
         Naming the text and the expected number of components.
     """
     if text is None:
@@ -42,18 +41,13 @@ def parse_target(text: str | None, dimension: int) -> tuple[float, ...] | None:
     try:
         values = tuple(float(p) for p in parts)
     except ValueError:
-        raise SimulationError(
+        raise SimulationInputError(
             f"bad --target {text!r}: expected {dimension} comma-separated numbers") from None
     if len(values) != dimension or not all(math.isfinite(v) for v in values):
-        raise SimulationError(
+        raise SimulationInputError(
             f"bad --target {text!r}: expected {dimension} finite comma-separated numbers "
             f"(dimension = {dimension}), got {len(values)}")
     return values
-
-
-def _load(path: str | Path, what: str) -> Robot:
-    robot = load_robot(path)
-    return robot
 
 
 @contextlib.contextmanager
@@ -77,7 +71,7 @@ def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
                    duration: float = 40.0, output: str | Path | None = None,
                    summary: str | Path | None = None, encoding: str = "ros2",
                    plot: str | Path | None = None, echo: bool = True,
-                   **kwargs: Any) -> dict[str, Any]:
+                   progress: bool = False, **kwargs: Any) -> dict[str, Any]:
     """Run :func:`~cableid.simulation.simulate` on robot files and write the outputs.
 
     Parameters
@@ -100,6 +94,8 @@ def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
         PNG of position, tensions and anchor estimates.
     echo : bool
         Print the main figures on stdout.
+    progress : bool
+        Say on stderr when the simulator is about to be compiled (first use).
     **kwargs
         Passed on to :func:`~cableid.simulation.simulate`.
 
@@ -109,14 +105,15 @@ def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
         The summary.
     """
     ctrl = check_controller(controller)
-    est = _check_estimator(estimator, ctrl)
+    est = check_estimator(estimator, ctrl)
     if encoding not in ENCODINGS:
-        raise SimulationError(f"unknown encoding {encoding!r}; expected ros2 or json")
+        raise SimulationInputError(f"unknown encoding {encoding!r}; expected ros2 or json")
     if not isinstance(duration, int | float) or not math.isfinite(duration) or duration <= 0:
-        raise SimulationError(f"--duration must be a positive number of seconds, got {duration}")
-    plant_robot = _load(plant, "plant")
-    model_robot = _load(robot, "robot")
-    _match_model(plant_robot, model_robot)
+        raise SimulationInputError(
+            f"--duration must be a positive number of seconds, got {duration}")
+    plant_robot = load_robot(plant)
+    model_robot = load_robot(robot)
+    match_cables(plant_robot, model_robot)
     tgt = parse_target(target, plant_robot.dimension)
     feasible = True
     if tgt is not None:
@@ -128,11 +125,11 @@ def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
                 f"warning: target {', '.join(f'{x:g}' for x in tgt)} is outside the plant's "
                 "static wrench-feasible workspace (tensions within the cable bounds): the "
                 "platform cannot be held there\n")
-    result = simulate(plant_robot, model_robot, ctrl, est, target=tgt, duration=float(duration),
-                      **kwargs)
+    result = simulate(plant_robot, model_robot, controller=ctrl, estimator=est, target=tgt,
+                      duration=float(duration), progress=progress, **kwargs)
     if result.diverged:
         raise SimulationError("the simulation diverged (non-finite state); no output written")
-    summ = result.summary()
+    summ = result.summary
     summ["target_feasible"] = feasible
     summ["plant"] = str(plant)
     summ["robot"] = str(robot)
@@ -149,9 +146,9 @@ def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
         if sum_tmp is not None:
             sum_tmp.write_text(text, encoding="utf-8")
         if plot_tmp is not None:
-            from cableid.simulation.plots import plot_result
+            from cableid.plotting.simulation import plot_simulation
 
-            plot_result(result, plot_tmp)
+            plot_simulation(result, plot_tmp)
     if echo:
         _echo(summ)
     return summ

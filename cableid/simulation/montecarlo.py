@@ -22,14 +22,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from cableid.errors import SimulationError
+from cableid.errors import SimulationInputError
 from cableid.model.robot import Robot
 from cableid.simulation import _kernel as K
 from cableid.simulation.controllers import Gains, check_controller
-from cableid.simulation.core import Adaptation, _check_estimator, _setup
-from cableid.simulation.sensors import SensorNoise
+from cableid.simulation.core import Adaptation, _setup, as_robot, check_estimator
 
 _LAUNCH = threading.Lock()  # one parallel kernel at a time (see the module docstring)
+
+_OPTIONS = frozenset({"friction", "compensation", "friction_estimation", "trajectory", "sensors",
+                      "start", "capstan"})
+"""Further keyword arguments of :func:`monte_carlo` (as :func:`~cableid.simulation.simulate`)."""
 
 METRIC_COLUMNS = ("l2_error", "max_error_first_5s", "max_error_last_5s", "energy",
                   "tension_min", "tension_max", "final_anchor_error", "slack_samples")
@@ -46,7 +49,7 @@ class MonteCarloResult:
     wall_time_s: float
     info: dict[str, Any] = field(default_factory=dict)
 
-    def to_frame(self) -> pd.DataFrame:
+    def to_pandas(self) -> pd.DataFrame:
         """One row per run: the metrics and the largest initial anchor error."""
         df = pd.DataFrame(self.metrics, columns=list(METRIC_COLUMNS))
         df["initial_anchor_error"] = np.max(np.linalg.norm(self.anchor_errors, axis=-1),
@@ -56,10 +59,10 @@ class MonteCarloResult:
 
     def describe(self) -> pd.DataFrame:
         """Mean, std and percentiles of every metric."""
-        return self.to_frame().describe(percentiles=[0.05, 0.5, 0.95])
+        return self.to_pandas().describe(percentiles=[0.05, 0.5, 0.95])
 
 
-def monte_carlo(plant: Robot, controller: str = "pda", estimator: str | None = "rls", *,
+def monte_carlo(plant: Robot | str, *, controller: str = "pda", estimator: str | None = "rls",
                 n_runs: int = 1000, anchor_std: float = 0.25, duration: float = 40.0,
                 dt: float = 1e-3, target: Any = None, seed: int = 0,
                 gains: Gains | None = None, adaptation: Adaptation | None = None,
@@ -68,7 +71,7 @@ def monte_carlo(plant: Robot, controller: str = "pda", estimator: str | None = "
 
     Parameters
     ----------
-    plant : Robot
+    plant : Robot or path
         The truth (also the nominal model apart from the anchors).
     controller, estimator : str
         As :func:`~cableid.simulation.simulate`.
@@ -86,32 +89,28 @@ def monte_carlo(plant: Robot, controller: str = "pda", estimator: str | None = "
     MonteCarloResult
         ``info`` also holds ``threads`` and numba's ``threading_layer``.
     """
-    if not isinstance(n_runs, int) or n_runs < 1:
-        raise SimulationError(f"n_runs must be a positive integer, got {n_runs!r}")
+    if isinstance(n_runs, bool) or not isinstance(n_runs, int) or n_runs < 1:
+        raise SimulationInputError(f"n_runs must be a positive integer, got {n_runs!r}")
     if not anchor_std >= 0:
-        raise SimulationError(f"anchor_std must be >= 0, got {anchor_std}")
+        raise SimulationInputError(f"anchor_std must be >= 0, got {anchor_std}")
     if threads is not None and (not isinstance(threads, int) or threads < 1):
-        raise SimulationError(f"threads must be a positive integer, got {threads!r}")
+        raise SimulationInputError(f"threads must be a positive integer, got {threads!r}")
+    unknown = set(kwargs) - _OPTIONS
+    if unknown:
+        raise SimulationInputError(
+            f"unexpected arguments: {', '.join(sorted(unknown))}; expected some of "
+            f"{', '.join(sorted(_OPTIONS))}")
+    plant = as_robot(plant, "plant")
     ctrl = check_controller(controller)
-    est = _check_estimator(estimator, ctrl)
+    est = check_estimator(estimator, ctrl)
     rng = np.random.default_rng(seed)
     errs = anchor_std * rng.standard_normal((n_runs, plant.n_cables, plant.dimension))
-    s = _setup(plant, plant, ctrl, est, target=target, duration=duration, dt=dt,
-               friction=kwargs.pop("friction", None),
-               compensation=kwargs.pop("compensation", False),
-               friction_estimation=kwargs.pop("friction_estimation", None),
-               trajectory=kwargs.pop("trajectory", None),
-               sensors=kwargs.pop("sensors", SensorNoise()), seed=seed,
-               gains=Gains() if gains is None else gains,
-               adaptation=Adaptation() if adaptation is None else adaptation,
-               start=kwargs.pop("start", None), capstan=kwargs.pop("capstan", None),
-               integrator="rk4")
-    if kwargs:
-        raise SimulationError(f"unexpected arguments: {', '.join(kwargs)}")
-    n, d = s.n, s.d
+    s = _setup(plant, plant, ctrl, est, target=target, duration=duration, dt=dt, seed=seed,
+               gains=gains, adaptation=adaptation, integrator="rk4", **kwargs)
+    lay = s.layout
+    n, d = lay.n, lay.d
     X0s = np.tile(s.X0, (n_runs, 1))
-    ia = 3 * d
-    X0s[:, ia:ia + n * d] = (plant.anchors[None] + errs).reshape(n_runs, -1)
+    X0s[:, lay.anchors] = (plant.anchors[None] + errs).reshape(n_runs, -1)
     anchors_s = np.broadcast_to(plant.anchors, (n_runs, n, d)).copy()
     args = list(s.args)
     args[2] = anchors_s
