@@ -315,8 +315,10 @@ THESIS_ROBOTS = {
 # L2(e) of thesis Tables 4.2 (3 cables) and 4.4 (4 cables), initial anchors of Tables 4.1 / 4.3
 THESIS_L2 = {
     "thesis3": {"pda": 16.284, "pid": 16.250, "smsata": 16.2532, "ba": 16.3084},
-    "thesis4": {"pid": 16.44889, "ba": 16.5278},  # (PDA 16.51069, SMA 16.4399: CPU budget)
+    "thesis4": {"pda": 16.51069, "pid": 16.44889, "ba": 16.5278},  # (SMA 16.4399: CPU budget)
 }
+EXACT_CONTROLLERS = ("pda", "pid", "smsata", "ba")
+"""Controllers run with the exact model (plant = robot), where the closed loop is linear."""
 
 
 @pytest.fixture(scope="module")
@@ -351,6 +353,10 @@ def simulated(work, identified):
                                    "--robot", work / f"{name}_initial.toml", "--controller", c,
                                    "--estimator", "rls", "--summary",
                                    work / f"sim_{name}_{c}.json"]
+    for c in EXACT_CONTROLLERS:
+        runs[f"exact_{c}"] = ["simulate", "--plant", work / "thesis3_actual.toml",
+                              "--robot", work / "thesis3_actual.toml", "--controller", c,
+                              "--estimator", "none", "--summary", work / f"sim_exact_{c}.json"]
     (work / "planar_truth.toml").write_text(robot_toml(TRUTH_2D))
     (work / "spatial_truth.toml").write_text(robot_toml(TRUTH_3D))
     (work / "spatial_model.toml").write_text(robot_toml(SPATIAL_MODEL))
@@ -393,26 +399,102 @@ def test_simulate_spatial_target(simulated):
     assert s["final_anchor_error"] == pytest.approx(err, abs=1e-6)
 
 
-_L2_MEASURED = {  # what cableid gave at the time of writing (docs/acceptance.md D2)
-    ("thesis3", "pid"): 23.55, ("thesis3", "pda"): 22.65, ("thesis3", "smsata"): 20.24,
-    ("thesis4", "pid"): 38.5,
-}
-THESIS_CASES = [
-    pytest.param(r, c, marks=[pytest.mark.xfail(strict=True, reason=(
-        f"D2: simulate --controller {c} --estimator rls on {r} (plant actual, model initial "
-        f"anchors, defaults) gives l2_error ~{_L2_MEASURED[(r, c)]}, thesis Table "
-        f"{'4.2' if r == 'thesis3' else '4.4'} reports {THESIS_L2[r][c]}"))]
-        if (r, c) in _L2_MEASURED else [])
-    for r in THESIS_L2 for c in THESIS_L2[r]
-]
+# The thesis' ch. 4 set-up (the simulator's defaults): m = 50 kg, gains of Table 4.1, start at
+# the origin, set point (6, -10), 40 s. The backstepping gain is cableid's (docs/simulation.md:
+# the thesis gives none; K = 1.25 |e0|^2 / 16.3084^2 makes the exact-model L2 equal Table 4.2's,
+# so BA's table value is matched by construction and is not evidence of anything).
+MASS, KP, KV, KI, LAM, K1, EPS = 50.0, 5.0, 30.0, 0.01, 0.2, 9.0, 5.0
+E0 = math.hypot(6.0, 10.0)
+KB = 1.25 * E0**2 / 16.3084**2
 
 
-@pytest.mark.parametrize(("robot", "controller"), THESIS_CASES)
-def test_simulate_thesis_tables(simulated, robot, controller):
-    """Defaults = thesis chapter 4 set-up: l2_error as Tables 4.2 / 4.4 report it (5 %)."""
+def error_dynamics(controller: str) -> np.ndarray:
+    """``F`` of ``x' = F x`` per axis for the exact model: ``x = (e, e')``, for the PID
+    ``x = (int e, e, e')``.
+
+    With the exact model the cables apply exactly the controller's wrench, so ``m e'' = F``:
+    PD ``-Kp e - Kv e'``; PID also ``- Ki int e``; BA ``m (-K^2 e - 2 K e')``; SMSatA
+    ``m (-lam e' - K1 s / eps)``, ``s = e' + lam e``, inside its boundary layer all along
+    (``|s(0)| = lam |e0| = 2.3 < eps`` and ``|s|`` only decays: its slow mode has ``s = 0``).
+    """
+    if controller == "pid":
+        return np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0],
+                         [-KI / MASS, -KP / MASS, -KV / MASS]])
+    a0, a1 = {"pda": (KP / MASS, KV / MASS), "smsata": (K1 * LAM / EPS, LAM + K1 / EPS),
+              "ba": (KB**2, 2.0 * KB)}[controller]
+    return np.array([[0.0, 1.0], [-a0, -a1]])
+
+
+def closed_form_l2(controller: str, T: float = 40.0) -> float:
+    """``sqrt(int_0^T |e|^2 dt)`` of the set-point run with the exact model, in closed form.
+
+    Per axis ``int_0^T e^2 dt = x0^T (P - exp(F^T T) P exp(F T)) x0`` with ``P`` the solution
+    of the Lyapunov equation ``F^T P + P F = -c^T c`` (``F`` is stable), ``c`` picking ``e``,
+    ``x0`` = ``e0_j`` in the ``e`` slot, rest zero (the run starts at rest).
+    """
+    from scipy.linalg import expm, solve_continuous_lyapunov
+
+    F = error_dynamics(controller)
+    k = F.shape[0] - 2  # index of e in x
+    c = np.zeros((1, F.shape[0]))
+    c[0, k] = 1.0
+    P = solve_continuous_lyapunov(F.T, -c.T @ c)
+    E = expm(F * T)
+    W = P - E.T @ P @ E
+    return math.sqrt(W[k, k] * E0**2)
+
+
+def test_closed_form_oracle_agrees_with_the_textbook_integrals():
+    # from rest at x0, x'' + a1 x' + a0 x = 0 has int_0^inf x^2 = x0^2 (1/(2 a1) + a1/(2 a0));
+    # 40 s leave a tail below 1e-6 of the integral
+    def second_order(a1: float, a0: float) -> float:
+        return E0 * math.sqrt(1 / (2 * a1) + a1 / (2 * a0))
+
+    assert closed_form_l2("pda") == pytest.approx(second_order(KV / MASS, KP / MASS), rel=1e-9)
+    assert closed_form_l2("smsata") == pytest.approx(
+        second_order(LAM + K1 / EPS, K1 * LAM / EPS), rel=1e-6)
+    assert closed_form_l2("ba") == pytest.approx(E0 * math.sqrt(1.25 / KB), rel=1e-9)
+    assert closed_form_l2("pda") == pytest.approx(22.8327, abs=1e-4)
+
+
+@pytest.mark.parametrize("controller", EXACT_CONTROLLERS)
+def test_simulate_l2_matches_the_closed_form_with_the_exact_model(simulated, controller):
+    """The contract's ``l2_error = sqrt(int |e|^2 dt)`` and the thesis' printed
+    ``L2 = sqrt(1/2 int |e|^2 dt)`` (``l2_error_thesis``) both equal their closed forms."""
+    s = simulated["summaries"][f"exact_{controller}"]
+    ref = closed_form_l2(controller)
+    assert s["max_error_first_5s"] == pytest.approx(E0, abs=1e-9)
+    # RK4 at 1 ms is exact to ~1e-13 on these slow linear loops and the trapezoid rule of the
+    # integral to ~1e-14 (e^2 has zero slope at both ends): the tolerance is far above both
+    assert s["l2_error"] == pytest.approx(ref, rel=1e-9)
+    assert s["l2_error_thesis"] == pytest.approx(ref / math.sqrt(2), rel=1e-9)
+    assert s["final_anchor_error"] == 0.0
+
+
+@pytest.mark.parametrize("controller", ["pda", "pid"])
+def test_thesis_tables_print_the_half_integral_of_the_pd_laws(controller):
+    # closed forms alone: Table 4.2's PD / PID L2 is sqrt(1/2 int |e|^2 dt) of the exact-model
+    # loop (within 1 %), while sqrt(int |e|^2 dt), the contract's, is 41 % larger
+    ref = closed_form_l2(controller)
+    assert ref / math.sqrt(2) == pytest.approx(THESIS_L2["thesis3"][controller], rel=0.01)
+    assert ref > 1.3 * THESIS_L2["thesis3"][controller]
+
+
+# Where the thesis' printed L2 is reproduced: the PD-type laws in its own set-up (initial anchors,
+# RLS for the adaptive PDA; the PID keeps its anchors). Not reproduced, so not asserted: SMSatA
+# and BA (l2_error_thesis 14.3 and 11.5 against 16.25 and 16.31: the thesis' runs differ in their
+# dynamics), and the 4-cable PID with the initial anchors (27.2 against 16.45: the internal
+# tensions leak through the inexact structure matrix, an offset of 5.6 m; docs/simulation.md).
+REPRODUCED = [("thesis3", "pda"), ("thesis3", "pid"), ("thesis4", "pda")]
+
+
+@pytest.mark.parametrize(("robot", "controller"), REPRODUCED)
+def test_simulate_reproduces_the_thesis_l2_of_the_pd_laws(simulated, robot, controller):
     s = simulated["summaries"][f"{robot}_{controller}"]
-    assert s["max_error_first_5s"] == pytest.approx(11.6619, abs=1e-3)
-    assert s["l2_error"] == pytest.approx(THESIS_L2[robot][controller], rel=0.05)
+    assert s["max_error_first_5s"] == pytest.approx(E0, abs=1e-3)
+    assert s["l2_error_thesis"] == pytest.approx(THESIS_L2[robot][controller], rel=0.03)
+    # the contract's definition is sqrt(2) times the thesis': it never gives the tables' value
+    assert s["l2_error"] == pytest.approx(math.sqrt(2) * s["l2_error_thesis"], rel=1e-12)
 
 
 @pytest.mark.parametrize("robot", ["thesis3", "thesis4"])

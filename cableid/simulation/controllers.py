@@ -42,7 +42,9 @@ def thesis_ba_gain(l2: float = 16.3084, e0: float = math.hypot(6.0, 10.0)) -> fl
 
     With an exact model the BA closed loop is ``e'' + 2K e' + K^2 e = 0`` (double pole at -K),
     so from rest ``int |e|^2 dt = 1.25 |e0|^2 / K``; solving for the thesis' reported
-    ``L2(e) = 16.3084`` (Table 4.2) gives ``K = 1.25 |e0|^2 / L2^2`` = 0.639 1/s.
+    ``L2(e) = 16.3084`` (Table 4.2) gives ``K = 1.25 |e0|^2 / L2^2`` = 0.639 1/s. This reads
+    the table as the contract's ``sqrt(int |e|^2 dt)``; the PD / PID rows of the same table are
+    ``sqrt(1/2 int |e|^2 dt)``, under which ``K`` would be half as large (0.320 1/s).
     """
     return 1.25 * e0**2 / l2**2
 

@@ -2,9 +2,12 @@
 
 The thesis' definitions are partly inconsistent; what cableid computes:
 
-- ``l2_error`` = ``sqrt(int |e|^2 dt)`` (contract; the thesis' eq. 4.112 divides by the
-  duration but its tables report the undivided value: with the thesis' PD gains the undivided
-  integral gives 16.3 like Table 4.2, the divided one 2.6);
+- ``l2_error`` = ``sqrt(int |e|^2 dt)`` (contract). The thesis' eq. 4.112 divides by the
+  duration, but its Tables 4.2 / 4.4 print ``sqrt(1/2 int |e|^2 dt)`` (= the mean over the two
+  axes, ``sqrt(int mean_j e_j^2 dt)``): the PD / PID values are reproduced within 1-3 % by that
+  reading, never by the contract's (for the exact-model PD the closed form gives 22.83 against
+  the printed 16.28; see docs/simulation.md). Reported as ``l2_error_thesis``; the divided
+  eq. 4.112 as ``l2_error_mean``;
 - ``max_error_first_5s`` / ``max_error_last_5s`` = largest ``|e|`` over ``t <= 5`` and over the
   last 5 s (the thesis swapped the labels ``e_l`` / ``e_f``; the first-5-s value is the initial
   error 11.661 m for a step from the origin to (6, -10));
@@ -29,6 +32,11 @@ def _trapz(y: np.ndarray, t: np.ndarray) -> float:
 def l2_error(t: np.ndarray, e: np.ndarray) -> float:
     """``sqrt(int |e|^2 dt)`` [m s^0.5] for errors ``e`` (N, d) at times ``t`` (N,)."""
     return float(np.sqrt(_trapz(np.sum(np.asarray(e) ** 2, axis=-1), np.asarray(t))))
+
+
+def l2_error_thesis(t: np.ndarray, e: np.ndarray) -> float:
+    """``sqrt(1/2 int |e|^2 dt)`` [m s^0.5]: the L2 error as the thesis' tables print it."""
+    return l2_error(t, e) / float(np.sqrt(2.0))
 
 
 def max_error_window(t: np.ndarray, e: np.ndarray, start: float, stop: float) -> float:
@@ -70,6 +78,7 @@ def summary_metrics(t: np.ndarray, e: np.ndarray, tension: np.ndarray, rate: np.
         "final_error": float(np.linalg.norm(np.asarray(e)[-1])),
         "kinetic_work": kinetic_work(t, mass, v, a),
         "net_kinetic_energy": net_kinetic_energy(t, mass, v, a),
+        "l2_error_thesis": l2_error_thesis(t, e),
         "l2_error_mean": l2_error(t, e) / np.sqrt(max(T, 1e-12)),
     }
 
@@ -78,6 +87,7 @@ __all__ = [
     "actuator_work",
     "kinetic_work",
     "l2_error",
+    "l2_error_thesis",
     "max_error_window",
     "net_kinetic_energy",
     "summary_metrics",
