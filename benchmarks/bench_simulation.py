@@ -1,14 +1,14 @@
 """Simulator figures: thesis Tables 4.2 / 4.4, ch. 5 friction compensation, speed.
 
-Run: ``python benchmarks/bench_simulation.py [--quick] [--speed]`` (``make bench`` runs it;
-``--quick``: 100 Monte Carlo runs instead of 1000, ``--speed``: only the speed table). Prints
+Run: ``python benchmarks/bench_simulation.py [--quick] [--speed | --validation]`` (``make
+bench`` runs it; ``--quick``: 100 Monte Carlo runs instead of 1000, ``--speed``: only the speed
+table, ``--validation``: only the calibration-validation figures). Prints
 Markdown tables; the measured figures are copied into ``docs/simulation.md``. CPU times are
 this process's (all threads); on a shared machine they are steadier than wall times.
 """
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import time
@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from cableid.model.robot import Cable, Robot, StribeckFriction
-from cableid.simulation import StopGo, monte_carlo, simulate
+from cableid.simulation import StopGo, monte_carlo, simulate, validate
 from cableid.simulation.controllers import Gains
 
 A3 = [[-15.0, -14.0], [17.0, -13.0], [0.5, 14.0]]
@@ -43,16 +43,16 @@ def tables() -> None:
         plant, model = robot(act, tmin), robot(ini, tmin)
         print(f"\n### {n}-cable robot (initial anchors of Table 4.{1 if n == 3 else 3})\n")
         print("| controller | model | W_k thesis | actuator work J | m int abs(a.v) J | "
-              "L2 thesis | L2 contract | L2 axis-mean | e_f thesis | max e last 5 s | "
+              "L2 thesis | L2 contract | L2 half-integral | e_f thesis | max e last 5 s | "
               "max e first 5 s | tension range N | final anchor err m |")
         print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
         for c in ("pda", "pid", "smsata", "ba"):
             for label, m in (("initial", model), ("exact", plant)):
-                s = simulate(plant, m, c, "rls").summary()
+                s = simulate(plant, m, controller=c, estimator="rls").summary
                 th = THESIS[n][c]
                 print(f"| {c} | {label} | {th[0]:.1f} | {s['energy']:.0f} | "
                       f"{s['kinetic_work']:.1f} | {th[1]:.3f} | {s['l2_error']:.3f} | "
-                      f"{s['l2_error'] / math.sqrt(2):.3f} | {th[2]:.4f} | "
+                      f"{s['l2_error_thesis']:.3f} | {th[2]:.4f} | "
                       f"{s['max_error_last_5s']:.4f} | {s['max_error_first_5s']:.3f} | "
                       f"{s['tension_min']:.0f}-{s['tension_max']:.0f} | "
                       f"{s['final_anchor_error']:.3f} |")
@@ -75,9 +75,10 @@ def friction() -> None:
     print("|---|---|---|---|---|---|")
     for comp in (False, True):
         for integ in ("rk4",):
-            r = simulate(plant, model, "ba", "none", trajectory=traj, duration=60.0, gains=g,
+            r = simulate(plant, model, controller="ba", estimator="none", trajectory=traj,
+                         duration=60.0, gains=g,
                          compensation=comp, integrator=integ)
-            s = r.summary()
+            s = r.summary
             late = r.t >= 20.0
             rms = float(np.sqrt(np.mean(np.sum(r.error[late] ** 2, axis=1))))
             conv = "-"
@@ -111,26 +112,27 @@ def speed(quick: bool) -> None:
     plant3, model3 = robot(A3, 200.0), robot(I3, 200.0)
     plant4, model4 = robot(A4, 50.0), robot(I4, 50.0)
     for p, m in ((plant3, model3), (plant4, model4)):  # compile (or load the cache)
-        simulate(p, m, "pda", duration=0.01)
-    monte_carlo(plant3, "pda", "rls", n_runs=2, duration=0.01)
+        simulate(p, m, controller="pda", duration=0.01)
+    monte_carlo(plant3, controller="pda", estimator="rls", n_runs=2, duration=0.01)
     load = os.getloadavg()
-    w1, c1 = _best(lambda: simulate(plant3, model3, "pda", "rls"))
-    w4, c4 = _best(lambda: simulate(plant4, model4, "pda", "rls"))
+    w1, c1 = _best(lambda: simulate(plant3, model3, controller="pda", estimator="rls"))
+    w4, c4 = _best(lambda: simulate(plant4, model4, controller="pda", estimator="rls"))
 
     def comparison() -> None:
         for p, m in ((plant3, model3), (plant4, model4)):
             for c in ("pid", "pda", "smsata", "ba"):
-                simulate(p, m, c, "rls").summary()
+                _ = simulate(p, m, controller=c, estimator="rls").summary
 
     w8, c8 = _best(comparison, 1)
     # CPU per Monte Carlo run: one thread, so process time is the run's own cost
-    wm, cm = _best(lambda: monte_carlo(plant3, "pda", "rls", n_runs=20, anchor_std=0.25,
-                                       seed=1, threads=1))
+    wm, cm = _best(lambda: monte_carlo(plant3, controller="pda", estimator="rls", n_runs=20,
+                                       anchor_std=0.25, seed=1, threads=1))
     R = 100 if quick else 1000
     w, c = time.perf_counter(), time.process_time()
-    mc = monte_carlo(plant3, "pda", "rls", n_runs=R, anchor_std=0.25, seed=1)
+    mc = monte_carlo(plant3, controller="pda", estimator="rls", n_runs=R, anchor_std=0.25, seed=1)
     tm, cpu_mc = time.perf_counter() - w, time.process_time() - c
-    wd, cd = _best(lambda: simulate(plant3, model3, "ba", "gradient", duration=4.0,
+    wd, cd = _best(lambda: simulate(plant3, model3, controller="ba", estimator="gradient",
+                                    duration=4.0,
                                     integrator="dopri"), 1)
     print(f"\n### Speed (40 s at 1 ms, RK4; load average {load[0]:.1f} before, "
           f"{os.getloadavg()[0]:.1f} after, {os.cpu_count()} cores)\n")
@@ -145,7 +147,7 @@ def speed(quick: bool) -> None:
           f"{mc.info['threads']} threads, {mc.info['threading_layer']}) | {tm:.1f} | "
           f"{cpu_mc:.1f} |")
     print(f"| Dormand-Prince, 4 s (BA + gradient) | {wd:.2f} | {cd:.2f} |")
-    df = mc.to_frame()
+    df = mc.to_pandas()
     print("\nMonte Carlo: median / 95th percentile of max |e| in the last 5 s: "
           f"{df['max_error_last_5s'].median():.4f} / {df['max_error_last_5s'].quantile(0.95):.4f}"
           f" m; of final anchor error: {df['final_anchor_error'].median():.3f} / "
@@ -153,11 +155,27 @@ def speed(quick: bool) -> None:
           f"{int((df['slack_samples'] > 0).sum())}")
 
 
+def validation() -> None:
+    plant, nominal = robot(A3, 200.0), robot(I3, 200.0)
+    calibrated = plant.with_anchors(plant.anchors + 0.001)  # every anchor 1 mm off
+    print("\n### Validation of a calibration (PD without estimator, 3 cables, Table 4.1)\n")
+    print("| duration s | final error nominal m | final error calibrated m | improvement |")
+    print("|---|---|---|---|")
+    for duration in (20.0, 40.0):
+        s = validate(plant, nominal, calibrated, duration=duration).summary
+        print(f"| {duration:.0f} | {s['nominal.final_error']:.3f} | "
+              f"{s['calibrated.final_error']:.3f} | {s['improvement.final_error']:.1f} |")
+
+
 def main() -> int:
     quick = "--quick" in sys.argv
+    if "--validation" in sys.argv:
+        validation()
+        return 0
     if "--speed" not in sys.argv:
         tables()
         friction()
+        validation()
     speed(quick)
     return 0
 
