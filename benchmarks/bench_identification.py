@@ -1,7 +1,8 @@
 """Identification benchmarks: accuracy against the Cramer-Rao bound, friction, thesis
 comparison, speed. Prints the figures quoted in docs/identification.md.
 
-Usage: ``python benchmarks/bench_identification.py [accuracy] [friction] [thesis] [speed]``
+Usage: ``python benchmarks/bench_identification.py [accuracy] [friction] [thesis] [speed]
+[recursive]``
 (all sections by default). ``--seeds N`` sets the Monte Carlo size (default 6); ``--json``
 also prints the figures as JSON; ``BENCH_ROBOTS=0,3`` picks robots for the accuracy section,
 ``BENCH_METHOD=joint`` the ``identify`` method (default ``auto``).
@@ -34,16 +35,17 @@ from conftest import (  # noqa: E402
 
 from cableid.identification import identify  # noqa: E402
 from cableid.identification.data import window_mean  # noqa: E402
+from cableid.identification.layout import Layout  # noqa: E402
 from cableid.identification.models import (  # noqa: E402
-    Layout,
     cable_stiffness,
-    cable_units,
     force_jacobian,
     whitening,
 )
 from cableid.identification.result import nominal_theta  # noqa: E402
+from cableid.model.kinematics import unit_vectors_and_lengths  # noqa: E402
 from cableid.model.robot import StribeckFriction  # noqa: E402
-from cableid.simulation.synthetic import Noise, synthetic_run, trajectory_states  # noqa: E402
+from cableid.simulation.sensors import SensorNoise  # noqa: E402
+from cableid.simulation.synthetic import synthetic_run, trajectory_states  # noqa: E402
 
 FR = StribeckFriction(static_neg=-3.0, coulomb_neg=-5.0, static_pos=3.0, coulomb_pos=5.0,
                       viscous=20.0, stribeck_velocity_1=0.01, stribeck_velocity_2=0.05,
@@ -76,7 +78,7 @@ def robots():
     return out
 
 
-def crb(truth, run, noise: Noise, duration: float, force: bool = True) -> np.ndarray:
+def crb(truth, run, noise: SensorNoise, duration: float, force: bool = True) -> np.ndarray:
     """Cramer-Rao bound (covariance) of anchors and offsets for the run's sampling.
 
     Every camera sample ``k`` measures the platform position ``p_k`` (camera noise), the cable
@@ -87,20 +89,20 @@ def crb(truth, run, noise: Noise, duration: float, force: bool = True) -> np.nda
     the anchors and offsets is the Schur complement over each sample's ``p_k``. Accelerations
     are taken as known, so the bound is still optimistic where the force model matters.
     """
-    lay = Layout(truth.cable_names, truth.dimension, offsets=True)
+    lay = Layout(truth.cable_names, truth.dimension, ("anchors", "offsets"))
     P = lay.size
     n, d = truth.n_cables, truth.dimension
     p, _, a = trajectory_states(truth, run.pose_t, duration=duration, seed=0)
     N = p.shape[0]
-    u, _ = cable_units(truth.anchors, p)
-    sp, se = noise.pose, noise.encoder * np.sqrt(2 / 3)
+    u, _ = unit_vectors_and_lengths(truth.anchors, p)
+    sp, se = noise.pose, noise.length * np.sqrt(2 / 3)
     # rows: camera (d), lengths (n), force (d); columns: theta (P) and p_k (d)
     A = [np.zeros((N, d, P))]
     B = [np.broadcast_to(np.eye(d) / sp, (N, d, d))]
     Jl = np.zeros((N, n, P))
     for i in range(n):
         Jl[:, i, i * d:(i + 1) * d] = u[:, i] / se
-        Jl[:, i, lay.n_anchor + i] = -1.0 / se
+        Jl[:, i, lay.slice("offsets").start + i] = -1.0 / se
     A.append(Jl)
     B.append(-u / se)
     if run.tension is not None and force:
@@ -130,8 +132,8 @@ def accuracy(seeds: int) -> dict:
     print("== accuracy near the physical limit (joint fit, 60 s runs, "
           f"{seeds} seeds per noise level)")
     out = {}
-    levels = [Noise(pose=1e-3, tension=1.0), Noise(pose=2e-3, tension=2.0),
-              Noise(pose=0.5e-3, tension=0.5)]
+    levels = [SensorNoise(pose=1e-3, tension=1.0), SensorNoise(pose=2e-3, tension=2.0),
+              SensorNoise(pose=0.5e-3, tension=0.5)]
     pick = [int(a) for a in os.environ.get("BENCH_ROBOTS", "0,1,2,3").split(",")]
     for label, truth, nominal in [r for k, r in enumerate(robots()) if k in pick]:
         rows = []
@@ -153,7 +155,7 @@ def accuracy(seeds: int) -> dict:
                 z.append(err / bound)
                 zk.append(err / bound_k)
                 errs.append(err)
-                stds.append(res.std[:P])
+                stds.append(res.std.to_numpy()[:P])
                 bounds.append(bound)
             z = np.array(z)
             zk = np.array(zk)
@@ -323,7 +325,7 @@ def speed() -> dict:
         t = time.perf_counter()
         est.fit(Phi, Z)
         rates[name] = N / (time.perf_counter() - t)
-    from cableid.identification.recursive import KinematicUKF
+    from cableid.estimators import KinematicUKF
 
     ukf = KinematicUKF(4, 2).reset(np.concatenate([truth.anchors.ravel(), np.zeros(4)]))
     t = time.perf_counter()
@@ -335,13 +337,40 @@ def speed() -> dict:
             "peak_mib": peak, "rates": rates, "messages": n}
 
 
+def recursive(seeds: int) -> dict:
+    """Honesty of the recursive methods' std: normalised errors of anchors and offsets on
+    20 s runs of the planar 4-cable robot (seeds 5, 6, ...), next to the offline fit."""
+    t4 = make_robot(THESIS_4_ACTUAL, tmin=50.0, offsets=[0.3, -0.2, 0.5, 0.1])
+    nominal = t4.with_anchors(np.array(THESIS_4_INITIAL)).with_length_offsets(np.zeros(4))
+    z: dict[str, list[np.ndarray]] = {}
+    err: dict[str, list[float]] = {}
+    for seed in range(5, 5 + seeds):
+        run = synthetic_run(t4, duration=20.0, seed=seed, cable_rate=200.0)
+        for method in ("kinematic", "rls", "kalman", "ukf", "gradient"):
+            res = identify(run, nominal, method=method, history_points=0)
+            tr = nominal_theta(t4, res.names)
+            geo = slice(0, 12)
+            z.setdefault(method, []).append(((res.theta - tr) / res.std.to_numpy())[geo])
+            err.setdefault(method, []).append(float(np.abs(res.theta - tr)[geo].max()))
+    print(f"recursive methods, {seeds} seeds: RMS and max |error / reported std|, max error")
+    out = {}
+    for method, zs in z.items():
+        a = np.abs(np.array(zs))
+        out[method] = {"rms_z": float(np.sqrt(np.mean(a**2))), "max_z": float(a.max()),
+                       "max_err_m": max(err[method])}
+        print(f"  {method:10s} RMS z {out[method]['rms_z']:6.2f}  max |z| "
+              f"{out[method]['max_z']:6.2f}  max error {out[method]['max_err_m'] * 1000:7.1f} mm",
+              flush=True)
+    return out
+
+
 def main() -> int:
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     seeds = 6
     if "--seeds" in sys.argv:
         seeds = int(sys.argv[sys.argv.index("--seeds") + 1])
         args = [a for a in args if a != str(seeds)]
-    sections = args or ["accuracy", "friction", "thesis", "speed"]
+    sections = args or ["accuracy", "friction", "thesis", "speed", "recursive"]
     results = {}
     if "thesis" in sections:
         results["thesis"] = thesis()
@@ -351,6 +380,8 @@ def main() -> int:
         results["friction"] = friction(seeds)
     if "speed" in sections:
         results["speed"] = speed()
+    if "recursive" in sections:
+        results["recursive"] = recursive(seeds)
     if "--json" in sys.argv:
         print(json.dumps(results, indent=1))
     return 0

@@ -26,16 +26,8 @@ def identify(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar or summary."),
 ) -> None:
     """Identify anchors, length offsets and friction from LOG; write the calibrated robot."""
-    from cableid.io.bag import check_log
-    from cableid.io.robotfile import load_robot
-    from cableid.io.topics import load_topic_map
-
-    # cheap checks first: bad input fails before the numerical stack is imported
-    load_robot(robot)
-    check_log(log)
-    if topics is not None:
-        load_topic_map(topics)
-    from cableid.identification import identify_files
+    # identify_files checks every input before it loads the numerical stack
+    from cableid.identification.api import identify_files
 
     identify_files(
         log, robot, output, topics=topics, method=method, report=report, progress=not quiet

@@ -223,13 +223,14 @@ _MAX_SEC = 1 << 33  # year 2242: sec * 1e9 stays well within int64
 def _stamp(sec: list, nsec: list, topic: str, name: str) -> np.ndarray:
     """Epoch ns of sec/nsec lists; :data:`BAD_STAMP` where they are out of range or not
     integers (a JSON ``sec`` of 2**62 would otherwise wrap int64)."""
+    bad = None
     try:
         s = np.array(sec, dtype=np.int64)
         n = np.array(nsec, dtype=np.int64)
-        bad = None
-        if s.shape != (len(sec),) or n.shape != (len(nsec),):
-            raise ValueError("not flat")
+        flat = s.shape == (len(sec),) and n.shape == (len(nsec),)
     except (TypeError, ValueError, OverflowError):
+        flat = False
+    if not flat:
         s, n, bad = _stamp_slow(sec, nsec)
     out_of_range = (np.abs(s) > _MAX_SEC) | (n < 0) | (n > 0xFFFFFFFF)
     if bad is not None:
