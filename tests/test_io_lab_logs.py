@@ -459,3 +459,39 @@ def test_streams_of_different_clocks(tmp_path):
                                        r"\(/joint_states\) are \d+ s apart: their stamps come "
                                        r"from different clocks"):
         read_run(bag, ROBOT3D, TopicMap(pose="/p", cable_state="/joint_states"))
+
+
+def test_a_rigid_platform_needs_the_orientation(tmp_path):
+    from dataclasses import replace as dc_replace
+
+    tr = Truth()
+    quat = tr.quat.copy()
+    quat[4] = 0.0  # not a rotation: for a rigid platform the sample is damaged
+    bag = write_bag(tmp_path / "bag", [
+        pose_topic("/p", "geometry_msgs/msg/PoseStamped", tr.tp, tr.xyz, quat), _joints(tr)])
+    tm = TopicMap(pose="/p", cable_state="/joint_states")
+    point = read_run(bag, ROBOT3D, tm)  # a point mass does not need it: left out whole
+    assert point.orientation is None and point.pose.shape == (60, 3)
+    assert point.report.streams["pose"].orientation_invalid == 1
+    att = np.array([[0.1, 0.1, 0.0], [-0.1, 0.1, 0.0], [-0.1, -0.1, 0.0], [0.1, -0.1, 0.0]])
+    rigid = dc_replace(ROBOT3D, platform="rigid", inertia=np.eye(3) * 0.1,
+                       gravity=np.array([0.0, 0.0, -9.81]), cables=tuple(
+        dc_replace(c, attachment=att[i]) for i, c in enumerate(ROBOT3D.cables)))
+    run = read_run(bag, rigid, tm)
+    assert run.pose.shape == (59, 3) and run.orientation.shape == (59, 4)
+    rep = run.report.streams["pose"]
+    assert rep.orientation_invalid == 1 and rep.nonfinite == 0
+    same = np.abs(np.sum(run.orientation * np.delete(tr.quat, 4, axis=0), axis=1))
+    np.testing.assert_allclose(same, 1.0, atol=1e-15)  # the same rotations (q or -q)
+    joints = [(int(ns), {"header": {"stamp": {"sec": int(ns) // 10**9, "nanosec":
+                                              int(ns) % 10**9}, "frame_id": ""},
+                         "name": list(CABLES), "position": tr.length[k].tolist()})
+              for k, ns in enumerate(tr.tc)]
+    poses = [(int(ns), {"timestamp": {"sec": int(ns) // 10**9, "nsec": int(ns) % 10**9},
+                        "pose": {"position": {"x": 1.0, "y": 2.0, "z": 3.0}}})
+             for ns in tr.tp]
+    log = write_json_mcap(tmp_path / "j.mcap", {"/p": ("foxglove.PoseInFrame", poses),
+                                                "/js": ("cableid.JointState", joints)})
+    with pytest.raises(LogError, match="platform is rigid, so the pose stream must carry the "
+                                       "orientation"):
+        read_run(log, rigid, TopicMap(pose="/p", cable_state="/js"))

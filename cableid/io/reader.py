@@ -43,6 +43,7 @@ from cableid.io.mcapfile import (
 from cableid.io.robotfile import as_robot
 from cableid.io.run import DamageReport, Run, StreamReport
 from cableid.io.topics import STREAMS, PoseSettings, TopicMap, as_topic_map
+from cableid.model.rotation import matrix_to_quat, quat_conjugate, quat_multiply
 
 if TYPE_CHECKING:
     from cableid.model.robot import Robot
@@ -804,10 +805,14 @@ def _frame_orientations(quat: np.ndarray, settings: PoseSettings) -> np.ndarray:
     r = settings.rotation_matrix
     if np.array_equal(r, np.eye(3)):
         return quat
-    from scipy.spatial.transform import Rotation
+    qr = matrix_to_quat(r)
+    return quat_multiply(quat_multiply(qr, quat), quat_conjugate(qr))
 
-    rot = Rotation.from_matrix(r)
-    return (rot * Rotation.from_quat(quat) * rot.inv()).as_quat()
+
+def _valid_quaternions(quat: np.ndarray) -> np.ndarray:
+    """(N,) bool: rows that are rotations (finite, not zero)."""
+    norm = np.linalg.norm(quat, axis=1)
+    return np.isfinite(norm) & (norm > 1e-9)
 
 
 def _orientation(quat: np.ndarray | None) -> tuple[np.ndarray | None, int]:
@@ -816,18 +821,18 @@ def _orientation(quat: np.ndarray | None) -> tuple[np.ndarray | None, int]:
     finite)."""
     if quat is None or quat.shape[0] == 0:
         return None, 0
-    norm = np.linalg.norm(quat, axis=1)
-    bad = ~(np.isfinite(norm) & (norm > 1e-9))
+    bad = ~_valid_quaternions(quat)
     if bad.any():
         return None, int(bad.sum())
-    q = quat / norm[:, None]
+    q = quat / np.linalg.norm(quat, axis=1)[:, None]
     dots = np.einsum("ij,ij->i", q[1:], q[:-1])
     flip = np.r_[q[0, 3] < 0, dots < 0]
     sign = np.where(np.cumsum(flip) % 2 == 1, -1.0, 1.0)
     return q * sign[:, None], 0
 
 
-def _clean_pose(acc: _PoseAcc, dimension: int, settings: PoseSettings) -> StreamData:
+def _clean_pose(acc: _PoseAcc, dimension: int, settings: PoseSettings,
+                orientation_required: bool = False) -> StreamData:
     stamp = np.concatenate(acc.stamps) if acc.stamps else np.empty(0, dtype=np.int64)
     sizes = [s.size for s in acc.stamps]
     xyz = _concat(acc.xyz, sizes, 3) if sizes else np.empty((0, 3))  # type: ignore[arg-type]
@@ -837,22 +842,32 @@ def _clean_pose(acc: _PoseAcc, dimension: int, settings: PoseSettings) -> Stream
     acc.xyz, acc.quat = [], []
     xyz = _frame_positions(xyz, settings)
     finite = np.asarray(np.isfinite(xyz[:, :dimension]).all(axis=1))
+    invalid = 0
+    if orientation_required:  # a rigid platform: the orientation is a used value
+        if quat is None:
+            raise LogError(f"topic {acc.topic}: the robot's platform is rigid, so the pose "
+                           "stream must carry the orientation; its messages have none")
+        good = _valid_quaternions(quat)
+        invalid = int((finite & ~good).sum())
+        finite &= good
     c = _clean_rows(stamp, [xyz, quat], finite)
     kept, quat = c.arrays
     assert kept is not None
     xyz = kept
     if quat is not None and not settings.is_identity:
-        valid = np.isfinite(quat).all(axis=1) & (np.linalg.norm(quat, axis=1) > 1e-9)
+        valid = _valid_quaternions(quat)
         if valid.all():
             quat = _frame_orientations(quat, settings)
         else:
             quat = np.where(valid[:, None], quat, np.nan)
-    orientation, invalid = _orientation(quat)
+    orientation, dropped = _orientation(quat)
+    invalid += dropped
     latency = settings.latency
     if latency:
         c.stamp = c.stamp - int(round(latency * 1e9))
     report = StreamReport(
-        topic=acc.topic, messages=acc.messages, kept=int(c.stamp.size), nonfinite=c.nonfinite,
+        topic=acc.topic, messages=acc.messages, kept=int(c.stamp.size),
+        nonfinite=c.nonfinite - (invalid if orientation_required else 0),
         reordered=c.reordered, duplicates=c.duplicates, log_time_stamps=acc.log_time_stamps,
         encodings=tuple(sorted(acc.encodings)), stamp_outliers=c.outliers,
         types=tuple(sorted(acc.types)), skipped=acc.unmatched,
@@ -1063,6 +1078,7 @@ def scan(
     progress: bool = False,
     survey: bool = False,
     keep_going: bool = False,
+    orientation_required: bool = False,
 ) -> Scan:
     """Walk a log once and return its cleaned streams (see :func:`read_run`).
 
@@ -1072,7 +1088,9 @@ def scan(
     ``survey`` also collects the facts of the topics that are not streams (joint names, child
     frames, array lengths: what ``log info`` lists); ``keep_going`` collects the problems of
     the streams in :attr:`Scan.problems` instead of raising them (a missing default topic is
-    not one). Raises the errors listed in :func:`read_run`.
+    not one). ``orientation_required`` (a rigid platform) makes the orientation a used value:
+    samples without a valid one are dropped, a pose stream without orientations is an error.
+    Raises the errors listed in :func:`read_run`.
     """
     tm = as_topic_map(topics)
     source = log_source(path)
@@ -1094,7 +1112,7 @@ def scan(
     finally:
         if status is not None:
             status.stop()
-    return _finish(source, tm, col, cable_names, dimension)
+    return _finish(source, tm, col, cable_names, dimension, orientation_required)
 
 
 def _stream_facts(col: _Collector) -> None:
@@ -1112,7 +1130,8 @@ def _stream_facts(col: _Collector) -> None:
 
 
 def _finish(source: LogSource, tm: TopicMap, col: _Collector,
-            cable_names: Sequence[str] | None, dimension: int | None) -> Scan:
+            cable_names: Sequence[str] | None, dimension: int | None,
+            orientation_required: bool = False) -> Scan:
     w = _merge_walks(col.walks, source.bag)
     _stream_facts(col)
     found = sorted(col.stats)
@@ -1168,7 +1187,7 @@ def _finish(source: LogSource, tm: TopicMap, col: _Collector,
             continue
         try:
             if isinstance(acc, _PoseAcc):
-                streams[role] = _clean_pose(acc, dimension, settings)
+                streams[role] = _clean_pose(acc, dimension, settings, orientation_required)
             elif role == "cable_state":
                 assert isinstance(acc, _JointAcc)
                 streams[role] = _clean_cable_state(acc, names, tm.scale_of(names),
@@ -1243,7 +1262,9 @@ def read_run(
         set, in the order of its first message; every other joint stream must carry them), and
         the dimension is that of the robot file attached to the log (cableid's writer attaches
         it) or, without one, taken from the pose data: 2 when z is 0 in every pose sample (not
-        counting NaN or infinite z), else 3.
+        counting NaN or infinite z), else 3. For a rigid platform (``platform = "rigid"``) the
+        orientation is a used value: pose samples without a valid quaternion are dropped
+        (counted as ``orientation_invalid``), a pose stream without orientations is an error.
     topics : TopicMap or path of a topic-map TOML, optional
         Topics, joint names, array order, units, mocap frame and latency (see
         :class:`~cableid.io.topics.TopicMap`). Defaults to ``/platform/pose``,
@@ -1288,7 +1309,8 @@ def read_run(
     """
     rob = None if robot is None else as_robot(robot)
     s = scan(path, topics, None if rob is None else rob.cable_names,
-             None if rob is None else rob.dimension, progress=progress)
+             None if rob is None else rob.dimension, progress=progress,
+             orientation_required=rob is not None and rob.is_rigid)
     return run_from_scan(s)
 
 

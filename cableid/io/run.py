@@ -343,11 +343,11 @@ class Run:
     def yaw(self) -> np.ndarray | None:
         """(Np,) rotation about the base z axis [rad] of ``orientation`` (a planar platform's
         yaw: the plane's normal is z), in ``[-pi, pi]``; None without orientation."""
-        q = self.orientation
-        if q is None:
+        if self.orientation is None:
             return None
-        x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-        return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        from cableid.model.rotation import quat_to_yaw
+
+        return quat_to_yaw(self.orientation)
 
     def to_pandas(self, stream: str | None = None) -> pd.DataFrame:
         """The run, or one of its streams, as a DataFrame indexed by time ``t`` [s].
