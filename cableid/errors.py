@@ -59,6 +59,11 @@ class NotIdentifiableError(IdentificationError, ValueError):
     """The run does not determine the parameters (too little motion, rank deficiency)."""
 
 
+class LengthPoseMismatchError(NotIdentifiableError):
+    """The encoder lengths and the pose disagree by a scale, a sign or an axis swap: the units
+    or the frame of the log are not what the topic map says (``[units]``, ``[pose]``)."""
+
+
 class InfeasibleTensionError(CableidError, ValueError):
     """No tension vector within the bounds produces the requested wrench."""
 
@@ -119,6 +124,7 @@ __all__ = [
     "IdentificationError",
     "InfeasibleTensionError",
     "InputFileNotFoundError",
+    "LengthPoseMismatchError",
     "LogError",
     "MethodError",
     "MissingStreamError",

@@ -82,7 +82,9 @@ def test_save_writes_the_calibrated_robot_and_the_report_on_request(result, tmp_
         assert (rep / name).stat().st_size > 0
     text = (rep / "report.md").read_text()
     assert "| c1.anchor_x |" in text and "## Log repairs" in text
-    assert result.summary_lines()[0].startswith("identified 9 parameters with kinematic")
+    # anchors (6), offsets (3) and the pose latency: the log's latency is estimated (CONTRACT,
+    # [pose] latency = "estimate" is the default when a pose stream is read from a log)
+    assert result.summary_lines()[0].startswith("identified 10 parameters with kinematic")
 
 
 def test_progress_goes_where_it_is_asked(capfd):

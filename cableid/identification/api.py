@@ -29,7 +29,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cableid._version import __version__
-from cableid.errors import CableNameError, IdentificationError, NotIdentifiableError, TopicMapError
+from cableid.errors import (
+    CableNameError,
+    IdentificationError,
+    LengthPoseMismatchError,
+    NotIdentifiableError,
+    TopicMapError,
+)
+from cableid.identification.diagnose import units_and_frame
 from cableid.identification.identifiability import (
     MAX_STD_M,
     Identifiability,
@@ -125,14 +132,27 @@ def identify(
     say("aligning streams")
     data = align(run)
     plan = plan_for(method, data, nominal)
-    check_motion(data.pose[~data.smooth.outlier], data.smooth.noise)
-    if plan.recursive:
-        say(f"running {plan.estimator}")
-        est = fit_recursive(plan, data, nominal)
-    else:
-        est = fit_offline(plan, data, nominal, say=say, history_points=history_points)
-    ident = analyse(est.info, est.cov, est.layout, max_std=max_std)
-    require_determined(ident, est.layout, recursive=plan.recursive, max_std=max_std)
+    pose_report = run.report.streams.get("pose")
+    spread = pose_report.axis_spread if pose_report is not None else None
+    mismatch = units_and_frame(data, nominal, spread, strict=True)
+    if mismatch is not None:  # clear-cut: say so before a fit that cannot succeed
+        raise LengthPoseMismatchError(mismatch.message)
+    try:
+        check_motion(data.pose[~data.smooth.outlier], data.smooth.noise)
+        if plan.recursive:
+            say(f"running {plan.estimator}")
+            est = fit_recursive(plan, data, nominal)
+        else:
+            est = fit_offline(plan, data, nominal, say=say, history_points=history_points)
+        ident = analyse(est.info, est.cov, est.layout, max_std=max_std)
+        require_determined(ident, est.layout, recursive=plan.recursive, max_std=max_std)
+    except NotIdentifiableError as err:
+        # "too little motion" is often wrong units or a wrong frame: name those instead
+        found = units_and_frame(data, nominal, spread, strict=False)
+        if found is not None:
+            raise LengthPoseMismatchError(f"{found.message} (the fit alone said: {err})") \
+                from err
+        raise
     load_cells = None
     if plan.friction == "load_cells":
         say("fitting friction")
@@ -296,6 +316,61 @@ def _block_summaries(est: Estimate, data: AlignedData
     return residuals, residual_t, rms, n_samples, noise, info
 
 
+LAG_REPORTED = 1e-3
+"""[s] A lag of the residuals this large (and beyond 4 std) is reported although the latency
+was taken as known."""
+LATENCY_PLAUSIBLE = 0.2
+"""[s] An estimated pose latency beyond this is reported as implausible."""
+
+
+def _latency(est: Estimate, data: AlignedData, run: Run, nominal: Robot
+             ) -> tuple[dict[str, Any], list[str]]:
+    """``pose_latency`` / ``pose_latency_std`` [s] of the ``[identification]`` table (and the
+    residuals' lag when the latency was known), with the notes they call for."""
+    from cableid.identification.blocks import KinematicBlock
+    from cableid.identification.diagnose import residual_lag
+
+    layout = est.layout
+    notes: list[str] = []
+    kin = next((b for b in est.blocks if isinstance(b, KinematicBlock)), None)
+    if "latency" in layout:
+        k = layout.slice("latency").start
+        tau = float(est.theta[k])
+        std = float(np.sqrt(max(est.cov[k, k], 0.0)))
+        if abs(tau) > LATENCY_PLAUSIBLE:
+            notes.append(f"pose latency estimated at {tau * 1000:.0f} ms: not plausible for a "
+                         "camera or motion capture; check the stamps of the streams")
+        return {"pose_latency": tau, "pose_latency_std": std}, notes
+    if run.pose_latency is not None:
+        table: dict[str, Any] = {"pose_latency": float(run.pose_latency),
+                                 "pose_latency_std": 0.0}
+        if kin is not None and kin.smooth_motion is not None:
+            lag, lag_std = residual_lag(kin, est.theta)
+            table["residual_lag"] = lag
+            table["residual_lag_std"] = lag_std
+            if abs(lag) > max(4.0 * lag_std, LAG_REPORTED):
+                notes.append(
+                    f"the residuals show the pose lagging the encoders by {lag * 1000:.1f} ms "
+                    f"(+- {lag_std * 1000:.1f} ms) beyond the latency taken as known "
+                    f"({run.pose_latency * 1000:.1f} ms): set [pose] latency = \"estimate\" "
+                    "in the topic map, or correct it")
+        return table, notes
+    # unknown and not estimated (a recursive method): the residuals' lag at the estimate
+    if data.has_lengths and data.encoder is not None and "offsets" in layout:
+        ok = data.encoder_ok
+        block = KinematicBlock(data.pose[ok], data.encoder[ok], layout, data.smooth.noise,
+                               data.smooth.noise, t=data.t[ok],
+                               motion=(data.smooth.v[ok], data.smooth.a[ok]))
+        block.set_whitening(est.theta)
+        block.refine(est.theta)
+        lag, lag_std = residual_lag(block, est.theta)
+        notes.append(f"pose latency from the kinematic residuals at the {est.estimator} "
+                     "estimate (the recursive methods do not estimate it)")
+        return {"pose_latency": lag, "pose_latency_std": lag_std}, notes
+    notes.append("pose latency not estimated (no encoder lengths): taken as 0")
+    return {"pose_latency": 0.0, "pose_latency_std": float("nan")}, notes
+
+
 def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
             load_cells: LoadCellFriction | None, run: Run, data: AlignedData, nominal: Robot,
             log_name: str) -> IdentificationResult:
@@ -360,9 +435,12 @@ def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
         "camera_glitches_rejected": int(info["camera_glitches"]),
         "cableid_version": __version__,
     }
+    lat_table, lat_notes = _latency(est, data, run, nominal)
+    table.update(lat_table)
+    notes += lat_notes
     if est.converged is not None:
         table["success"] = est.converged
-    if not plan.recursive and notes:
+    if notes and (not plan.recursive or lat_notes):
         table["note"] = _join(notes)
     if est.converged is None:
         success = ident.ok

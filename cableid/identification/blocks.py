@@ -9,6 +9,15 @@ the fit (noise, inliers, autocorrelation time, weight).
 
 Both read their parameters from ``theta`` by group name
 (:class:`~cableid.identification.layout.Layout`).
+
+**Pose latency** (a ``latency`` group, ``tau``): a pose stamped t shows the platform where it
+was at t - tau, while the cable streams show time t. The models keep every measurement where
+it is and move the platform to time t instead, with the smoothed motion:
+``p(t) = p_k + tau v_k + tau^2 a_k / 2`` (camera positions, kinematic block) and
+``p_ddot(t) = a(t_k + tau)`` (interpolated smoothed acceleration, force block). Re-sampling the
+noisy encoder or load-cell streams at ``t - tau`` instead would change how their noise
+averages with ``tau`` (half-way between two samples the variance halves), which pulls the
+estimate towards such points; the smoothed motion carries no such structure.
 """
 
 from __future__ import annotations
@@ -62,13 +71,21 @@ class KinematicBlock:
         Sample times [s] (default: sample numbers).
     name : str
         Name of the block in the result (``kinematic``).
+    motion : (ndarray, ndarray), optional
+        Smoothed velocity [m/s] and acceleration [m/s^2] (N, d) at the samples: with a
+        ``latency`` group the platform is moved to the encoders' time,
+        ``p + tau v + tau^2 a / 2``; without one they serve the residuals' lag
+        (:func:`~cableid.identification.diagnose.residual_lag`).
     """
 
     def __init__(self, p: np.ndarray, encoder: np.ndarray, layout: Layout, sigma_p: float,
                  sigma_e: float, *, t: np.ndarray | None = None,
-                 name: str = "kinematic") -> None:
+                 name: str = "kinematic",
+                 motion: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.name = name
-        self.p = p
+        self.p0 = p
+        self.smooth_motion = motion  # also for the residuals' lag (diagnose.residual_lag)
+        self.motion = motion if "latency" in layout else None
         self.e = encoder
         self.layout = layout
         self.sigma_p = sigma_p
@@ -78,6 +95,23 @@ class KinematicBlock:
         self.W: np.ndarray = np.broadcast_to(np.eye(encoder.shape[1]),
                                              (p.shape[0], encoder.shape[1], encoder.shape[1]))
         self.t = np.arange(p.shape[0], dtype=float) if t is None else t
+        self._tau_cache: tuple[float, np.ndarray] | None = None
+
+    @property
+    def p(self) -> np.ndarray:
+        """Camera positions (N, d) at the pose stamps (latency 0)."""
+        return self.p0
+
+    def positions(self, theta: np.ndarray) -> np.ndarray:
+        """Platform positions (N, d) at the encoders' time: with a latency group
+        ``p + tau v + tau^2 a / 2``, else the camera's."""
+        if self.motion is None:
+            return self.p0
+        tau = float(self.layout.get(theta, "latency")[0])
+        if self._tau_cache is None or self._tau_cache[0] != tau:
+            v, acc = self.motion
+            self._tau_cache = (tau, self.p0 + tau * v + 0.5 * tau * tau * acc)
+        return self._tau_cache[1]
 
     def _anchors_offsets(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         a = self.layout.get(theta, "anchors")
@@ -86,31 +120,45 @@ class KinematicBlock:
 
     def set_whitening(self, theta: np.ndarray) -> None:
         a = self.layout.get(theta, "anchors")
-        u, _ = unit_vectors_and_lengths(a, self.p[self.keep])
+        u, _ = unit_vectors_and_lengths(a, self.positions(theta)[self.keep])
         self.W = whitening(length_covariance(u, self.sigma_p, self.sigma_e))
 
     def raw(self, theta: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
         """Unwhitened residuals [m] (N_kept, n)."""
         a, o = self._anchors_offsets(theta)
         k = self.keep if keep is None else keep
-        return kinematic_residuals(a, o, self.p[k], self.e[k])
+        return kinematic_residuals(a, o, self.positions(theta)[k], self.e[k])
 
     def residual(self, theta: np.ndarray) -> np.ndarray:
         r = self.raw(theta)
         return (np.einsum("kij,kj->ki", self.W, r) / np.sqrt(self.tau)).ravel()
 
+    def latency_column(self, theta: np.ndarray) -> np.ndarray:
+        """Whitened derivative of the residuals (N_kept * n,) by the pose latency:
+        ``dr_i/dtau = -u_i . (v + tau a)`` (the motion must be given)."""
+        assert self.smooth_motion is not None
+        a = self.layout.get(theta, "anchors")
+        u, _ = unit_vectors_and_lengths(a, self.positions(theta)[self.keep])
+        tau = float(self.layout.get(theta, "latency")[0]) if "latency" in self.layout else 0.0
+        v, acc = self.smooth_motion
+        dr = -np.einsum("kid,kd->ki", u, v[self.keep] + tau * acc[self.keep])
+        return (np.einsum("kij,kj->ki", self.W, dr) / np.sqrt(self.tau)).ravel()
+
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
         a = self.layout.get(theta, "anchors")
-        u, _ = unit_vectors_and_lengths(a, self.p[self.keep])
+        u, _ = unit_vectors_and_lengths(a, self.positions(theta)[self.keep])
         J = kinematic_jacobian(self.W, u, self.layout) / np.sqrt(self.tau)
-        return J.reshape(-1, self.layout.size)
+        J = J.reshape(-1, self.layout.size)
+        if self.motion is not None:
+            J[:, self.layout.slice("latency")] = self.latency_column(theta)[:, None]
+        return J
 
     def refine(self, theta: np.ndarray) -> None:
         """Re-estimate the noise, reject outliers, set the autocorrelation time."""
         a = self.layout.get(theta, "anchors")
         everything = np.ones(self.p.shape[0], dtype=bool)
         r = self.raw(theta, everything)
-        u, _ = unit_vectors_and_lengths(a, self.p)
+        u, _ = unit_vectors_and_lengths(a, self.positions(theta))
         sp, se = kinematic_noise(r[self.keep], u[self.keep])
         self.sigma_p, self.sigma_e = max(sp, 1e-7), max(se, 1e-8)
         W = whitening(length_covariance(u, self.sigma_p, self.sigma_e))
@@ -155,12 +203,17 @@ class ForceBlock:
         Sample times [s] (default: sample numbers).
     name : str
         ``force`` (measured tensions) or ``dynamics`` (commands plus friction).
+    acceleration : (ndarray, ndarray), optional
+        The smoothed acceleration on the pose stamps (times (M,), values (M, d)): with a
+        ``latency`` group ``p_ddot`` is taken at ``t + tau`` from it (the platform at the
+        cable streams' time); the latency's Jacobian column is then a central difference.
     """
 
     def __init__(self, p: np.ndarray, p_ddot: np.ndarray, tension: np.ndarray, mass: float,
                  gravity: np.ndarray, layout: Layout, *, phi: np.ndarray | None = None,
                  encoder: np.ndarray | None = None, t: np.ndarray | None = None,
-                 name: str = "force") -> None:
+                 name: str = "force",
+                 acceleration: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.name = name
         self.p = p
         self.encoder = encoder if "offsets" in layout else None
@@ -176,6 +229,16 @@ class ForceBlock:
         self.cov = np.eye(p.shape[1])
         self.t = np.arange(p.shape[0], dtype=float) if t is None else t
         self.inflation = 1.0
+        self.acceleration = acceleration if "latency" in layout else None
+
+    def p_ddot(self, theta: np.ndarray, keep: np.ndarray) -> np.ndarray:
+        """Platform acceleration (N_kept, d) at the cable streams' time."""
+        if self.acceleration is None:
+            return self.acc[keep]
+        tau = float(self.layout.get(theta, "latency")[0])
+        ts, a = self.acceleration
+        t = self.t[keep] + tau
+        return np.stack([np.interp(t, ts, a[:, j]) for j in range(a.shape[1])], axis=1)
 
     def tension(self, theta: np.ndarray, keep: np.ndarray) -> np.ndarray:
         t = self.tension0[keep]
@@ -196,7 +259,7 @@ class ForceBlock:
         """Unwhitened residuals [N] (N_kept, d)."""
         k = self.keep if keep is None else keep
         a = self.layout.get(theta, "anchors")
-        return force_residuals(a, self.positions(theta, k), self.acc[k],
+        return force_residuals(a, self.positions(theta, k), self.p_ddot(theta, k),
                                self.tension(theta, k), self.mass, self.gravity)
 
     def residual(self, theta: np.ndarray) -> np.ndarray:
@@ -208,6 +271,15 @@ class ForceBlock:
         jac = force_jacobian if self.encoder is None else length_position_jacobian
         J = jac(a, self.positions(theta, self.keep), self.tension(theta, self.keep), self.Wf,
                 self.layout, phi)
+        if self.acceleration is not None:
+            # dr/dtau = -m d p_ddot(t + tau)/dtau: a central difference of the smooth motion
+            at = self.layout.slice("latency").start
+            h = 1e-4
+            up, down = theta.copy(), theta.copy()
+            up[at] += h
+            down[at] -= h
+            diff = self.p_ddot(up, self.keep) - self.p_ddot(down, self.keep)
+            J[:, :, at] = (-self.mass * diff / (2 * h)) @ self.Wf.T
         return (J / np.sqrt(self.tau * self.inflation)).reshape(-1, self.layout.size)
 
     def set_whitening(self, theta: np.ndarray) -> None:

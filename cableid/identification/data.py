@@ -83,6 +83,9 @@ class AlignedData:
     cable_command_ok : ndarray of bool, shape (Nc,)
         Cable samples where the command (and tensions of their own stream) could be
         interpolated.
+    latency : float or None
+        The run's pose latency when it is known (already taken out of ``t``); None when it is
+        to be estimated.
     """
 
     t: np.ndarray
@@ -99,6 +102,12 @@ class AlignedData:
     cable_velocity: np.ndarray | None
     cable_command: np.ndarray | None
     cable_command_ok: np.ndarray
+    latency: float | None = 0.0
+
+    @property
+    def estimates_latency(self) -> bool:
+        """True when the pose latency is to be estimated (unknown) and the run has lengths."""
+        return self.latency is None and self.has_lengths
 
     @property
     def has_lengths(self) -> bool:
@@ -176,7 +185,7 @@ def align(run: Run, *, smoother: str = "auto") -> AlignedData:
         t=t, pose=run.pose, smooth=sm, encoder=encoder, encoder_ok=enc_ok, tension=tension,
         command=command, ldot=ldot, force_ok=force_ok & ~sm.outlier, cable_t=run.cable_t,
         cable_tension=cable_tension, cable_velocity=run.velocity, cable_command=cable_cmd,
-        cable_command_ok=cable_cmd_ok,
+        cable_command_ok=cable_cmd_ok, latency=run.pose_latency,
     )
 
 

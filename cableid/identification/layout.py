@@ -2,7 +2,8 @@
 
 A :class:`Layout` is an ordered tuple of parameter *groups* for one robot. Each group is a
 kind of parameter — per cable (``anchors`` (n, d), ``offsets`` (n,), ``friction`` (n, 5)) or
-for the whole robot — with its parameter names and units, defined once in :data:`GROUPS`.
+for the whole robot (``latency`` (1,): the pose latency [s]) — with its parameter names and
+units, defined once in :data:`GROUPS`.
 ``theta`` is the groups' values concatenated in the layout's order, each group cable-major.
 Residual models ask for a group by name (:meth:`Layout.get`, :meth:`Layout.slice`) and never
 count offsets themselves, so a new group (a rigid platform's attachments, pulley positions,
@@ -69,6 +70,8 @@ def _groups(dimension: int) -> dict[str, Group]:
                          ("m",) * dimension),
         "offsets": Group("offsets", ("length_offset",), ("m",), scalar=True),
         "friction": Group("friction", FRICTION_IDENTIFIED, ("N", "N", "N", "N", "N s/m")),
+        # a pose stamped t shows the platform at t - latency (the camera lags the encoders)
+        "latency": Group("latency", ("pose_latency",), ("s",), per_cable=False),
     }
 
 

@@ -235,11 +235,13 @@ def build_blocks(plan: FitPlan, data: AlignedData, robot: Robot) -> list[Block]:
     layout = plan.layout
     blocks: list[Block] = []
     kinematic = "kinematic" in plan.blocks
+    latency = "latency" in layout
     if kinematic:
         ok = data.encoder_ok
         assert data.encoder is not None  # the plan has lengths
         blocks.append(KinematicBlock(data.pose[ok], data.encoder[ok], layout,
-                                     data.smooth.noise, data.smooth.noise, t=data.t[ok]))
+                                     data.smooth.noise, data.smooth.noise, t=data.t[ok],
+                                     motion=(data.smooth.v[ok], data.smooth.a[ok])))
     fo = data.force_ok
     enc_f = None
     if kinematic:
@@ -248,10 +250,13 @@ def build_blocks(plan: FitPlan, data: AlignedData, robot: Robot) -> list[Block]:
         fo = fo & data.encoder_ok
         enc_f = data.encoder[fo]
     p, acc = data.smooth.p[fo], data.smooth.a[fo]
+    motion = (data.t, data.smooth.a) if latency else None  # p_ddot at t + latency
+
     if "force" in plan.blocks:
         assert data.tension is not None  # the plan has tensions
         blocks.append(ForceBlock(p, acc, data.tension[fo], robot.mass, robot.gravity, layout,
-                                 encoder=enc_f, t=data.t[fo], name="force"))
+                                 encoder=enc_f, t=data.t[fo], name="force",
+                                 acceleration=motion))
     if "dynamics" in plan.blocks:
         assert data.command is not None  # the plan has commands
         if data.ldot is not None:
@@ -261,7 +266,7 @@ def build_blocks(plan: FitPlan, data: AlignedData, robot: Robot) -> list[Block]:
         phi, valid = friction_phi(robot, ld)
         blocks.append(ForceBlock(p, acc, data.command[fo], robot.mass, robot.gravity, layout,
                                  phi=phi * valid[..., None], encoder=enc_f, t=data.t[fo],
-                                 name="dynamics"))
+                                 name="dynamics", acceleration=motion))
     return blocks
 
 

@@ -32,6 +32,12 @@ Friction (robots with ``friction`` tables, runs with commands): ``load_cells`` w
 has measured tensions (a linear fit after the geometry), ``dynamics`` (a parameter group of the
 fit) for ``--method dynamics`` without load cells, otherwise ``nominal`` (kept, with a note);
 ``none`` without tables or commands, and for the recursive estimators.
+
+Pose latency (CONTRACT.md, ``[pose] latency``): when the run's latency is not known
+(``Run.pose_latency`` None, the default of a log) and it has encoder lengths, the offline plans
+estimate it with the other parameters (a ``latency`` group, last in ``theta``); a known latency
+is taken as it is. The recursive estimators do not estimate it (the residuals' lag is reported
+instead).
 """
 
 from __future__ import annotations
@@ -80,16 +86,20 @@ class Carries:
         Measured tensions (load cells).
     command : bool
         Commanded tensions.
+    latency : bool
+        The pose latency is unknown (to be estimated) and the run has lengths.
     """
 
     lengths: bool
     tension: bool
     command: bool
+    latency: bool = False
 
     @classmethod
     def of(cls, data: AlignedData) -> Carries:
         """What ``data`` carries."""
-        return cls(lengths=data.has_lengths, tension=data.has_tension, command=data.has_command)
+        return cls(lengths=data.has_lengths, tension=data.has_tension, command=data.has_command,
+                   latency=data.estimates_latency)
 
 
 @dataclass(frozen=True)
@@ -213,7 +223,8 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
     blocks = (("kinematic",) if kinematic else ()) + (("force",) if force else ()) + (
         ("dynamics",) if friction == "dynamics" else ())
     groups = ("anchors",) + (("offsets",) if kinematic else ()) + (
-        ("friction",) if friction == "dynamics" else ())
+        ("friction",) if friction == "dynamics" else ()) + (
+        ("latency",) if carries.latency and kinematic else ())
     starts: tuple[Start, ...] = ("nominal", "squared_lengths") if kinematic else (
         ("nominal", "force_balance"))
     return FitPlan(

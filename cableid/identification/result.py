@@ -179,6 +179,13 @@ class IdentificationResult:
         )
         if rms:
             lines.append(f"residual RMS: {rms}")
+        table = self.robot.identification or {}
+        if "pose_latency" in table:
+            tau, std = table["pose_latency"], table.get("pose_latency_std", 0.0)
+            how = "known" if std == 0 else ("estimated" if np.isfinite(std) else "not estimated")
+            lines.append(f"pose latency: {tau * 1000:.2f} ms"
+                         + (f" +- {std * 1000:.2f} ms" if std and np.isfinite(std) else "")
+                         + f" ({how})")
         a = self.robot.anchors
         a0 = self.nominal.anchors
         move = np.linalg.norm(a - a0, axis=1)

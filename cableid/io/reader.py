@@ -15,6 +15,7 @@ import os
 import struct
 import sys
 import tomllib
+import warnings
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -862,6 +863,12 @@ def _clean_pose(acc: _PoseAcc, dimension: int, settings: PoseSettings,
             quat = np.where(valid[:, None], quat, np.nan)
     orientation, dropped = _orientation(quat)
     invalid += dropped
+    spread: tuple[float, ...] = ()
+    if c.stamp.size:
+        with warnings.catch_warnings():  # a column of NaN (a z the planar robot does not use)
+            warnings.simplefilter("ignore", RuntimeWarning)
+            lo, hi = np.nanpercentile(xyz, [2, 98], axis=0)
+        spread = tuple(float(v) if np.isfinite(v) else 0.0 for v in hi - lo)
     latency = settings.latency
     if latency:
         c.stamp = c.stamp - int(round(latency * 1e9))
@@ -871,7 +878,7 @@ def _clean_pose(acc: _PoseAcc, dimension: int, settings: PoseSettings,
         reordered=c.reordered, duplicates=c.duplicates, log_time_stamps=acc.log_time_stamps,
         encodings=tuple(sorted(acc.encodings)), stamp_outliers=c.outliers,
         types=tuple(sorted(acc.types)), skipped=acc.unmatched,
-        child_frame=acc.child_frame or "", orientation_invalid=invalid,
+        child_frame=acc.child_frame or "", orientation_invalid=invalid, axis_spread=spread,
     )
     if c.stamp.size == 0:
         raise MissingStreamError(_no_samples(acc, c))

@@ -59,6 +59,11 @@ class StreamReport:
     orientation_invalid : int
         Pose samples whose orientation was not a rotation (zero or not finite); when any, the
         run carries no orientation.
+    axis_spread : tuple of 3 floats
+        Pose stream: the motion along the robot frame's x, y and z (2nd to 98th percentile
+        range of the kept samples, after ``[pose] rotation`` [m]), z included for a planar
+        robot (which does not use it): a planar robot that moves along z is seen in another
+        frame (the identification's diagnosis says so).
     """
 
     topic: str
@@ -77,6 +82,7 @@ class StreamReport:
     ignored_joints: tuple[str, ...] = ()
     child_frame: str = ""
     orientation_invalid: int = 0
+    axis_spread: tuple[float, ...] = ()
 
     @property
     def damaged(self) -> bool:
@@ -242,9 +248,11 @@ class Run:
         platform-frame vectors into the robot's base frame, sign-continuous in time; None when
         the log carries none. (A planar robot's yaw is :attr:`yaw`.)
     pose_latency : float or None
-        The latency [s] already taken out of ``pose_t`` (a pose stamped t showed the platform
-        at t - latency; known from the topic map); None when it is not known (to be
-        estimated).
+        How far the pose stamps lag the cable streams [s], when it is known: a pose stamped t
+        showed the platform at t - latency, and ``pose_t`` already has it taken out (the
+        topic map's ``[pose] latency``). None when it is not known and is to be estimated
+        (what :func:`cableid.io.read_run` gives by default, ``latency = "estimate"``). A run
+        made in memory (a simulation) has exact stamps: 0.0 by default.
     source : str
         The log the run was read from (file or rosbag2 directory), empty for a run made in
         memory.
@@ -266,7 +274,7 @@ class Run:
     report: DamageReport = field(default_factory=DamageReport)
     tension_t: np.ndarray | None = None
     orientation: np.ndarray | None = None
-    pose_latency: float | None = None
+    pose_latency: float | None = 0.0
     source: str = ""
 
     def __post_init__(self) -> None:
