@@ -67,7 +67,7 @@ length_scale = {-DRUM}
 
 [pose]
 rotation = [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]
-latency = 0.0
+latency = "estimate"
 '''
 
 

@@ -68,7 +68,8 @@ def test_a_run_and_a_robot_object_give_the_same_result(result):
     np.testing.assert_array_equal(r.theta, result.theta)
     np.testing.assert_array_equal(r.cov, result.cov)
     assert r.names == result.names and r.method == result.method
-    assert r.robot.identification["log"] == ""
+    # the run was read from the log and says so (Run.source): batch runs name their log too
+    assert r.robot.identification["log"] == str(REPO / LOG)
     assert r.t0_ns == run.t0_ns and r.damage == run.report
     with pytest.raises(TopicMapError, match="already read"):
         I.identify(run, nominal, topics=REPO / "pipelines")

@@ -100,6 +100,9 @@ def test_identify_a_split_bag_as_recorded(lab):
     assert proc.returncode == 0, proc.stderr
     cal = tomllib.loads(out.read_text())
     assert cal["identification"]["log"] == str(bag)
+    # latency = 0.0 in the map: taken as known
+    assert (cal["identification"]["pose_latency"], cal["identification"]["pose_latency_std"]) \
+        == (0.0, 0.0)
     for i, c in enumerate(cal["cables"]):
         err = np.abs(np.array(c["anchor"]) - TRUTH.anchors[i])
         assert err.max() < 5e-3, (c["name"], err)
@@ -211,3 +214,37 @@ def test_python_face_reads_the_bag_like_the_cli(lab):
                        freq=[0.11, 0.083], seed=5)
     np.testing.assert_allclose(run.pose, sim.pose[:, :2], rtol=0, atol=1e-12)
     np.testing.assert_allclose(run.length, sim.position, rtol=1e-12, atol=1e-12)
+
+
+# -- a wrong topic map: the diagnosis names the key, not "too little motion" --------------------
+@pytest.mark.parametrize(("case", "needles"), [
+    ("no_scale", ["encoder lengths and the pose disagree", "drum angles [rad]",
+                  "[units] length_scale = -0.03"]),
+    ("no_rotation", ["along z but only", "a Z-up motion capture",
+                     "[pose] rotation = [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]"]),
+])
+def test_wrong_units_or_frame_named_on_the_command_line(lab, case, needles):
+    work, bag = lab
+    text = (MAP.replace(f"[units]\nlength_scale = {-DRUM}\n", "") if case == "no_scale"
+            else MAP.replace("rotation = [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]\n",
+                             ""))
+    assert text != MAP
+    tmap = _map(work, text, f"wrong_{case}.toml")
+    out = work / f"cal_{case}.toml"
+    proc = run_cli("identify", bag, "--robot", work / "robot.toml", "--topics", tmap,
+                   "--output", out)
+    assert proc.returncode == 2, proc.stderr
+    assert_clean_error(proc, *needles)
+    assert "too little motion" not in proc.stderr and not out.exists()
+
+
+def test_latency_estimated_by_default_on_a_bag(lab):
+    work, bag = lab
+    tmap = _map(work, MAP.replace("latency = 0.0", 'latency = "estimate"'), "estimate.toml")
+    out = work / "cal_estimate.toml"
+    proc = run_cli("identify", bag, "--robot", work / "robot.toml", "--topics", tmap,
+                   "--output", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "pose latency: " in proc.stdout and "(estimated)" in proc.stdout
+    table = tomllib.loads(out.read_text())["identification"]
+    assert abs(table["pose_latency"]) < max(4 * table["pose_latency_std"], 1e-3)

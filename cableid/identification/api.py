@@ -96,8 +96,8 @@ def identify(
     progress : bool or callable
         ``True`` prints stage names on stderr; a callable receives them.
     log_name : str, optional
-        Recorded as ``log`` in the ``[identification]`` table (default: the log path, or ""
-        for a run).
+        Recorded as ``log`` in the ``[identification]`` table (default: the log path, or for
+        a run the log it was read from, ``Run.source``: "" for a run made in memory).
     max_std : float
         Anchors/offsets with a larger standard deviation [m] make the run "not identifiable".
     history_points : int
@@ -245,7 +245,8 @@ def _read(log_or_run: PathLike | Run, robot: Robot, topics: PathLike | TopicMap 
     if isinstance(log_or_run, Run):
         if topics is not None:
             raise TopicMapError("a topic map applies to reading a log; the run is already read")
-        return log_or_run, log_name or ""
+        # a run read from a log knows it (Run.source); one made in memory has ""
+        return log_or_run, log_or_run.source if log_name is None else log_name
     from cableid.io.reader import read_run
 
     run = read_run(log_or_run, robot, topics, progress=live and sys.stderr.isatty())

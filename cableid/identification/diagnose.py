@@ -243,8 +243,8 @@ def units_and_frame(data: AlignedData, robot: Robot,
     if signed:
         parts.append("they shorten where the pose says the cables lengthen (a sign)")
     if scaled or signed:
-        key = (f"set [units] length_scale = {1.0 / c:.4g} in the topic map (encoder length "
-               "[m] = position * length_scale)")
+        key = (f"set [units] length_scale = {1.0 / c:.2g} in the topic map, about (encoder "
+               "length [m] = position * length_scale; check it against the drum or encoder)")
     if framed:
         R = _rotation_of(Pm)  # de = -U P dp: p_robot = P p_pose
         parts.append("they follow the pose with its axes swapped or flipped")

@@ -130,6 +130,10 @@ def _stream_lines(s: Scan, role: str, t0: int, problem: CableidError | None,
                    else "yes" if d.effort is not None else "no")
         lines.append(f"  velocity: {'yes' if d.velocity is not None else 'no'}; "
                      f"tension: {tension}")
+    if role == "pose" and r.axis_spread:
+        lines.append("  motion (2-98 %): " + ", ".join(
+            f"{a} {v:.3f} m" for a, v in zip("xyz", r.axis_spread, strict=False))
+            + (" (z not used: planar robot)" if s.dimension == 2 else ""))
     if role == "pose":
         lines.append(f"  orientation: {'yes' if d.orientation is not None else 'no'}"
                      + (f"; latency {s.topics.pose_settings.latency * 1e3:g} ms taken out"
