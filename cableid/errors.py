@@ -59,6 +59,21 @@ class NotIdentifiableError(IdentificationError, ValueError):
     """The run does not determine the parameters (too little motion, rank deficiency)."""
 
 
+class TooFewPosesError(NotIdentifiableError):
+    """A self-calibration log has too few samples or distinct poses for its unknowns (the
+    message says how many more are needed)."""
+
+
+class CsvFormatError(CableidError, ValueError):
+    """A CSV file of samples (``cableid log import``) has missing or unknown columns, values
+    that are not numbers, or cables that are not the robot's."""
+
+
+class DesignError(CableidError, ValueError):
+    """A calibration run cannot be designed (``cableid plan``): invalid options, or no
+    wrench-feasible pose in the workspace."""
+
+
 class InfeasibleTensionError(CableidError, ValueError):
     """No tension vector within the bounds produces the requested wrench."""
 
@@ -104,6 +119,8 @@ __all__ = [
     "CableidError",
     "CdrError",
     "ControllerError",
+    "CsvFormatError",
+    "DesignError",
     "EstimatorInputError",
     "FrictionModelError",
     "GateFailedError",
@@ -120,6 +137,7 @@ __all__ = [
     "RobotFileError",
     "RunError",
     "SimulationError",
+    "TooFewPosesError",
     "TopicMapError",
     "WorkspaceError",
 ]

@@ -69,6 +69,10 @@ def _groups(dimension: int) -> dict[str, Group]:
                          ("m",) * dimension),
         "offsets": Group("offsets", ("length_offset",), ("m",), scalar=True),
         "friction": Group("friction", FRICTION_IDENTIFIED, ("N", "N", "N", "N", "N s/m")),
+        # spools (#14): winding radius and buildup of cables whose spool.identify lists them
+        # (the other cables' entries are held at their nominal values by the priors)
+        "spool_radius": Group("spool_radius", ("spool_radius",), ("m",), scalar=True),
+        "spool_buildup": Group("spool_buildup", ("spool_buildup",), ("m",), scalar=True),
     }
 
 

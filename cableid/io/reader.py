@@ -489,6 +489,12 @@ def _command_order(col: _Collector) -> np.ndarray | None:
     return np.array([theirs.index(n) for n in names], dtype=np.intp)
 
 
+def pose_optional(topics: TopicMap) -> bool:
+    """True when a log may lack the pose stream: no topic map names a pose topic (the pose
+    topic is the default one), so a log without it is self-calibrated (CONTRACT.md)."""
+    return topics.pose == TopicMap().pose
+
+
 def scan(
     path: str | os.PathLike[str],
     topics: TopicMap | str | os.PathLike[str] | None = None,
@@ -523,19 +529,26 @@ def scan(
             status.stop()
     w = col.walk
     found = sorted(col.stats)
+    # -- self-calibration (#14): a log without a pose topic, when no topic map names one, is
+    # read without a pose stream (the platform poses become unknowns of the fit)
+    missing, required = [], False
     for role in ("pose", "cable_state"):
         topic = getattr(tm, role)
         acc = col.streams.get(role)
         if acc is None or acc.messages == 0:
-            listing = ", ".join(found) if found else "none"
-            what = "not in the log" if acc is None else "has no messages"
-            raise MissingStreamError(f"{role.replace('_', ' ')} topic {topic} {what} "
-                                     f"(topics found: {listing})")
+            missing.append(f"{role.replace('_', ' ')} topic {topic} "
+                           f"{'not in the log' if acc is None else 'has no messages'}")
+            required |= not (acc is None and role == "pose" and pose_optional(tm))
+    if required:
+        listing = ", ".join(found) if found else "none"
+        raise MissingStreamError(f"{' and '.join(missing)} (topics found: {listing})")
     source = "robot"
     if dimension is None:
         dimension = _attached_dimension(w)
         source = "attachment"
-        if dimension is None:
+        if dimension is None and "pose" not in col.streams:
+            dimension, source = 3, "default"
+        elif dimension is None:
             dimension, source = _pose_dimension(col.streams["pose"]), "pose"
     names = col.streams["cable_state"].names or ()
     reorder = _command_order(col)
@@ -584,6 +597,9 @@ def read_run(
     Returns
     -------
     Run
+        Without a pose topic in the log (and none named by ``topics``) the run has no pose
+        samples (``pose_t`` empty): a log for self-calibration; without a robot its dimension
+        is then that of the attached robot file, or 3.
         Times relative to ``t0_ns`` (earliest sample of any stream); ``velocity``/``tension``
         None when the log has no such arrays; ``command_t``/``command`` None without a command
         stream; ``report`` says what was repaired. ``Run.to_pandas()`` gives DataFrames.
@@ -597,8 +613,8 @@ def read_run(
     NotMcapError
         Empty file or not MCAP.
     MissingStreamError
-        Pose or cable-state topic missing (the message lists the topics found), or a stream
-        left with no valid samples.
+        Cable-state topic missing, or a pose topic that the topic map names (the message lists
+        the topics found), or a stream left with no valid samples.
     CableNameError
         A message names a cable not in the robot file, or lacks one of its cables (without a
         robot: names other cables than the first cable-state message).
@@ -619,15 +635,16 @@ def read_run(
     def rel(stamp: np.ndarray) -> np.ndarray:
         return (stamp - t0).astype(np.float64) * 1e-9
 
-    pose = s.streams["pose"]
+    pose = s.streams.get("pose")  # None: no pose stream, a self-calibration log
     cable = s.streams["cable_state"]
     command = s.streams.get("command")
     return Run(
         t0_ns=t0,
         cable_names=s.cable_names,
         dimension=s.dimension,
-        pose_t=rel(pose.stamp_ns),
-        pose=np.ascontiguousarray(pose.values[:, : s.dimension]),
+        pose_t=np.empty(0) if pose is None else rel(pose.stamp_ns),
+        pose=np.empty((0, s.dimension)) if pose is None else
+        np.ascontiguousarray(pose.values[:, : s.dimension]),
         cable_t=rel(cable.stamp_ns),
         length=cable.values,
         velocity=cable.velocity,
