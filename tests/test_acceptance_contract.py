@@ -612,9 +612,7 @@ def bad_cases(work, small):
     (work / "text.mcap").write_text("timestamp,x,y\n0,1,2\n")
     add("not_mcap", work / "text.mcap", ("mcap",))
     add("missing_robot", good, ("no_robot.toml",), robot_path=work / "no_robot.toml")
-    # topics
-    nopose = [m for m in _msgs(small) if m.stream != POSE]
-    add("missing_pose_topic", write_mcap(work / "nopose.mcap", nopose), ("/platform/pose",))
+    # topics (a log without any pose topic is self-calibrated: test_log_without_pose_stream...)
     (work / "wrong_topics.toml").write_text(topic_map_toml("/vicon/pose", "/cables/state",
                                                            "/cables/command"))
     add("topic_map_names_absent_topic", good, ("/vicon/pose",),
@@ -652,6 +650,10 @@ def bad_cases(work, small):
                          freq=[0.15, 0.12], seed=12, cable_rate=500.0)
     add("too_little_motion", write_mcap(work / "still.mcap", _msgs(still)),
         ("motion", "identif", "excit", "rank", "determine"))
+    # CONTRACT "Self-calibration": too few poses is an error saying how many more are needed
+    still_nopose = [m for m in _msgs(still) if m.stream != POSE]
+    add("selfcal_too_few_poses", write_mcap(work / "still_nopose.mcap", still_nopose),
+        ("more",), sentinel=True)
     # a stream left with no valid samples
     add("pose_all_nonfinite",
         write_mcap(work / "pose_nan.mcap", _msgs(small, pose_nan_rows=range(len(small.pose_t)))),
@@ -662,12 +664,13 @@ def bad_cases(work, small):
 
 BAD_CASES = [
     "missing_log", "log_is_directory", "not_mcap", "missing_robot",
-    "missing_pose_topic", "topic_map_names_absent_topic",
+    "topic_map_names_absent_topic",
     "jointstate_without_position_json",
     "pose_without_position_json", "unknown_cable_name", "robot_missing_mass",
     "robot_missing_anchor", "robot_anchor_wrong_size",
     "robot_gravity_wrong_size", "robot_zero_mass",
     "robot_tension_min_above_max", "robot_not_toml", "too_little_motion", "pose_all_nonfinite",
+    "selfcal_too_few_poses",
 ]
 
 
@@ -686,6 +689,22 @@ def test_identify_bad_input(bad_cases, case):
     proc, needles, out, sentinel = bad_cases[case]
     _assert_bad(proc, needles, out)
     assert out.exists() == sentinel, "output written although the input was bad"
+
+
+def test_log_without_pose_stream_is_self_calibrated(work, small):
+    """CONTRACT "Self-calibration": a log with cable streams but no pose topic (and no topic map
+    naming one) is calibrated from the cable lengths alone; the calibrated file has a std beside
+    every estimate and ``gauge = "nominal"`` (before self-calibration this log was the
+    "missing pose topic" error)."""
+    nopose = [m for m in _msgs(small) if m.stream != POSE]
+    log = write_mcap(work / "nopose.mcap", nopose)
+    out = work / "out_selfcal.toml"
+    proc = run_cli("identify", log, "--robot", work / "small.toml", "--output", out)
+    assert proc.returncode == 0, proc.stderr
+    cal = load(out)
+    assert cal["identification"]["gauge"] == "nominal"
+    for c in cal["cables"]:
+        assert len(c["anchor_std"]) == 2 and c["length_offset_std"] > 0
 
 
 def test_unreadable_log(work, small):

@@ -18,7 +18,8 @@ def identify(
         "--method",
         help="Estimator: auto (fuse all available), kinematic, force, joint, dynamics "
         "(kinematic + friction from the dynamics, no load cells needed), rls, gradient, "
-        "kalman, ukf.",
+        "kalman, ukf, selfcal (cable lengths alone, poses unknown: what auto does on a log "
+        "without a pose stream).",
     ),
     report: Optional[Path] = typer.Option(  # noqa: UP045
         None, "--report", help="Directory for a report (PNG plots, Markdown, estimate MCAP)."

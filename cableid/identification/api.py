@@ -121,6 +121,12 @@ def identify(
     say = progress_printer(progress)
     run, log_name = _read(log_or_run, nominal, topics, progress is True, log_name)
     check_run(run, nominal)
+    if method == "selfcal" or run.pose_t.size == 0:
+        # CONTRACT "Self-calibration": no pose stream -> the poses are unknowns (#14)
+        from cableid.identification.selfcal.result import identify_selfcal
+
+        return identify_selfcal(run, nominal, method=method, log_name=log_name,
+                                max_std=max_std, say=say)
     say("aligning streams")
     data = align(run)
     plan = plan_for(method, data, nominal)

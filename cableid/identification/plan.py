@@ -46,9 +46,12 @@ from cableid.model.robot import Robot
 if TYPE_CHECKING:
     from cableid.identification.data import AlignedData
 
-METHODS = ("auto", "kinematic", "force", "joint", "dynamics", "rls", "gradient", "kalman", "ukf")
+METHODS = ("auto", "kinematic", "force", "joint", "dynamics", "rls", "gradient", "kalman", "ukf",
+           "selfcal")
 """Estimators of ``--method``: ``auto`` fuses everything the run carries; ``dynamics`` is the
-kinematic fit plus friction from the dynamics (commands without load cells)."""
+kinematic fit plus friction from the dynamics (commands without load cells); ``selfcal``
+calibrates from the cable lengths alone, the poses unknown (what ``auto`` does on a log without
+a pose stream; :mod:`cableid.identification.selfcal`)."""
 
 OFFLINE = ("kinematic", "force", "joint")
 """Estimators of the offline (nonlinear least-squares) fit."""
