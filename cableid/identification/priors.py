@@ -54,8 +54,10 @@ def nominal_values(layout: Layout, robot: Robot) -> np.ndarray:
     if "friction" in layout:
         friction = np.stack([np.zeros(5) if c.friction is None else c.friction.theta
                              for c in robot.cables])
-    return layout.pack(anchors=robot.anchors, offsets=robot.length_offsets,
-                       friction=friction, **spool_values(robot))
+    values: dict[str, np.ndarray | None] = {"anchors": robot.anchors,
+                                            "offsets": robot.length_offsets,
+                                            "friction": friction, **spool_values(robot)}
+    return layout.pack(values)
 
 
 def prior_std(layout: Layout, robot: Robot) -> np.ndarray:

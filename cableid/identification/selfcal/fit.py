@@ -35,7 +35,6 @@ from cableid.identification.selfcal.gauge import (
     anchor_metric,
     basis,
     constrained_covariance,
-    find_gauge,
 )
 from cableid.identification.selfcal.problem import Problem
 from cableid.identification.selfcal.samples import PoseSamples, pose_samples

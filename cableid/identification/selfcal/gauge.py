@@ -25,10 +25,6 @@ from scipy import linalg
 
 from cableid.identification.selfcal.problem import Problem
 
-NULL_TOL = 1e-8
-"""A generator whose information (relative to the largest) is below this is not seen by the
-data."""
-
 
 @dataclass(frozen=True)
 class Gauge:
@@ -69,7 +65,7 @@ class Gauge:
             return []
         proj = c @ np.linalg.pinv(c)
         named = [n for j, n in enumerate(self.names) if np.linalg.norm(proj[:, j] - np.eye(
-            len(self.names))[:, j]) < 1e-6]
+            len(self.names))[:, j]) < 1e-3]
         if len(named) == c.shape[1]:
             return named
         return named + [f"{c.shape[1] - len(named)} combination(s) of "
@@ -157,24 +153,37 @@ def _null(M: np.ndarray, tol: float) -> np.ndarray:
     return vt[rank:].T
 
 
-def find_gauge(problem: Problem, theta: np.ndarray, info_data: np.ndarray) -> Gauge:
-    """The directions the data (information ``info_data`` over the free parameters, poses
-    profiled out) cannot see, and those of them the priors leave open."""
+def data_symmetries(problem: Problem, names: tuple[str, ...]) -> np.ndarray:
+    """Combinations (k_cand, k1) of the candidate generators that leave the data's cost
+    unchanged, from the model's symmetries: lengths are blind to rigid motions (and to the
+    scale where :func:`generators` offers it), but not to rotations once pulley axes are known
+    in the base frame; the force balance with gravity sees rotations that tilt gravity, and
+    only those (a rotation about the gravity direction turns the force residual without
+    changing its size)."""
+    rob = problem.robot
+    d = rob.dimension
+    k = len(names)
+    rot = [j for j, nm in enumerate(names) if nm.startswith("rotation")]
+    keep = [j for j in range(k) if j not in rot]
+    cols = [np.eye(k)[:, j] for j in keep]
+    if not np.any(rob.pulley_radii > 0):
+        g = np.asarray(rob.gravity, dtype=float)
+        if not problem.force or not np.any(g):
+            cols += [np.eye(k)[:, j] for j in rot]
+        elif d == 3:
+            c = np.zeros(k)
+            c[rot] = g / np.linalg.norm(g)
+            cols.append(c)
+    return np.stack(cols, axis=1) if cols else np.zeros((k, 0))
+
+
+def find_gauge(problem: Problem, theta: np.ndarray) -> Gauge:
+    """The directions the data cannot see (:func:`data_symmetries`), and those of them the
+    nominal file's known values and priors leave open."""
     G, names = generators(problem, theta)
-    free = problem.free
-    Gf = G[free]
-    diag = np.sqrt(np.maximum(np.diag(info_data), 1e-300))
-    S = info_data / np.outer(diag, diag)
-    top = float(np.linalg.eigvalsh(S)[-1]) if S.size else 1.0
-    Gs = Gf * diag[:, None]
-    norms = np.linalg.norm(Gs, axis=0)
-    Gs = Gs / np.where(norms > 0, norms, 1.0)
-    Bn = Gs.T @ S @ Gs
-    ev, vec = np.linalg.eigh(Bn)
-    data_null = vec[:, ev < NULL_TOL * top] / np.where(norms > 0, norms, 1.0)[:, None]
-    data_null, _ = np.linalg.qr(data_null) if data_null.shape[1] else (data_null, None)
+    data_null, _ = np.linalg.qr(data_symmetries(problem, names))
     # a direction that moves a known value or one with a prior is fixed by the nominal file
-    held = ~free | np.isfinite(problem.prior)
+    held = ~problem.free | np.isfinite(problem.prior)
     C = G[held] @ data_null
     scale = max(float(np.max(np.abs(G))), 1e-300)
     combos = data_null @ _null(C / scale, 1e-9) if data_null.shape[1] else data_null
@@ -208,5 +217,5 @@ def constrained_covariance(info: np.ndarray, H: np.ndarray) -> np.ndarray:
     return Q @ inner @ Q.T
 
 
-__all__ = ["NULL_TOL", "Gauge", "anchor_metric", "basis", "constrained_covariance", "find_gauge",
-           "generators"]
+__all__ = ["Gauge", "anchor_metric", "basis", "constrained_covariance", "data_symmetries",
+           "find_gauge", "generators"]

@@ -15,7 +15,7 @@ from cableid.identification.identifiability import MAX_STD_M
 from cableid.identification.result import IdentificationResult
 from cableid.identification.selfcal.fit import SelfCalibration, self_calibrate
 from cableid.io.run import Run
-from cableid.model.robot import Robot
+from cableid.model.robot import Robot, Spool
 
 METHODS = ("auto", "selfcal")
 """Methods that self-calibrate (``auto`` on a log without a pose stream)."""
@@ -30,7 +30,7 @@ def calibrated_robot(sc: SelfCalibration, nominal: Robot) -> Robot:
     robot = nominal.with_anchors(lay.get(theta, "anchors"), lay.get(std, "anchors"))
     robot = robot.with_length_offsets(lay.get(theta, "offsets"), lay.get(std, "offsets"))
     if "spool_radius" in lay or "spool_buildup" in lay:
-        spools = []
+        spools: list[Spool | None] = []
         for i, s in enumerate(robot.spools):
             if s is None:
                 spools.append(None)
@@ -109,17 +109,18 @@ def identify_selfcal(run: Run, nominal: Robot, *, method: str = "auto",
             f"is self-calibrated (method auto or selfcal)")
     sc = self_calibrate(run, nominal, max_std=max_std, say=say)
     lay = sc.problem.layout
-    robot = replace(calibrated_robot(sc, nominal), identification=table(sc, run, log_name))
+    ident = table(sc, run, log_name)
+    robot = replace(calibrated_robot(sc, nominal), identification=ident)
     samples = sc.samples
     residuals = {"kinematic": sc.residuals}
     residual_t = {"kinematic": samples.t}
-    residual_rms = {"kinematic": float(robot.identification["residual_rms"])}
+    residual_rms = {"kinematic": float(ident["residual_rms"])}
     n_samples = {"kinematic": samples.n_bins}
     if sc.force_residuals is not None:
         rest = samples.rest
         residuals["force"] = sc.force_residuals[rest]
         residual_t["force"] = samples.t[rest]
-        residual_rms["force"] = float(robot.identification["residuals"]["force"])
+        residual_rms["force"] = float(ident["residuals"]["force"])
         n_samples["force"] = int(rest.sum())
     info = {"poses": sc.state.poses.p, "pose_t": samples.t, "gauge": sc.gauge.kind,
             "starts": sc.starts, "iterations": sc.state.iterations,
@@ -128,7 +129,7 @@ def identify_selfcal(run: Run, nominal: Robot, *, method: str = "auto",
         robot=robot, nominal=nominal, theta=sc.theta, cov=sc.cov, names=lay.names,
         method="selfcal", residuals=residuals, residual_t=residual_t,
         residual_rms=residual_rms, n_samples=n_samples,
-        noise=dict(robot.identification["noise"]), identifiability=sc.identifiability,
+        noise=dict(ident["noise"]), identifiability=sc.identifiability,
         history=None, success=bool(sc.state.converged), message=sc.state.message, info=info,
         units=lay.units, damage=run.report, t0_ns=int(run.t0_ns))
 

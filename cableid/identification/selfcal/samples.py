@@ -191,7 +191,8 @@ def pose_samples(run: Run, robot: Robot, *, max_bins: int = MAX_BINS,
     dev = e - em[label]
     tt = t - tb[label]
     stt = np.add.reduceat(tt * tt, bstart)
-    slope = np.add.reduceat(tt[:, None] * dev, bstart, axis=0) / np.where(stt > 0, stt, 1.0)[:, None]
+    slope = (np.add.reduceat(tt[:, None] * dev, bstart, axis=0)
+             / np.where(stt > 0, stt, 1.0)[:, None])
     fitted = np.where(rest[label][:, None], 0.0, slope[label] * tt[:, None])
     ss = np.add.reduceat((dev - fitted) ** 2, bstart, axis=0)
     dof = count - np.where(rest, 1, 2)

@@ -180,13 +180,14 @@ def fit(problem: Problem, samples: PoseSamples, x0: np.ndarray, poses0: Poses,
     nominal = problem.nominal[problem.free]
     metric = anchor_metric(problem)
     lam = 1e-3
-    converged, message, it = False, "maximum number of iterations reached", 0
+    converged, message, done = False, "maximum number of iterations reached", 0
     normal = normal_equations(problem, theta, samples, poses, weights)
     if gauge is None:
-        gauge = find_gauge(problem, theta, normal.A)
+        gauge = find_gauge(problem, theta)
     p_info, p_g, p_cost = prior_terms(problem, x)
     cost = float(bins.sum()) + p_cost
     for it in range(1, max_iterations + 1):
+        done = it
         A = normal.A + np.diag(p_info)
         g = normal.g + p_g
         H = metric[:, None] * basis(gauge, problem, theta)
@@ -218,7 +219,7 @@ def fit(problem: Problem, samples: PoseSamples, x0: np.ndarray, poses0: Poses,
             converged, message = True, "the cost stopped decreasing"
             break
     return FitState(x=x, theta=theta, poses=poses, normal=normal, prior_info=p_info,
-                    gauge=gauge, cost=cost, bin_cost=bins, iterations=it, converged=converged,
+                    gauge=gauge, cost=cost, bin_cost=bins, iterations=done, converged=converged,
                     message=message)
 
 
