@@ -19,6 +19,7 @@ _DIMENSION_FROM = {
     "robot": "from the robot file",
     "attachment": "from the robot file attached to the log",
     "pose": "from the pose data",
+    "default": "no pose stream, no robot file: spatial assumed",
 }
 
 

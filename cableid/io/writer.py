@@ -140,6 +140,8 @@ def _streams(run: Run, encoding: str, topics: TopicMap) -> list[_Stream]:
         ("joint", topics.cable_state, _stamps(run.t0_ns, run.cable_t),
          {"position": run.length, "velocity": run.velocity, "effort": run.tension}),
     ]
+    if run.pose_t.size == 0:  # a run without poses (self-calibration) has no pose topic
+        jobs = jobs[1:]
     if run.command is not None and run.command_t is not None:
         jobs.append(("joint", topics.command, _stamps(run.t0_ns, run.command_t),
                      {"position": None, "velocity": None, "effort": run.command}))
