@@ -63,11 +63,12 @@ from cableid.cli import (  # noqa: E402
     batch_cmd,
     identify_cmd,
     log_cmds,
+    plan_cmd,
     robot_cmds,
     simulate_cmd,
 )
 
-for _module in (robot_cmds, log_cmds, identify_cmd, simulate_cmd, batch_cmd):
+for _module in (robot_cmds, log_cmds, identify_cmd, plan_cmd, simulate_cmd, batch_cmd):
     _module.register(app)
 
 
