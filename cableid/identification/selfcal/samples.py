@@ -10,7 +10,7 @@ samples, each with one unknown platform pose:
   ``rest_tol`` from one sample to the next (and the whole stretch stays within a few
   ``rest_tol``): one pose, its samples averaged;
 * **motion bins** group consecutive moving samples, as many as keeps the number of bins within
-  ``max_bins`` and the motion within a bin below :data:`MAX_BIN_MOTION` (the mean of the lengths
+  ``max_bins`` and the motion within a bin below :func:`bin_motion` (the mean of the lengths
   then differs from the lengths at the mean pose by far less than their noise).
 
 The noise of a bin mean is ``sigma_w^2 / m + sigma_c^2`` per cable: ``sigma_w`` the scatter of
@@ -36,8 +36,8 @@ from cableid.model.robot import Robot
 MAX_BINS = 40_000
 """At most this many bins (pose unknowns) for a continuous run."""
 
-MAX_BIN_MOTION = 0.005
-"""Largest length change [m] within a motion bin."""
+MAX_BIN_MOTION = 0.02
+"""Largest length change [m] within a motion bin (see :func:`bin_motion`)."""
 
 DISTINCT_RESOLUTION = 0.005
 """Two bins whose cable lengths all agree within this [m] count as one distinct pose."""
@@ -93,6 +93,16 @@ class PoseSamples:
             tension=None if self.tension is None else self.tension[index],
             count=self.count[index], rest=self.rest[index], sigma_within=self.sigma_within,
             n_samples=int(self.count[index].sum()), distinct=0, rest_tol=self.rest_tol)
+
+
+def bin_motion(robot: Robot, sigma: float) -> float:
+    """Largest length change [m] within a motion bin: the mean of the lengths over a bin that
+    moves by ``rho`` differs from the lengths at its mean pose by about ``rho^2 / (8 l)``
+    (``l`` a short cable, a quarter of the anchors' spread), kept below a fifth of the noise
+    ``sigma`` of one sample; at least 1 mm, at most :data:`MAX_BIN_MOTION`."""
+    a = robot.anchors
+    short = 0.25 * float(np.max(np.ptp(a, axis=0)))
+    return float(np.clip(np.sqrt(8.0 * short * 0.2 * max(sigma, 1e-7)), 1e-3, MAX_BIN_MOTION))
 
 
 def distinct_poses(lengths: np.ndarray, resolution: float = DISTINCT_RESOLUTION) -> int:
@@ -161,7 +171,7 @@ def pose_samples(run: Run, robot: Robot, *, max_bins: int = MAX_BINS,
     if group > 1 and n_moving > 1:
         mv = np.flatnonzero(moving)
         step = np.median(np.max(np.abs(np.diff(e[mv], axis=0)), axis=1))
-        group = max(1, min(group, int(MAX_BIN_MOTION / max(step, 1e-12))))
+        group = max(1, min(group, int(bin_motion(robot, tol / 5.0) / max(step, 1e-12))))
     # bin labels in time order: each rest segment one bin, moving stretches cut every `group`
     label = np.empty(N, dtype=np.int64)
     first = np.zeros(N, dtype=bool)
@@ -206,5 +216,6 @@ def pose_samples(run: Run, robot: Robot, *, max_bins: int = MAX_BINS,
                        rest_tol=tol)
 
 
-__all__ = ["DISTINCT_RESOLUTION", "MAX_BINS", "MAX_BIN_MOTION", "PoseSamples", "distinct_poses",
+__all__ = ["DISTINCT_RESOLUTION", "MAX_BINS", "MAX_BIN_MOTION", "PoseSamples", "bin_motion",
+           "distinct_poses",
            "pose_samples"]

@@ -1,0 +1,191 @@
+"""Self-calibration figures (docs/selfcal.md): known-truth runs without a pose stream.
+
+    python benchmarks/bench_selfcal.py [hangprinter] [continuous] [scale] [plan] [--seeds N]
+
+* ``hangprinter`` — Hangprinter-like 4-cable spatial point mass (A, B, C low on a ~3 m
+  triangle, D 2.45 m above home), 40 rest poses, encoder noise 0.1 mm, offsets unknown (nominal
+  0, truth 1.7-2.5 m); nominal anchors 2-5 cm off and 20-30 cm off;
+* ``continuous`` — spatial 8-cable (60 s at 200 Hz, 20 um) and planar 4-cable (thesis Table 3.3,
+  60 s at 200 Hz, 20 um) continuous runs, pose stream dropped;
+* ``scale`` — a 10-minute run at 1 kHz (planar 4-cable), ``identify`` on the run in memory;
+* ``plan`` — ``cableid plan``'s design: predicted std vs the spread realised over seeds, and
+  a random run of the same length.
+
+Anchors are compared after the best rigid alignment to the truth (the gauge); "z" is the error
+over the reported std (the gauge-fixed std, in the nominal frame); "std/actual" the reported
+std over the RMS error over seeds (offsets are gauge-free; anchors in the nominal gauge).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from cableid.identification import identify  # noqa: E402
+from cableid.identification.design import design_run  # noqa: E402
+from cableid.io.robotfile import load_robot  # noqa: E402
+from cableid.model.robot import Cable, Robot  # noqa: E402
+from cableid.simulation.rest_poses import rest_pose_run, without_poses  # noqa: E402
+from cableid.simulation.synthetic import Noise, synthetic_run  # noqa: E402
+
+HP = np.array([[0.0, -1.712, -0.118], [1.493, 0.861, -0.127], [-1.487, 0.874, -0.0755],
+               [0.0, 0.0, 2.453]])
+HP_OFF = np.array([1.716, 1.728, 1.726, 2.453])
+
+
+def robot(anchors, offsets, *, mass=1.2, gravity=(0.0, 0.0, -9.81), tmin=1.0, tmax=60.0,
+          name="bench") -> Robot:
+    anchors = np.asarray(anchors, dtype=float)
+    cables = tuple(Cable(name=n, anchor=anchors[i], length_offset=float(offsets[i]),
+                         tension_min=tmin, tension_max=tmax)
+                   for i, n in enumerate("ABCDEFGH"[: anchors.shape[0]]))
+    return Robot(name=name, dimension=anchors.shape[1], mass=mass,
+                 gravity=np.asarray(gravity[: anchors.shape[1]]), cables=cables)
+
+
+def align(a, b):
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
+    s = np.eye(a.shape[1])
+    s[-1, -1] = np.sign(np.linalg.det(u @ vt))
+    rot = (u @ s @ vt).T
+    return (a - ca) @ rot.T + cb
+
+
+def errors(r, truth):
+    a = r.robot.anchors
+    err_a = align(a, truth.anchors) - truth.anchors
+    std_a = np.array([c.anchor_std for c in r.robot.cables])
+    err_o = r.robot.length_offsets - truth.length_offsets
+    std_o = np.array([c.length_offset_std for c in r.robot.cables])
+    return err_a, std_a, err_o, std_o, a
+
+
+def hangprinter(seeds: int) -> None:
+    truth = robot(HP, HP_OFF)
+    rng = np.random.default_rng(100)
+    for label, lo, hi in (("2-5 cm", 0.02, 0.05), ("20-30 cm", 0.20, 0.30)):
+        off = rng.uniform(lo, hi, HP.shape) * np.sign(rng.normal(size=HP.shape))
+        nominal = robot(HP + off, np.zeros(4))
+        rows, est = [], []
+        t0 = time.perf_counter()
+        for seed in range(seeds):
+            P = np.random.default_rng(seed).uniform([-0.8, -0.8, 0.0], [0.8, 0.8, 1.2], (40, 3))
+            run = rest_pose_run(truth, P, samples_per_pose=1, encoder_noise=1e-4, seed=seed)
+            r = identify(run, nominal)
+            ea, sa, eo, so, a = errors(r, truth)
+            rows.append((np.max(np.linalg.norm(ea, axis=1)), np.max(np.abs(eo)),
+                         np.max(np.abs(eo) / so)))
+            est.append(np.r_[a.ravel(), r.robot.length_offsets, sa.ravel(), so])
+        dt = (time.perf_counter() - t0) / seeds
+        rows_a = np.array(rows)
+        E = np.array(est)
+        P12 = HP.size
+        spread = E[:, : P12 + 4].std(axis=0, ddof=1)
+        mean_std = E[:, P12 + 4:].mean(axis=0)
+        ratio = mean_std / spread
+        # aligned anchors over reported std (the std in the nominal gauge bounds them)
+        print(f"hangprinter nominal {label}: max aligned anchor error "
+              f"{rows_a[:, 0].max() * 1000:.2f} mm, max offset error "
+              f"{rows_a[:, 1].max() * 1000:.2f} mm (max {rows_a[:, 2].max():.2f} std), "
+              f"std/actual spread {ratio.min():.2f}-{ratio.max():.2f} (anchors in the nominal "
+              f"gauge and offsets, {seeds} seeds), {dt:.2f} s per fit")
+        if label == "2-5 cm":
+            first = E[:, : P12 + 4]
+        else:
+            same = np.max(np.abs(np.array([align(e[:P12].reshape(4, 3), HP) for e in E]) -
+                                 np.array([align(e[:P12].reshape(4, 3), HP) for e in first])))
+            print(f"  same optimum as from the 2-5 cm nominal: largest difference after "
+                  f"alignment {same * 1000:.2g} mm")
+
+
+def continuous(seeds: int) -> None:
+    s8 = load_robot(Path("data/robots/spatial8_actual.toml"))
+    s8 = s8.with_length_offsets(np.linspace(0.05, 0.5, 8))
+    thesis4 = robot([[-15.0, -14.0], [17.0, -13.0], [12.0, 14.0], [-13.0, 16.0]],
+                    [0.1, 0.2, 0.3, 0.4], mass=50.0, gravity=(0.0, 0.0), tmin=50.0, tmax=2000.0)
+    thesis4 = replace(thesis4, name="thesis4")
+    for truth, off in ((s8, 0.04), (thesis4, 0.5)):
+        rows = []
+        z = []
+        t0 = time.perf_counter()
+        for seed in range(seeds):
+            rng = np.random.default_rng(seed)
+            nominal = truth.with_anchors(truth.anchors + rng.uniform(-off, off,
+                                                                     truth.anchors.shape))
+            nominal = nominal.with_length_offsets(np.zeros(truth.n_cables))
+            run = synthetic_run(truth, duration=60.0, pose_rate=10.0, cable_rate=200.0,
+                                noise=Noise(encoder=2e-5, jitter=0.0), tension=False,
+                                command=False, velocity=False, friction=False, seed=seed)
+            r = identify(without_poses(run), nominal)
+            ea, sa, eo, so, _ = errors(r, truth)
+            rows.append((np.max(np.linalg.norm(ea, axis=1)), np.max(np.abs(eo))))
+            z.append(eo / so)
+        dt = (time.perf_counter() - t0) / seeds
+        rows_a = np.array(rows)
+        zr = float(np.sqrt(np.mean(np.square(z))))
+        print(f"{truth.name} continuous 60 s at 200 Hz, 20 um: max aligned anchor error "
+              f"{rows_a[:, 0].max() * 1000:.3f} mm, max offset error "
+              f"{rows_a[:, 1].max() * 1000:.3f} mm, RMS offset error/std {zr:.2f} ({seeds} "
+              f"seeds), {dt:.1f} s per fit")
+
+
+def scale() -> None:
+    truth = robot([[-15.0, -14.0], [17.0, -13.0], [12.0, 14.0], [-13.0, 16.0]],
+                  [0.1, 0.2, 0.3, 0.4], mass=50.0, gravity=(0.0, 0.0), tmin=50.0, tmax=2000.0)
+    run = synthetic_run(truth, duration=600.0, pose_rate=10.0, cable_rate=1000.0,
+                        noise=Noise(encoder=2e-5, jitter=0.0), tension=False, command=False,
+                        velocity=False, friction=False, seed=1)
+    nominal = truth.with_anchors(truth.anchors + 0.3).with_length_offsets(np.zeros(4))
+    t0 = time.perf_counter()
+    r = identify(without_poses(run), nominal)
+    dt = time.perf_counter() - t0
+    ea, *_ = errors(r, truth)
+    print(f"scale: 10 min at 1 kHz ({run.cable_t.size} samples, {r.n_samples['kinematic']} "
+          f"bins): identify {dt:.1f} s, max aligned anchor error "
+          f"{np.max(np.linalg.norm(ea, axis=1)) * 1000:.3f} mm")
+
+
+def plan(seeds: int) -> None:
+    truth = robot(HP, HP_OFF)
+    nominal = robot(HP + 0.03, np.zeros(4))
+    d = design_run(nominal, 40, noise=1e-4, candidates=2000)
+    from cableid.identification.design import candidate_poses
+
+    rand = candidate_poses(nominal, 2000, seed=7)
+    est = {"designed": [], "random": []}
+    for seed in range(seeds):
+        for kind, P in (("designed", d.poses),
+                        ("random", rand[np.random.default_rng(seed).choice(rand.shape[0], 40,
+                                                                          replace=False)])):
+            run = rest_pose_run(truth, P, encoder_noise=1e-4, seed=seed)
+            r = identify(run, nominal)
+            est[kind].append(np.r_[r.robot.anchors.ravel(), r.robot.length_offsets])
+    ok = d.std > 0
+    real = np.array(est["designed"]).std(axis=0, ddof=1)
+    real_r = np.array(est["random"]).std(axis=0, ddof=1)
+    ratio = real[ok] / d.std[ok]
+    print(f"plan: 40 designed rest poses, realised/predicted std {ratio.min():.2f}-"
+          f"{ratio.max():.2f} (median {np.median(ratio):.2f}, {seeds} seeds); random runs of "
+          f"the same length (new random poses per seed): realised std / designed "
+          f"{np.median(real_r[ok] / real[ok]):.2f}x median, predicted for one random run "
+          f"{d.gain():.2f}x")
+
+
+if __name__ == "__main__":
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    seeds = 8
+    if "--seeds" in sys.argv:
+        seeds = int(sys.argv[sys.argv.index("--seeds") + 1])
+        args = [a for a in args if a != str(seeds)]
+    todo = args or ["hangprinter", "continuous", "scale", "plan"]
+    print(f"# bench_selfcal ({time.strftime('%Y-%m-%d')}, {seeds} seeds)")
+    for name in todo:
+        {"hangprinter": lambda: hangprinter(seeds), "continuous": lambda: continuous(seeds),
+         "scale": scale, "plan": lambda: plan(seeds)}[name]()
