@@ -32,7 +32,8 @@ from cableid.identification.design import design_run  # noqa: E402
 from cableid.io.robotfile import load_robot  # noqa: E402
 from cableid.model.robot import Cable, Robot  # noqa: E402
 from cableid.simulation.rest_poses import rest_pose_run, without_poses  # noqa: E402
-from cableid.simulation.synthetic import Noise, synthetic_run  # noqa: E402
+from cableid.simulation.sensors import SensorNoise  # noqa: E402
+from cableid.simulation.synthetic import synthetic_run  # noqa: E402
 
 HP = np.array([[0.0, -1.712, -0.118], [1.493, 0.861, -0.127], [-1.487, 0.874, -0.0755],
                [0.0, 0.0, 2.453]])
@@ -121,7 +122,7 @@ def continuous(seeds: int) -> None:
                                                                      truth.anchors.shape))
             nominal = nominal.with_length_offsets(np.zeros(truth.n_cables))
             run = synthetic_run(truth, duration=60.0, pose_rate=10.0, cable_rate=200.0,
-                                noise=Noise(encoder=2e-5, jitter=0.0), tension=False,
+                                noise=SensorNoise(length=2e-5, jitter=0.0), tension=False,
                                 command=False, velocity=False, friction=False, seed=seed)
             r = identify(without_poses(run), nominal)
             ea, sa, eo, so, _ = errors(r, truth)
@@ -140,7 +141,7 @@ def scale() -> None:
     truth = robot([[-15.0, -14.0], [17.0, -13.0], [12.0, 14.0], [-13.0, 16.0]],
                   [0.1, 0.2, 0.3, 0.4], mass=50.0, gravity=(0.0, 0.0), tmin=50.0, tmax=2000.0)
     run = synthetic_run(truth, duration=600.0, pose_rate=10.0, cable_rate=1000.0,
-                        noise=Noise(encoder=2e-5, jitter=0.0), tension=False, command=False,
+                        noise=SensorNoise(length=2e-5, jitter=0.0), tension=False, command=False,
                         velocity=False, friction=False, seed=1)
     nominal = truth.with_anchors(truth.anchors + 0.3).with_length_offsets(np.zeros(4))
     t0 = time.perf_counter()

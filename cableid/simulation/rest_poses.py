@@ -16,9 +16,7 @@ import numpy as np
 from cableid.io.run import Run
 from cableid.model.cable_model import cable_model_lengths, length_to_encoder
 from cableid.model.robot import Robot
-
-T0_NS = 1_765_000_000_000_000_000
-"""Epoch ns of the start of the runs."""
+from cableid.simulation.sensors import T0_NS
 
 
 def without_poses(run: Run) -> Run:
