@@ -171,6 +171,10 @@ def _estimator(method: str, carries: Carries) -> str:
         if tension:
             return "force"
         raise IdentificationError("the run has neither encoder lengths nor tensions to identify")
+    if method == "selfcal":  # carried out by cableid.identification.selfcal (no pose needed)
+        if not lengths:
+            raise MethodError("method 'selfcal' needs encoder lengths; the run has none")
+        return "selfcal"
     if method in ("kinematic", "joint", "ukf") and not lengths:
         raise MethodError(f"method {method!r} needs encoder lengths; the run has none")
     if method in ("force", "joint") and not tension:
@@ -203,7 +207,7 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
             blocks=("kinematic",) if on_lengths else ("force",),
             layout=Layout(names, d, ("anchors", "offsets") if on_lengths else ("anchors",)),
             friction="none", starts=("nominal",), fusion="all")
-    kinematic = estimator in ("kinematic", "joint")
+    kinematic = estimator in ("kinematic", "joint", "selfcal")
     force = estimator in ("force", "joint")
     friction: Friction = "none"
     if robot.has_friction and carries.command:
@@ -239,6 +243,7 @@ _DESCRIPTIONS = {
     "gradient": "normalised gradient law",
     "kalman": "Kalman filter on random-walk parameters",
     "ukf": "unscented Kalman filter on the kinematic model",
+    "selfcal": "self-calibration: cable lengths alone, platform poses as unknowns",
 }
 
 
