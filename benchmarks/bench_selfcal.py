@@ -1,6 +1,7 @@
 """Self-calibration figures (docs/selfcal.md): known-truth runs without a pose stream.
 
-    python benchmarks/bench_selfcal.py [hangprinter] [continuous] [scale] [plan] [--seeds N]
+    python benchmarks/bench_selfcal.py [hangprinter] [continuous] [scale] [plan] [real]
+                                       [--seeds N]
 
 * ``hangprinter`` — Hangprinter-like 4-cable spatial point mass (A, B, C low on a ~3 m
   triangle, D 2.45 m above home), 40 rest poses, encoder noise 0.1 mm, offsets unknown (nominal
@@ -9,7 +10,9 @@
   60 s at 200 Hz, 20 um) continuous runs, pose stream dropped;
 * ``scale`` — a 10-minute run at 1 kHz (planar 4-cable), ``identify`` on the run in memory;
 * ``plan`` — ``cableid plan``'s design: predicted std vs the spread realised over seeds, and
-  a random run of the same length.
+  a random run of the same length;
+* ``real`` — the public Hangprinter samples (data/hangprinter): estimates against the
+  hand-measured anchors, leave-one-out prediction.
 
 Anchors are compared after the best rigid alignment to the truth (the gauge); "z" is the error
 over the reported std (the gauge-fixed std, in the nominal frame); "std/actual" the reported
@@ -179,14 +182,73 @@ def plan(seeds: int) -> None:
           f"{d.gain():.2f}x")
 
 
+def real() -> None:
+    """The Hangprinter samples (data/hangprinter, written by make_samples.py): self-calibrated
+    as a user would (import, identify), the hand-measured anchors against the estimates and
+    their std, and leave-one-out: each sample's lengths predicted by the calibration fitted
+    without it (the platform position solved from the sample's four lengths, one redundant)."""
+    from cableid.identification.selfcal.fit import self_calibrate
+    from cableid.identification.selfcal.problem import Problem
+    from cableid.identification.selfcal.samples import pose_samples
+    from cableid.identification.selfcal.solver import Weights
+    from cableid.io.csvimport import read_csv
+
+    here = Path(__file__).resolve().parents[1] / "data" / "hangprinter"
+    nominal = load_robot(here / "hp4_nominal.toml")
+    run = read_csv(here / "hp4_odrive_degrees.csv", nominal).run
+    sc = self_calibrate(run, nominal, max_std=1.0)
+    lay = sc.problem.layout
+    a, sa = lay.get(sc.theta, "anchors"), lay.get(sc.std, "anchors")
+    hand = nominal.anchors
+    z = np.where(sa > 0, (hand - a) / np.where(sa > 0, sa, 1.0), 0.0)
+    print(f"real Hangprinter samples: {sc.samples.n_bins} poses (home known), residual RMS "
+          f"{np.sqrt(np.mean(sc.residuals ** 2)) * 1000:.2f} mm, noise between poses "
+          f"{sc.sigma_c * 1000:.2f} mm, gauge {sc.gauge.kind}")
+    for i, c in enumerate(nominal.cable_names):
+        print(f"  {c}: estimate {np.round(a[i] * 1000, 0).tolist()} mm, std "
+              f"{np.round(sa[i] * 1000, 0).tolist()} mm, hand-measured "
+              f"{np.round(hand[i] * 1000, 0).tolist()} mm, (hand - estimate)/std "
+              f"{np.round(z[i], 2).tolist()}")
+    print(f"  hand-measured anchors within 2 std: {int(np.sum((np.abs(z) <= 2) & (sa > 0)))} of "
+          f"{int(np.sum(sa > 0))} estimated coordinates (largest |z| {np.max(np.abs(z)):.2f})")
+
+    def predict(robot, k):
+        s = pose_samples(run, robot)
+        sub = s.subset(np.array([k]))
+        sub = replace(sub, known=None)
+        pr = replace(Problem.of(robot, sub), force=False)
+        w = Weights(np.ones((1, robot.n_cables)))
+        poses = pr.initial_poses(pr.nominal, sub)
+        poses, _ = pr.solve_poses(pr.nominal, sub, poses, w.length, None, iterations=30)
+        r, _, _ = pr.evaluate(pr.nominal, sub, poses, w.length, None, with_theta=False)
+        return float(np.sqrt(np.mean(r ** 2)))
+
+    from cableid.identification.selfcal.result import calibrated_robot
+
+    loo, base = [], []
+    for k in range(run.cable_t.size):
+        if k == 8:
+            continue  # the home sample fixes the frame
+        keep = np.arange(run.cable_t.size) != k
+        sub_run = replace(run, cable_t=run.cable_t[keep], length=run.length[keep],
+                          pose_t=run.pose_t, pose=run.pose)
+        fit = self_calibrate(sub_run, nominal, max_std=10.0)
+        loo.append(predict(calibrated_robot(fit, nominal), k))
+        base.append(predict(nominal, k))
+    print(f"  leave-one-out over {len(loo)} samples: RMS length residual of the held-out "
+          f"sample {np.sqrt(np.mean(np.square(loo))) * 1000:.2f} mm (median "
+          f"{np.median(loo) * 1000:.2f} mm); with the hand-measured anchors and nominal spools "
+          f"{np.sqrt(np.mean(np.square(base))) * 1000:.2f} mm")
+
+
 if __name__ == "__main__":
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     seeds = 8
     if "--seeds" in sys.argv:
         seeds = int(sys.argv[sys.argv.index("--seeds") + 1])
         args = [a for a in args if a != str(seeds)]
-    todo = args or ["hangprinter", "continuous", "scale", "plan"]
+    todo = args or ["hangprinter", "continuous", "scale", "plan", "real"]
     print(f"# bench_selfcal ({time.strftime('%Y-%m-%d')}, {seeds} seeds)")
     for name in todo:
         {"hangprinter": lambda: hangprinter(seeds), "continuous": lambda: continuous(seeds),
-         "scale": scale, "plan": lambda: plan(seeds)}[name]()
+         "scale": scale, "plan": lambda: plan(seeds), "real": real}[name]()

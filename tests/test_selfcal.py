@@ -241,3 +241,24 @@ def test_lengths_model_is_the_one_cable_model():
     P = poses(5, 13)
     run = rest_pose_run(truth, P, encoder_noise=0.0)
     assert np.allclose(run.length + truth.length_offsets, cable_model_lengths(truth, P))
+
+
+def test_a_known_home_pose_fixes_the_translation():
+    """A few poses in an otherwise pose-free log (home, where the encoders were zeroed) are
+    known poses: the translations are no longer open, the rotations about home are."""
+    from dataclasses import replace as dc_replace
+
+    truth = hangprinter()
+    P = np.r_[np.zeros((1, 3)), poses(30, 14)]
+    run = rest_pose_run(truth, P, encoder_noise=1e-9)
+    run = dc_replace(run, pose_t=run.cable_t[:1].copy(), pose=np.zeros((1, 3)))
+    r = identify(run, hangprinter(HP + NOMINAL_ERROR))
+    ident = r.robot.identification
+    assert ident["gauge"] == "nominal"
+    # three directions left (the rotations about home: combinations of the named generators)
+    assert ident["gauge_free"] == ["3 combination(s) of translation x, translation y, "
+                                   "translation z, rotation about x, rotation about y, "
+                                   "rotation about z"]
+    # the distances from home are frame-free: they come out exactly
+    assert np.allclose(np.linalg.norm(r.robot.anchors, axis=1), np.linalg.norm(HP, axis=1),
+                       atol=1e-6)

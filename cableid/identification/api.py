@@ -49,6 +49,9 @@ if TYPE_CHECKING:
     from cableid.identification.friction import LoadCellFriction
     from cableid.identification.result import Estimate, IdentificationResult
 
+MIN_POSE_SAMPLES = 8
+"""A run with fewer pose samples is self-calibrated, those poses taken as known."""
+
 Progress = bool | Callable[[str], None]
 PathLike = str | os.PathLike[str]
 
@@ -121,8 +124,9 @@ def identify(
     say = progress_printer(progress)
     run, log_name = _read(log_or_run, nominal, topics, progress is True, log_name)
     check_run(run, nominal)
-    if method == "selfcal" or run.pose_t.size == 0:
-        # CONTRACT "Self-calibration": no pose stream -> the poses are unknowns (#14)
+    if method == "selfcal" or run.pose_t.size < MIN_POSE_SAMPLES:
+        # CONTRACT "Self-calibration": no pose stream -> the poses are unknowns (#14); a few
+        # poses (too few for a pose-based fit: home, hand-measured ones) are known poses
         from cableid.identification.selfcal.result import identify_selfcal
 
         return identify_selfcal(run, nominal, method=method, log_name=log_name,

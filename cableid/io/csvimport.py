@@ -13,7 +13,9 @@ line; columns in any order; names are case-sensitive)::
     <cable>.counts           encoder counts                   / in the robot file)
     <cable>.tension          measured tension [N]            (optional; for every cable or none)
     <cable>.command          commanded tension [N]           (optional; for every cable or none)
-    x, y[, z]                platform position [m]           (optional; all rows or none)
+    x, y[, z]                platform position [m]           (optional; rows may leave it
+                             empty: a few known poses, such as home, in a log otherwise
+                             without poses are the known poses of a self-calibration)
 
 A cable whose spool says ``encoder = "counts"`` takes ``.counts``, one with ``encoder = "rad"``
 takes ``.rad`` or ``.deg``; a cable without a spool takes ``.length`` or ``.length_mm``. Rows
@@ -221,8 +223,10 @@ def read_csv(path: str | os.PathLike[str], robot: Robot | None = None) -> Import
                if "command" in cables[names[0]] else None)
     pose = (np.stack([data[ok, other[c]] for c in pose_cols[:d]], axis=1) if pose_cols
             else np.empty((0, d)))
+    has_pose = np.all(np.isfinite(pose), axis=1)  # rows may leave the pose empty
     run = Run(t0_ns=t0_ns, cable_names=names, dimension=d,
-              pose_t=t.copy() if pose_cols else np.empty(0), pose=pose, cable_t=t,
+              pose_t=t[has_pose].copy() if pose_cols else np.empty(0), pose=pose[has_pose],
+              cable_t=t,
               length=reading, tension=tension,
               command_t=None if command is None else t.copy(), command=command)
     return Imported(run=run, rows=len(body), dropped=int((~ok).sum()), columns=columns)

@@ -8,10 +8,12 @@ resetting encoder ref often" rows, which the author notes did not work, are not 
 "rough approximations from manual measuring" of the anchors [mm]. Encoders were zeroed with
 the platform at home (the origin), so a row of zeros is a sample at home.
 
-Writes ``hp4_odrive_degrees.csv`` (``cableid log import`` layout: ``time, A.deg ... D.deg``)
+Writes ``hp4_odrive_degrees.csv`` (``cableid log import`` layout: ``time, A.deg ... D.deg,
+x, y, z`` with the position given only for the home row, the origin)
 and ``hp4_nominal.toml`` (the hand-measured anchors, offsets = distance from home, HP4 spools:
 75 mm, 12.75:1 gearing, 2:1 / 4:1 line blocks, buildup factor 0.05 mm per line; the spool radii
-identified; A.x = 0 and D.x = D.y = 0 known, the author's frame).
+identified, with a 1 mm prior (otherwise the scale is barely determined); A.x = 0 and
+D.x = D.y = 0 known, the author's frame).
 """
 
 from __future__ import annotations
@@ -37,6 +39,9 @@ MOTOR_DEGREES = [
     [3542.39, 4499.68, 4533.41, -28439.68],
 ]
 
+HOME = 8
+"""Row of MOTOR_DEGREES taken at home (all motors at their zero)."""
+
 HAND_MEASURED_MM = [
     [0.0, -1620.0, -150.0],
     [1800.0 * math.cos(math.pi / 4), 1800.0 * math.sin(math.pi / 4), -150.0],
@@ -58,15 +63,19 @@ def robot_toml() -> str:
                 "radius = 0.075", f"buildup = {0.05 * 1 / 1000.0}", f"line_count = {lines}",
                 'encoder = "rad"', "gear_ratio = 12.75", "direction = 1",
                 'identify = ["radius"]', ""]
+        out += ["[cables.prior]", "spool_radius = 0.001"]
         if name in known:
             std = ", ".join("inf" if math.isinf(v) else "0.0" for v in known[name])
-            out += ["[cables.prior]", f"anchor = [{std}]", ""]
+            out += [f"anchor = [{std}]"]
+        out += [""]
     return "\n".join(out)
 
 
 def main() -> None:
-    rows = ["time,A.deg,B.deg,C.deg,D.deg"]
-    rows += [f"{k},{','.join(f'{v:.2f}' for v in r)}" for k, r in enumerate(MOTOR_DEGREES)]
+    # the home sample (encoders zeroed there) is the one known pose: the origin
+    rows = ["time,A.deg,B.deg,C.deg,D.deg,x,y,z"]
+    rows += [f"{k},{','.join(f'{v:.2f}' for v in r)}," + ("0,0,0" if k == HOME else ",,")
+             for k, r in enumerate(MOTOR_DEGREES)]
     (HERE / "hp4_odrive_degrees.csv").write_text("\n".join(rows) + "\n")
     (HERE / "hp4_nominal.toml").write_text(robot_toml())
 

@@ -177,11 +177,41 @@ def data_symmetries(problem: Problem, names: tuple[str, ...]) -> np.ndarray:
     return np.stack(cols, axis=1) if cols else np.zeros((k, 0))
 
 
-def find_gauge(problem: Problem, theta: np.ndarray) -> Gauge:
-    """The directions the data cannot see (:func:`data_symmetries`), and those of them the
-    nominal file's known values and priors leave open."""
+def point_motion(problem: Problem, theta: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """How the candidate generators of :func:`generators` move the points ``q`` (k, d):
+    (k * d, k_cand)."""
+    _, names = generators(problem, theta)
+    a = problem.layout.get(theta, "anchors")
+    c = np.asarray(q, dtype=float) - a.mean(axis=0)
+    k, d = c.shape
+    cols = []
+    for nm in names:
+        if nm.startswith("translation"):
+            m = np.zeros((k, d))
+            m[:, "xyz".index(nm[-1])] = 1.0
+        elif nm == "scale":
+            m = c
+        elif d == 2:
+            m = np.stack([-c[:, 1], c[:, 0]], axis=1)
+        else:
+            w = np.zeros(3)
+            w["xyz".index(nm[-1])] = 1.0
+            m = np.cross(w, c)
+        cols.append(m.ravel())
+    return np.stack(cols, axis=1)
+
+
+def find_gauge(problem: Problem, theta: np.ndarray,
+               known: np.ndarray | None = None) -> Gauge:
+    """The directions the data cannot see (:func:`data_symmetries`, less those that would move
+    a ``known`` platform position (k, d)), and those of them the nominal file's known values
+    and priors leave open."""
     G, names = generators(problem, theta)
-    data_null, _ = np.linalg.qr(data_symmetries(problem, names))
+    sym = data_symmetries(problem, names)
+    if known is not None and known.shape[0] and sym.shape[1]:
+        K = point_motion(problem, theta, known) @ sym
+        sym = sym @ _null(K / max(float(np.max(np.abs(K))), 1e-300), 1e-9)
+    data_null, _ = np.linalg.qr(sym) if sym.shape[1] else (sym, None)
     # a direction that moves a known value or one with a prior is fixed by the nominal file
     held = ~problem.free | np.isfinite(problem.prior)
     C = G[held] @ data_null
@@ -218,4 +248,4 @@ def constrained_covariance(info: np.ndarray, H: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["Gauge", "anchor_metric", "basis", "constrained_covariance", "data_symmetries",
-           "find_gauge", "generators"]
+           "find_gauge", "generators", "point_motion"]

@@ -245,6 +245,10 @@ class Problem:
             L * L - np.mean(L * L, axis=1, keepdims=True))
         p, *_ = np.linalg.lstsq(A, rhs.T, rcond=None)
         p = np.ascontiguousarray(p.T)
+        known = samples.known_mask
+        if np.any(known):
+            assert samples.known is not None
+            p[known] = samples.known[known]
         if not rob.is_rigid:
             return Poses(p)
         B = p.shape[0]
@@ -260,6 +264,7 @@ class Problem:
         a step halved where it would increase the bin's cost). Returns the poses and the cost
         of every bin (B,)."""
         poses = poses.copy()
+        d = self.robot.dimension
         r, Jp, _ = self.evaluate(theta, samples, poses, w_len, w_force, with_theta=False)
         cost = np.sum(r * r, axis=1)
         eye = np.eye(self.dof)
@@ -267,6 +272,7 @@ class Problem:
             H = np.einsum("kra,krb->kab", Jp, Jp) + 1e-12 * eye
             g = np.einsum("kra,kr->ka", Jp, r)
             step = -np.linalg.solve(H, g[..., None])[..., 0]
+            step[samples.known_mask, :d] = 0.0  # known positions stay
             trial = poses.moved(step)
             r2, Jp2, _ = self.evaluate(theta, samples, trial, w_len, w_force, with_theta=False)
             c2 = np.sum(r2 * r2, axis=1)

@@ -20,7 +20,9 @@ from its residuals between poses (correlated noise, quantisation, model error). 
 100 quantised readings at one pose does not pretend to 10x the precision.
 
 ``distinct`` counts the distinct poses (cells of :data:`DISTINCT_RESOLUTION` in length space),
-the number the "too few poses" rule counts.
+the number the "too few poses" rule counts. Bins at the stamps of a sparse pose stream (a few
+poses measured by hand, or the home pose where the encoders were zeroed) have a known
+position (``known``): their pose is not an unknown, and they fix the gauge they touch.
 """
 
 from __future__ import annotations
@@ -79,6 +81,16 @@ class PoseSamples:
     n_samples: int
     distinct: int
     rest_tol: float
+    known: np.ndarray | None = None
+    """(B, d) positions [m] of bins whose pose a (sparse) pose stream gives, NaN elsewhere;
+    None when no bin's pose is known."""
+
+    @property
+    def known_mask(self) -> np.ndarray:
+        """(B,) bool: bins whose position is known."""
+        if self.known is None:
+            return np.zeros(self.n_bins, dtype=bool)
+        return np.all(np.isfinite(self.known), axis=1)
 
     @property
     def n_bins(self) -> int:
@@ -92,7 +104,8 @@ class PoseSamples:
             t=self.t[index], position=pos,
             tension=None if self.tension is None else self.tension[index],
             count=self.count[index], rest=self.rest[index], sigma_within=self.sigma_within,
-            n_samples=int(self.count[index].sum()), distinct=0, rest_tol=self.rest_tol)
+            n_samples=int(self.count[index].sum()), distinct=0, rest_tol=self.rest_tol,
+            known=None if self.known is None else self.known[index])
 
 
 def bin_motion(robot: Robot, sigma: float) -> float:
@@ -211,9 +224,19 @@ def pose_samples(run: Run, robot: Robot, *, max_bins: int = MAX_BINS,
         sigma_w = np.sqrt(ss[use].sum(axis=0) / dof[use].sum())
     else:
         sigma_w = np.zeros(e.shape[1])
+    known = None
+    if run.pose_t.size:
+        # a sparse pose stream (a few known poses, e.g. home): the bin holding the cable sample
+        # nearest to each pose stamp has that position
+        dt = float(np.median(np.diff(t))) if N > 1 else 1.0
+        k = np.clip(np.searchsorted(t, run.pose_t), 1, max(N - 1, 1))
+        k = np.where(np.abs(t[k - 1] - run.pose_t) <= np.abs(t[k] - run.pose_t), k - 1, k)
+        near = np.abs(t[k] - run.pose_t) <= 0.5 * dt
+        known = np.full((B, run.dimension), np.nan)
+        known[label[k[near]]] = run.pose[near]
     return PoseSamples(t=tb, position=pos, tension=tension, count=count, rest=rest,
                        sigma_within=sigma_w, n_samples=int(N), distinct=distinct_poses(em),
-                       rest_tol=tol)
+                       rest_tol=tol, known=known)
 
 
 __all__ = ["DISTINCT_RESOLUTION", "MAX_BINS", "MAX_BIN_MOTION", "PoseSamples", "bin_motion",

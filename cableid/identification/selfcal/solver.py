@@ -104,9 +104,10 @@ def normal_equations(problem: Problem, theta: np.ndarray, samples: PoseSamples, 
     for sl in _chunks(samples.n_bins):
         idx = np.arange(sl.start, sl.stop)
         w = weights.take(sl)
-        r, Jp, Jt = problem.evaluate(theta, samples.subset(idx), poses.take(idx), w.length,
-                                     w.force)
+        sub = samples.subset(idx)
+        r, Jp, Jt = problem.evaluate(theta, sub, poses.take(idx), w.length, w.force)
         assert Jt is not None
+        Jp[sub.known_mask, :, :problem.robot.dimension] = 0.0  # known positions: not profiled
         Q = np.einsum("kra,krb->kab", Jp, Jp) + 1e-12 * eye
         b = np.einsum("kra,krp->kap", Jp, Jt)
         c = np.einsum("kra,kr->ka", Jp, r)
@@ -183,7 +184,9 @@ def fit(problem: Problem, samples: PoseSamples, x0: np.ndarray, poses0: Poses,
     converged, message, done = False, "maximum number of iterations reached", 0
     normal = normal_equations(problem, theta, samples, poses, weights)
     if gauge is None:
-        gauge = find_gauge(problem, theta)
+        known = samples.known_mask
+        gauge = find_gauge(problem, theta,
+                           None if samples.known is None else samples.known[known])
     p_info, p_g, p_cost = prior_terms(problem, x)
     cost = float(bins.sum()) + p_cost
     for it in range(1, max_iterations + 1):
