@@ -262,3 +262,29 @@ def test_a_known_home_pose_fixes_the_translation():
     # the distances from home are frame-free: they come out exactly
     assert np.allclose(np.linalg.norm(r.robot.anchors, axis=1), np.linalg.norm(HP, axis=1),
                        atol=1e-6)
+
+
+def test_pose_based_fit_reads_spools_and_is_the_posterior():
+    """With a camera: counts through the spools, spool radius and buildup identified with std,
+    values known exactly (prior 0) held at the nominal."""
+    from cableid.io.robotfile import load_robot
+    from cableid.io.run import Run
+    from cableid.model.cable_model import length_to_encoder
+
+    truth = load_robot("data/robots/hangprinter4_actual.toml")
+    nominal = load_robot("data/robots/hangprinter4_nominal.toml")
+    t = np.arange(0, 30, 0.01)
+    P = np.stack([0.6 * np.sin(0.7 * t), 0.6 * np.sin(0.53 * t + 1), 0.6 + 0.5 * np.sin(
+        0.31 * t)], axis=1)
+    rng = np.random.default_rng(15)
+    counts = np.round(length_to_encoder(truth, cable_model_lengths(truth, P)))
+    run = Run(t0_ns=0, cable_names=truth.cable_names, dimension=3, pose_t=t,
+              pose=P + rng.normal(0, 2e-4, P.shape), cable_t=t, length=counts)
+    r = identify(run, nominal, method="kinematic")
+    df = r.to_pandas()
+    assert df.loc["A.anchor_x", "std"] == pytest.approx(0.0, abs=1e-8)
+    assert df.loc["A.anchor_x", "estimate"] == pytest.approx(0.0, abs=1e-8)
+    radius = df.loc[[f"{c}.spool_radius" for c in "ABCD"]]
+    true_r = np.array([s.radius for s in truth.spools])
+    assert np.all(np.abs(radius["estimate"] - true_r) < 4 * radius["std"] + 1e-6)
+    assert all(s.radius_std is not None and s.buildup_std is not None for s in r.robot.spools)

@@ -289,6 +289,8 @@ def _block_summaries(est: Estimate, data: AlignedData
     noise: dict[str, float] = {"pose_m": float(data.smooth.noise)}
     info: dict[str, Any] = {"camera_glitches": int(data.smooth.outlier.sum())}
     for b in est.blocks:
+        if b.name == "prior":  # not a measurement model
+            continue
         residuals[b.name] = b.raw(est.theta)
         residual_t[b.name] = b.t[b.keep]
         rms[b.name] = b.rms(est.theta)
@@ -318,6 +320,10 @@ def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
     if "offsets" in layout:
         calibrated = calibrated.with_length_offsets(layout.get(theta, "offsets"),
                                                     layout.get(std, "offsets"))
+    if "spool_radius" in layout or "spool_buildup" in layout:  # spools identified (#14)
+        from cableid.identification.selfcal.result import spools_with
+
+        calibrated = calibrated.with_spools(spools_with(calibrated, layout, theta, std))
     residuals, residual_t, rms, n_samples, noise, info = _block_summaries(est, data)
     frictions = [c.friction for c in nominal.cables]
     names, units, theta_all, cov_all = layout.names, layout.units, theta, cov

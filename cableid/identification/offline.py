@@ -34,7 +34,10 @@ from cableid.identification.history import History
 from cableid.identification.layout import Layout
 from cableid.identification.models import friction_phi
 from cableid.identification.plan import FORCE_GAIN, FitPlan
+from cableid.identification.priors import PriorBlock, nominal_values
 from cableid.identification.result import Estimate
+from cableid.identification.sensor import kinematic_block
+from cableid.model.cable_model import encoder_lengths
 from cableid.model.kinematics import length_rates, unit_vectors_and_lengths
 from cableid.model.parametric import force_balance_regressor, squared_length_regressor
 from cableid.model.robot import Robot
@@ -238,15 +241,15 @@ def build_blocks(plan: FitPlan, data: AlignedData, robot: Robot) -> list[Block]:
     if kinematic:
         ok = data.encoder_ok
         assert data.encoder is not None  # the plan has lengths
-        blocks.append(KinematicBlock(data.pose[ok], data.encoder[ok], layout,
-                                     data.smooth.noise, data.smooth.noise, t=data.t[ok]))
+        blocks.append(kinematic_block(data.pose[ok], data.encoder[ok], layout,
+                                      data.smooth.noise, data.smooth.noise, robot, t=data.t[ok]))
     fo = data.force_ok
     enc_f = None
     if kinematic:
         # cable directions from the positions the lengths give (see ForceBlock)
         assert data.encoder is not None
         fo = fo & data.encoder_ok
-        enc_f = data.encoder[fo]
+        enc_f = encoder_lengths(robot, data.encoder[fo])  # spools at their nominal values
     p, acc = data.smooth.p[fo], data.smooth.a[fo]
     if "force" in plan.blocks:
         assert data.tension is not None  # the plan has tensions
@@ -262,6 +265,8 @@ def build_blocks(plan: FitPlan, data: AlignedData, robot: Robot) -> list[Block]:
         blocks.append(ForceBlock(p, acc, data.command[fo], robot.mass, robot.gravity, layout,
                                  phi=phi * valid[..., None], encoder=enc_f, t=data.t[fo],
                                  name="dynamics"))
+    if "prior" in plan.blocks:  # the nominal file's priors (#14): the fit is the posterior
+        blocks.append(PriorBlock.of(layout, robot))  # type: ignore[arg-type]  # a Block too
     return blocks
 
 
@@ -269,22 +274,22 @@ def starting_point(plan: FitPlan, blocks: list[Block], data: AlignedData,
                    robot: Robot) -> np.ndarray:
     """``theta`` to start from: the nominal robot, replaced by each of the plan's other starts
     that exists and leaves smaller residuals (its block's robust size)."""
-    fr0 = (np.stack([c.friction.theta for c in robot.cables])  # type: ignore[union-attr]
-           if "friction" in plan.layout else None)
-    theta0 = plan.layout.pack(anchors=robot.anchors, offsets=robot.length_offsets,
-                              friction=fr0)
+    theta0 = nominal_values(plan.layout, robot)
     for start in plan.starts[1:]:
         if start == "squared_lengths":
             sq = squared_lengths_start(data, robot)
             if sq is None:
                 continue
-            alt = plan.layout.pack(anchors=sq[0], offsets=sq[1], friction=fr0)
+            alt = theta0.copy()
+            alt[plan.layout.slice("anchors")] = sq[0].ravel()
+            alt[plan.layout.slice("offsets")] = sq[1]
             cost = _kinematic_cost
         else:
             a = force_balance_start(data, robot)
             if a is None:
                 continue
-            alt = plan.layout.pack(anchors=a, friction=fr0)
+            alt = theta0.copy()
+            alt[plan.layout.slice("anchors")] = a.ravel()
             cost = _force_cost
         if cost(blocks, alt) < cost(blocks, theta0):
             theta0 = alt

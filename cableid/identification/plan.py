@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Literal
 
 from cableid.errors import IdentificationError, MethodError
 from cableid.identification.layout import Layout
+from cableid.identification.priors import has_priors, sensor_groups
 from cableid.model.robot import Robot
 
 if TYPE_CHECKING:
@@ -143,7 +144,8 @@ class FitPlan:
     def staged(self) -> bool:
         """Offline with the kinematic block and others: lengths first, then the other blocks
         weighted by their noise and agreement with it, then all together."""
-        return not self.recursive and self.blocks[0] == "kinematic" and len(self.blocks) > 1
+        data = [b for b in self.blocks if b != "prior"]
+        return not self.recursive and data[0] == "kinematic" and len(data) > 1
 
 
 def check_method(method: str) -> str:
@@ -221,6 +223,9 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
         ("dynamics",) if friction == "dynamics" else ())
     groups = ("anchors",) + (("offsets",) if kinematic else ()) + (
         ("friction",) if friction == "dynamics" else ())
+    if kinematic:  # spools identified and the nominal file's priors (#14)
+        groups += sensor_groups(robot)
+        blocks += ("prior",) if has_priors(robot) else ()
     starts: tuple[Start, ...] = ("nominal", "squared_lengths") if kinematic else (
         ("nominal", "force_balance"))
     return FitPlan(

@@ -80,6 +80,24 @@ def prior_std(layout: Layout, robot: Robot) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros(0)
 
 
+def robot_at(robot: Robot, layout: Layout, theta: np.ndarray) -> Robot:
+    """``robot`` with ``theta``'s anchors, offsets and spool parameters (the groups ``layout``
+    holds; the others kept)."""
+    out = robot.with_anchors(layout.get(theta, "anchors"))
+    if "offsets" in layout:
+        out = out.with_length_offsets(layout.get(theta, "offsets"))
+    if "spool_radius" in layout or "spool_buildup" in layout:
+        from dataclasses import replace
+
+        radius = layout.get(theta, "spool_radius", None)
+        buildup = layout.get(theta, "spool_buildup", None)
+        out = out.with_spools([None if s is None else replace(
+            s, radius=float(s.radius if radius is None else radius[i]),
+            buildup=float(s.buildup if buildup is None else max(buildup[i], 0.0)))
+            for i, s in enumerate(out.spools)])
+    return out
+
+
 def has_priors(robot: Robot) -> bool:
     """True when the nominal file gives any prior (a finite or zero prior std) on the anchors
     or offsets, or asks to identify spool parameters."""
@@ -149,4 +167,4 @@ class PriorBlock:
 
 
 __all__ = ["PIN", "SPOOL_GROUPS", "PriorBlock", "has_priors", "nominal_values", "prior_std",
-           "sensor_groups", "spool_values"]
+           "robot_at", "sensor_groups", "spool_values"]

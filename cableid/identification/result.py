@@ -204,6 +204,8 @@ def nominal_theta(robot: Robot, names: tuple[str, ...]) -> np.ndarray:
             out[k] = c.anchor[axes[key[-1]]]
         elif key == "length_offset":
             out[k] = c.length_offset
+        elif key.startswith("spool_") and c.spool is not None:
+            out[k] = getattr(c.spool, key.removeprefix("spool_"))
         elif c.friction is not None and hasattr(c.friction, key):
             out[k] = getattr(c.friction, key)
     return out

@@ -22,12 +22,12 @@ derivatives.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from cableid.identification.layout import Layout
-from cableid.identification.priors import nominal_values, prior_std, sensor_groups
+from cableid.identification.priors import nominal_values, prior_std, robot_at, sensor_groups
 from cableid.identification.selfcal.samples import PoseSamples
 from cableid.model.cable_model import cable_geometry, encoder_to_length_derivatives
 from cableid.model.robot import Robot
@@ -150,18 +150,7 @@ class Problem:
     # -- the robot at theta --------------------------------------------------------------------
     def robot_at(self, theta: np.ndarray) -> Robot:
         """The nominal robot with ``theta``'s anchors, offsets and spool parameters."""
-        lay = self.layout
-        rob = self.robot.with_anchors(lay.get(theta, "anchors")).with_length_offsets(
-            lay.get(theta, "offsets"))
-        if "spool_radius" in lay or "spool_buildup" in lay:
-            radius = lay.get(theta, "spool_radius", None)
-            buildup = lay.get(theta, "spool_buildup", None)
-            spools = [None if s is None else replace(
-                s, radius=float(s.radius if radius is None else radius[i]),
-                buildup=float(s.buildup if buildup is None else max(buildup[i], 0.0)))
-                for i, s in enumerate(rob.spools)]
-            rob = rob.with_spools(spools)
-        return rob
+        return robot_at(self.robot, self.layout, theta)
 
     # -- residuals -----------------------------------------------------------------------------
     def evaluate(self, theta: np.ndarray, samples: PoseSamples, poses: Poses,

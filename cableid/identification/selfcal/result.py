@@ -12,6 +12,7 @@ import numpy as np
 from cableid._version import __version__
 from cableid.errors import MethodError
 from cableid.identification.identifiability import MAX_STD_M
+from cableid.identification.layout import Layout
 from cableid.identification.result import IdentificationResult
 from cableid.identification.selfcal.fit import SelfCalibration, self_calibrate
 from cableid.io.run import Run
@@ -24,24 +25,32 @@ DESCRIPTION = ("self-calibration: cable lengths alone, platform poses as unknown
                "(variable projection, noise-weighted)")
 
 
+def spools_with(robot: Robot, lay: Layout, theta: np.ndarray, std: np.ndarray
+                ) -> list[Spool | None]:
+    """``robot``'s spools with the values (and std) of the parameters their ``identify`` lists
+    taken from ``theta`` (layout ``lay``)."""
+    spools: list[Spool | None] = []
+    for i, s in enumerate(robot.spools):
+        if s is None:
+            spools.append(None)
+            continue
+        kw: dict[str, float] = {}
+        for key in s.identify:
+            g = f"spool_{key}"
+            if g in lay:
+                kw[key] = float(lay.get(theta, g)[i])
+                kw[f"{key}_std"] = float(lay.get(std, g)[i])
+        spools.append(s.with_values(**kw))
+    return spools
+
+
 def calibrated_robot(sc: SelfCalibration, nominal: Robot) -> Robot:
     """``nominal`` with the estimates and their std (anchors, offsets, spools identified)."""
     lay, theta, std = sc.problem.layout, sc.theta, sc.std
     robot = nominal.with_anchors(lay.get(theta, "anchors"), lay.get(std, "anchors"))
     robot = robot.with_length_offsets(lay.get(theta, "offsets"), lay.get(std, "offsets"))
     if "spool_radius" in lay or "spool_buildup" in lay:
-        spools: list[Spool | None] = []
-        for i, s in enumerate(robot.spools):
-            if s is None:
-                spools.append(None)
-                continue
-            kw: dict[str, float] = {}
-            for key in s.identify:
-                g = f"spool_{key}"
-                kw[key] = float(lay.get(theta, g)[i])
-                kw[f"{key}_std"] = float(lay.get(std, g)[i])
-            spools.append(s.with_values(**kw))
-        robot = robot.with_spools(spools)
+        robot = robot.with_spools(spools_with(robot, lay, theta, std))
     return robot
 
 
@@ -134,4 +143,5 @@ def identify_selfcal(run: Run, nominal: Robot, *, method: str = "auto",
         units=lay.units, damage=run.report, t0_ns=int(run.t0_ns))
 
 
-__all__ = ["DESCRIPTION", "METHODS", "calibrated_robot", "identify_selfcal", "table"]
+__all__ = ["DESCRIPTION", "METHODS", "calibrated_robot", "identify_selfcal", "spools_with",
+           "table"]
