@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python -m cableid.demo --out out
+	$(BIN)/python -m cableid.demo pipelines/default.toml --out out
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -22,7 +22,7 @@ sys.path.insert(0, str(REPO))
 from cableid.io.robotfile import load_robot  # noqa: E402
 from cableid.model.kinematics import structure_matrix  # noqa: E402
 from cableid.model.tension import distribute, homogeneous_4cable  # noqa: E402
-from cableid.model.workspace import workspace_command  # noqa: E402
+from cableid.cli.robot_cmds import workspace_command  # noqa: E402
 
 DOC = REPO / "docs" / "foundation.md"
 START, END = "<!-- bench:start -->", "<!-- bench:end -->"

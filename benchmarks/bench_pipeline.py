@@ -152,7 +152,7 @@ def main() -> int:
     duration = args.duration or quick[1]
     vdur = args.validate_duration or quick[2]
 
-    from cableid.pipeline import run_pipeline
+    from cableid.pipeline import run_batch
     from cableid.pipeline.executors import default_workers
     from cableid.pipeline.timing import format_timings
 
@@ -183,12 +183,11 @@ def main() -> int:
         for ex, n in configs:
             key = f"{ex}-{n}"
             t = time.perf_counter()
-            batch = run_pipeline(pipe, root / f"out-{key}", executor=ex, workers=n,
-                                 progress=False)
+            batch = run_batch(pipe, root / f"out-{key}", executor=ex, workers=n)
             times[key] = time.perf_counter() - t
             metrics[key] = [dict(r.metrics) for r in batch.runs]
             timings[key] = dict(batch.timings)
-            task_cpu[key] = {tt.index: tt.cpu for tt in batch.task_timings}
+            task_cpu[key] = {r.index: r.timing.cpu for r in batch.runs if r.timing is not None}
             failed = [r.name for r in batch.runs if not r.ok]
             print(f"{key:>10}: {times[key]:7.1f} s, {len(batch.runs)} runs, "
                   f"{len(batch.runs) / times[key] * 60:.1f} runs/min, failed runs: {failed}; "

@@ -1,8 +1,9 @@
 """Write the bundled logs ``data/logs/*.mcap`` from the simulator (run: ``make data``).
 
-Each log is a simulated logging run (:func:`cableid.simulation.synthetic.synthetic_run`) of one of the
-"actual" robots in ``data/robots/`` — the truth — with sensor noise and camera outliers, so a
-calibration from the matching nominal/initial robot file can be checked against known values:
+Each log is a simulated logging run (:func:`cableid.simulation.synthetic.synthetic_run`) of one
+of the "actual" robots in ``data/robots/`` — the truth — with sensor noise and camera outliers,
+so a calibration from the matching nominal/initial robot file can be checked against known
+values:
 
 - ``thesis3_excitation.mcap``: truth ``thesis3_actual``, nominal ``thesis3_initial``; ros2;
   60 s; pose 100 Hz, cables 100 Hz.
@@ -14,9 +15,11 @@ calibration from the matching nominal/initial robot file can be checked against 
 
 The lab robot hangs in a vertical plane (gravity) and has stribeck friction on every winch, so
 its logs carry load-cell tensions *and* commands (friction is identifiable). Seeds are fixed:
-rerunning the script reproduces the same samples (the MCAP bytes may differ in a few bytes
-of writer metadata). ``--out DIR`` writes elsewhere; ``--check`` only verifies that the committed
-logs read back with the expected streams.
+rerunning the script reproduces the same streams, stamps and metadata, and the same values up
+to floating-point rounding, which differs between CPUs (BLAS kernels, numpy's SIMD functions),
+so the bytes may differ (``tests/test_pipeline_real.py`` checks exactly that). ``--out DIR``
+writes elsewhere; ``--check`` only verifies that the committed logs read back with the
+expected streams.
 """
 
 from __future__ import annotations

@@ -1,14 +1,15 @@
 """Batch pipeline framework: spec parsing, gates, executors, error isolation, reports.
 
-These tests use the small toy steps of :mod:`cableid.pipeline.steps` (a seeded straight-line
-fit and steps that fail on request), so they check the framework itself quickly; the science
-steps are tested in ``test_pipeline_real.py``.
+These tests use the small toy steps of ``tests/pipeline_toys.py`` (a seeded straight-line fit
+and steps that fail on request), named with the ``module:function`` step syntax, so they check
+the framework itself quickly; the science steps are tested in ``test_pipeline_real.py``.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import textwrap
 from pathlib import Path
 
@@ -19,16 +20,26 @@ from hypothesis import strategies as st
 
 from cableid.errors import InputFileNotFoundError, PipelineError
 from cableid.pipeline import (
+    STEPS,
     evaluate_gates,
     expand_runs,
     load_pipeline,
     make_executor,
-    run_pipeline,
+    run_batch,
     run_task,
 )
 from cableid.pipeline.gates import check_value
 from cableid.pipeline.results import RunResult
 from cableid.pipeline.spec import GateSpec, run_seed, slugify
+
+TESTS = Path(__file__).resolve().parent
+
+
+@pytest.fixture(autouse=True)
+def _toys_importable(monkeypatch):
+    """Worker processes import the toy steps too (spawned pool and Dask workers)."""
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        [str(TESTS), *filter(None, [os.environ.get("PYTHONPATH")])]))
 
 TOY = """
 name = "toy"
@@ -43,13 +54,13 @@ name = "b"
 params = {{ count = 2, slope = 5.0, noise = 0.1, fail_runs = {fail_runs}, exit_runs = {exit_runs} }}
 
 [[steps]]
-step = "toy_data"
+step = "pipeline_toys:toy_data"
 [[steps]]
-step = "toy_fail"
+step = "pipeline_toys:toy_fail"
 [[steps]]
-step = "toy_exit"
+step = "pipeline_toys:toy_exit"
 [[steps]]
-step = "toy_fit"
+step = "pipeline_toys:toy_fit"
 plot = {plot}
 
 [[gates]]
@@ -78,7 +89,8 @@ def write_toy(tmp_path: Path, *, fail_runs=(), exit_runs=(), std_max=0.05,
 def test_spec_expands_runs_with_names_seeds_and_dirs(tmp_path):
     spec = load_pipeline(write_toy(tmp_path))
     assert spec.name == "toy" and spec.seed == 3
-    assert [s.step for s in spec.steps] == ["toy_data", "toy_fail", "toy_exit", "toy_fit"]
+    assert [s.step for s in spec.steps] == [f"pipeline_toys:toy_{s}" for s in
+                                            ("data", "fail", "exit", "fit")]
     assert spec.steps[3].params == {"plot": False}
     tasks = expand_runs(spec, tmp_path / "out")
     assert [t.name for t in tasks] == ["a/00", "a/01", "a/02", "b/00", "b/01"]
@@ -121,26 +133,23 @@ def test_logs_globs_resolve_relative_to_the_pipeline_file(tmp_path, robot3):
     assert names == ["t3/r1", "t3/r2", "t3/r3"]
 
 
+FIT = "[[steps]]\nstep='pipeline_toys:toy_fit'\n"
+A = "[[inputs]]\nname='a'\n"
 BAD_SPECS = [
-    ("[[steps]]\nstep='toy_fit'\n", "inputs"),
-    ("[[inputs]]\nname='a'\n", "steps"),
-    ("[[inputs]]\nname='a'\n[[steps]]\nstep='nope'\n", "unknown step 'nope'"),
-    ("[[inputs]]\nname='a'\n[[steps]]\nstep='no.such.module:f'\n", "cannot be imported"),
-    ("colour='red'\n[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n", "unknown key 'colour'"),
-    ("[[inputs]]\nname='a'\n[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n", "duplicate"),
-    ("[[inputs]]\nname='a b'\n[[steps]]\nstep='toy_fit'\n", "name"),
-    ("[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n[[gates]]\nmetric='x'\n",
-     "needs 'min' and/or 'max'"),
-    ("[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n[[gates]]\nmetric='x'\nmin=2\nmax=1\n",
-     "min (2) is greater than max (1)"),
-    ("[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n[[gates]]\nmetric='x'\nmax=1\n"
-     "inputs=['zz']\n", "unknown input 'zz'"),
-    ("[[inputs]]\nname='a'\nlogs='nowhere/*.mcap'\nrobot='r.toml'\n[[steps]]\nstep='toy_fit'\n",
-     "robot file not found"),
-    ("[[inputs]]\nname='a'\nparams={count=0}\n[[steps]]\nstep='toy_fit'\n", "positive integer"),
-    ("[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n[outputs]\nplots='yes'\n",
-     "outputs.plots"),
-    ("seed=-1\n[[inputs]]\nname='a'\n[[steps]]\nstep='toy_fit'\n", "seed"),
+    (FIT, "inputs"),
+    (A, "steps"),
+    (A + "[[steps]]\nstep='nope'\n", "unknown step 'nope'"),
+    (A + "[[steps]]\nstep='no.such.module:f'\n", "cannot be imported"),
+    ("colour='red'\n" + A + FIT, "unknown key 'colour'"),
+    (A + A + FIT, "duplicate"),
+    ("[[inputs]]\nname='a b'\n" + FIT, "name"),
+    (A + FIT + "[[gates]]\nmetric='x'\n", "needs 'min' and/or 'max'"),
+    (A + FIT + "[[gates]]\nmetric='x'\nmin=2\nmax=1\n", "min (2) is greater than max (1)"),
+    (A + FIT + "[[gates]]\nmetric='x'\nmax=1\ninputs=['zz']\n", "unknown input 'zz'"),
+    (A + "logs='nowhere/*.mcap'\nrobot='r.toml'\n" + FIT, "robot file not found"),
+    ("[[inputs]]\nname='a'\nparams={count=0}\n" + FIT, "positive integer"),
+    (A + FIT + "[outputs]\nplots='yes'\n", "outputs.plots"),
+    ("seed=-1\n" + A + FIT, "seed"),
 ]
 
 
@@ -165,7 +174,7 @@ def test_glob_matching_nothing_and_invalid_robot_are_errors(tmp_path, robot3):
     with pytest.raises(PipelineError, match=r"no log matches 'none/\*\.mcap'"):
         load_pipeline(p)
     p.write_text("[[inputs]]\nname='a'\nrobot='broken.toml'\nparams={}\n"
-                 "[[steps]]\nstep='toy_fit'\n")
+                 "[[steps]]\nstep='pipeline_toys:toy_fit'\n")
     with pytest.raises(PipelineError, match="missing key 'gravity'"):
         load_pipeline(p)
 
@@ -247,13 +256,13 @@ def test_unknown_executor_and_bad_options():
 def test_executors_give_identical_results_and_isolate_a_failing_run(tmp_path):
     """serial, process pool and a real Dask LocalCluster: same metrics, same failures."""
     path = write_toy(tmp_path, fail_runs=["b/01"])
-    batches = {ex: run_pipeline(path, tmp_path / ex, executor=ex, workers=2, progress=False)
+    batches = {ex: run_batch(path, tmp_path / ex, executor=ex, workers=2)
                for ex in ("serial", "process", "dask")}
     ref = batches["serial"]
     assert [r.name for r in ref.runs] == ["a/00", "a/01", "a/02", "b/00", "b/01"]
     assert [r.status for r in ref.runs] == ["ok", "ok", "ok", "ok", "error"]
     assert "toy failure requested" in ref.run("b/01").error
-    assert ref.run("b/01").failed_step == "toy_fail"
+    assert ref.run("b/01").failed_step == "pipeline_toys:toy_fail"
     assert not ref.passed
     assert [(g.run, g.gate) for g in ref.failures] == [("b/01", "completed")]
     for name, batch in batches.items():
@@ -267,8 +276,7 @@ def test_executors_give_identical_results_and_isolate_a_failing_run(tmp_path):
 
 def test_a_worker_that_dies_is_reported_and_the_others_complete(tmp_path):
     path = write_toy(tmp_path, exit_runs=["b/00"])
-    batch = run_pipeline(path, tmp_path / "out", executor="process", workers=2,
-                         progress=False)
+    batch = run_batch(path, tmp_path / "out", executor="process", workers=2)
     status = {r.name: r.status for r in batch.runs}
     assert status == {"a/00": "ok", "a/01": "ok", "a/02": "ok", "b/00": "error", "b/01": "ok"}
     assert "worker process died" in batch.run("b/00").error
@@ -279,32 +287,65 @@ def test_a_worker_that_dies_is_reported_and_the_others_complete(tmp_path):
 def test_an_unexpected_exception_is_reported_with_its_location(tmp_path):
     path = tmp_path / "raise.toml"
     path.write_text("[[inputs]]\nname='a'\nparams={count=2, fail_runs=['a/00']}\n"
-                    "[[steps]]\nstep='toy_data'\n[[steps]]\nstep='toy_raise'\n"
-                    "[[steps]]\nstep='toy_fit'\n")
-    batch = run_pipeline(path, tmp_path / "out", executor="serial", progress=False)
+                    "[[steps]]\nstep='pipeline_toys:toy_data'\n[[steps]]\nstep='pipeline_toys:toy_raise'\n"
+                    "[[steps]]\nstep='pipeline_toys:toy_fit'\n")
+    batch = run_batch(path, tmp_path / "out", executor="serial")
     bad, good = batch.runs
-    assert bad.status == "error" and bad.failed_step == "toy_raise"
-    assert bad.error.startswith("ZeroDivisionError") and "steps.py:" in bad.error
+    assert bad.status == "error" and bad.failed_step == "pipeline_toys:toy_raise"
+    assert bad.error.startswith("ZeroDivisionError") and "pipeline_toys.py:" in bad.error
     assert good.ok and "slope" in good.metrics
 
 
 def test_a_failing_gate_fails_the_batch(tmp_path):
-    batch = run_pipeline(write_toy(tmp_path, std_max=0.01), tmp_path / "out",
-                         executor="serial", progress=False)
+    batch = run_batch(write_toy(tmp_path, std_max=0.01), tmp_path / "out", executor="serial")
     assert all(r.ok for r in batch.runs)
     assert not batch.passed
     failed = {(g.run, g.gate) for g in batch.failures}
     assert failed == {(f"{i}", "slope known") for i in
                       ("a/00", "a/01", "a/02", "b/00", "b/01")}
-    ok = run_pipeline(write_toy(tmp_path, std_max=0.05), tmp_path / "out2",
-                      executor="serial", progress=False)
+    ok = run_batch(write_toy(tmp_path, std_max=0.05), tmp_path / "out2", executor="serial")
     assert ok.passed and ok.failures == ()
+
+
+def test_a_batch_without_output_directory_writes_and_prints_nothing(tmp_path, monkeypatch,
+                                                                   capfd):
+    """No ``out``: the results in memory only (no reports, plots, artifacts), the same
+    metrics as with an output directory, nothing on stdout or stderr."""
+    path = write_toy(tmp_path, fail_runs=["b/01"], plot=True)
+    spec = load_pipeline(path)
+    monkeypatch.chdir(tmp_path)
+    before = sorted(tmp_path.rglob("*"))
+    batch = run_batch(spec, executor="serial")    # a loaded spec works as well as a path
+    assert sorted(tmp_path.rglob("*")) == before
+    assert capfd.readouterr() == ("", "")
+    assert batch.out is None and batch.reports == {}
+    assert [r.status for r in batch.runs] == ["ok"] * 4 + ["error"]
+    assert all(r.artifacts == {} for r in batch.runs)
+    assert batch.to_dict()["reports"] == {}
+    written = run_batch(path, tmp_path / "out", executor="serial")
+    assert [r.metrics for r in batch.runs] == [r.metrics for r in written.runs]
+    assert [g.to_dict() for g in batch.gates] == [g.to_dict() for g in written.gates]
+    assert written.runs[0].artifacts == {"residuals": "runs/a__00/residuals.png"}
+
+
+def test_the_registry_holds_the_science_steps_only():
+    """Test steps are not production steps: they come in through ``module:function``."""
+    assert sorted(STEPS) == ["identify", "simulate", "validate"]
+    with pytest.raises(TypeError):
+        STEPS["toy"] = print  # type: ignore[index]
+    import pipeline_toys
+
+    from cableid.pipeline import resolve_step
+
+    assert resolve_step("pipeline_toys:toy_fit") is pipeline_toys.toy_fit
+    with pytest.raises(PipelineError, match="is not a function"):
+        resolve_step("pipeline_toys:os")
 
 
 # -- reports --------------------------------------------------------------------------------
 def test_reports_json_markdown_html_png(tmp_path):
-    batch = run_pipeline(write_toy(tmp_path, fail_runs=["b/01"], plot=True), tmp_path / "out",
-                         executor="serial", progress=False)
+    batch = run_batch(write_toy(tmp_path, fail_runs=["b/01"], plot=True), tmp_path / "out",
+                      executor="serial")
     out = tmp_path / "out"
     data = json.loads((out / "batch.json").read_text())
     assert data["name"] == "toy" and data["passed"] is False
@@ -317,7 +358,7 @@ def test_reports_json_markdown_html_png(tmp_path):
     assert "# cableid batch `toy`: FAILED" in md
     for r in batch.runs:
         assert f"| {r.name} |" in md
-    assert "| b/01 | error in toy_fail |" in md
+    assert "| b/01 | error in pipeline_toys:toy_fail |" in md
     assert "slope_std" in md   # gated metrics get a column
     html = (out / "report.html").read_text()
     assert html.startswith("<!doctype html>") and "b/01" in html and "FAILED" in html
@@ -328,9 +369,9 @@ def test_reports_json_markdown_html_png(tmp_path):
     assert "![Identification residuals](residuals.png)" in run_md
     run_html = (out / "runs" / "a__00" / "report.html").read_text()
     assert "src='residuals.png'" in run_html and "slope known" in run_html
-    one = batch.runs[0].to_frame()
+    one = batch.runs[0].to_pandas()
     assert one.loc["slope", "a/00"] == batch.runs[0].metrics["slope"]
-    frame = batch.to_frame()
+    frame = batch.to_pandas()
     assert list(frame.index) == [r.name for r in batch.runs]
     assert frame.loc["b/01", "status"] == "error"
     assert frame.loc["a/00", "slope"] == batch.runs[0].metrics["slope"]
@@ -340,21 +381,20 @@ def test_reports_json_markdown_html_png(tmp_path):
 def test_timings_account_for_every_worker_second(tmp_path):
     """Diagnostics only (no timing thresholds): every run has a worker timing, and the
     worker-seconds split exactly into tasks and the four overheads."""
-    batch = run_pipeline(write_toy(tmp_path), tmp_path / "out", executor="process",
-                         workers=2, progress=False)
+    batch = run_batch(write_toy(tmp_path), tmp_path / "out", executor="process", workers=2)
     t = batch.timings
     for phase in ("prepare", "execute", "report", "close"):
         assert t[f"{phase}.wall"] >= 0 and f"{phase}.cpu" in t
-    assert sorted(tt.index for tt in batch.task_timings) == list(range(len(batch.runs)))
+    timings = [r.timing for r in batch.runs]
+    assert all(tt is not None and tt.end >= tt.start and tt.cpu >= 0 for tt in timings)
+    assert t["executor.n_workers_used"] == len({tt.worker for tt in timings}) <= 2
+    assert t["executor.task_wall"] == pytest.approx(sum(tt.end - tt.start for tt in timings))
     k = t["executor.n_workers_used"]
     parts = sum(t[f"executor.{p}"] for p in ("task_wall", "idle_before_first", "gaps",
                                               "tail_idle", "idle_after_last"))
     assert math.isclose(k * t["executor.wall"], parts, rel_tol=1e-9, abs_tol=1e-9)
-    firsts = {}
-    for tt in sorted(batch.task_timings, key=lambda tt: tt.start):
-        firsts.setdefault(tt.worker, tt)
-    assert all(tt.warm_up is not None and tt.warm_up.error is None for tt in firsts.values())
-    assert "timings" not in json.loads((tmp_path / "out" / "batch.json").read_text())
+    data = json.loads((tmp_path / "out" / "batch.json").read_text())
+    assert "timings" not in data and "timing" not in data["runs"][0]
 
 
 def test_runs_start_longest_first_and_report_in_pipeline_order(tmp_path, robot3):
@@ -394,8 +434,6 @@ def test_runs_start_longest_first_and_report_in_pipeline_order(tmp_path, robot3)
 
 @pytest.mark.parametrize("name", ["serial", "process", "dask"])
 def test_executors_keep_their_workers_for_map_inside_a_with_block(name):
-    import os
-
     ex = make_executor(name, workers=2)
     with ex:
         pids = [r for _, r in ex.imap(os.getpid, [], lambda i, e: None)]

@@ -3,10 +3,20 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import pytest
 from conftest import assert_clean_error, run_cli
+
+TESTS = Path(__file__).resolve().parent
+
+
+@pytest.fixture(autouse=True)
+def _toys_importable(monkeypatch):
+    """The toy steps (``pipeline_toys:...``) importable in the subprocess and its workers."""
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(
+        [str(TESTS), *filter(None, [os.environ.get("PYTHONPATH")])]))
 
 TOY = """
 name = "cli-toy"
@@ -15,11 +25,11 @@ seed = 1
 name = "a"
 params = {{ count = 2, noise = 0.1, fail_runs = {fail} }}
 [[steps]]
-step = "toy_data"
+step = "pipeline_toys:toy_data"
 [[steps]]
-step = "toy_fail"
+step = "pipeline_toys:toy_fail"
 [[steps]]
-step = "toy_fit"
+step = "pipeline_toys:toy_fit"
 [[gates]]
 name = "slope known"
 metric = "slope_std"
@@ -61,7 +71,7 @@ def test_batch_reports_a_crashed_run_and_finishes_the_others(tmp_path):
     proc = run_cli("batch", toy(tmp_path, fail='["a/01"]'), "--out", out, "--quiet",
                    "--workers", "2")
     assert proc.returncode == 1
-    assert "run a/01: failed in step 'toy_fail'" in proc.stderr
+    assert "run a/01: failed in step 'pipeline_toys:toy_fail'" in proc.stderr
     runs = json.loads((out / "batch.json").read_text())["runs"]
     assert [r["status"] for r in runs] == ["ok", "error"]
     assert runs[0]["metrics"]["slope_std"] > 0
@@ -103,7 +113,7 @@ def test_bad_input_is_one_clean_line_and_writes_nothing(tmp_path, robot3, setup,
         bad["mass"] = -5.0
         (tmp_path / "r.toml").write_text(tomli_w.dumps(bad))
         path.write_text("[[inputs]]\nname='a'\nrobot='r.toml'\nparams={}\n"
-                        "[[steps]]\nstep='toy_data'\n")
+                        "[[steps]]\nstep='pipeline_toys:toy_data'\n")
     elif setup == "unknown_step":
         path.write_text("[[inputs]]\nname='a'\n[[steps]]\nstep='calibrate'\n")
     out = tmp_path / "out"
@@ -150,6 +160,7 @@ def test_batch_timings_flag_prints_where_the_time_went(tmp_path):
                    "--workers", "2", "--quiet", "--timings")
     assert proc.returncode == 0, proc.stderr
     assert "cli-toy (process):" in proc.stderr
-    for part in ("prepare", "worker-s: tasks", "before first task", "tail", "start-up:"):
+    for part in ("prepare", "worker-s: tasks", "before first task", "tail", "start-up:",
+                 "worker CPU before it"):
         assert part in proc.stderr
     assert "Traceback" not in proc.stderr

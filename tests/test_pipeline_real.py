@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from cableid.io.robotfile import load_robot
-from cableid.pipeline import expand_runs, load_pipeline, run_pipeline, run_task
+from cableid.pipeline import expand_runs, load_pipeline, run_batch, run_task
 
 REPO = Path(__file__).resolve().parents[1]
 ROBOTS = REPO / "data" / "robots"
@@ -89,7 +89,7 @@ def small_batch(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("small")
     path = tmp / "small.toml"
     path.write_text(SMALL)
-    batch = run_pipeline(path, tmp / "out", executor="process", workers=2, progress=False)
+    batch = run_batch(path, tmp / "out", executor="process", workers=2)
     return path, batch
 
 
@@ -143,33 +143,93 @@ def test_run_files_and_reports(small_batch):
     assert data["runs"][0]["info"]["validation"]["controller"] == "pid"
 
 
-def test_real_steps_are_identical_in_a_worker_and_in_this_process(small_batch, tmp_path):
+def test_real_steps_are_identical_in_a_worker_and_without_output(small_batch, tmp_path):
+    """The run in this process and without an output directory (its simulated log in a
+    temporary directory, no plots, no files kept) gives the worker's results exactly."""
     path, batch = small_batch
-    task = expand_runs(load_pipeline(path), tmp_path / "serial")[0]
+    task = expand_runs(load_pipeline(path))[0]
+    assert task.out_dir is None
     here = run_task(task)
+    assert here.ok, here.error
     assert here.metrics == batch.runs[0].metrics
     assert here.info == batch.runs[0].info   # details too (no timings in them)
+    assert here.artifacts == {} and batch.runs[0].artifacts
+
+
+def _log_structure(path: Path) -> dict:
+    """The deterministic parts of an MCAP log, read with the ``mcap`` library (not cableid's
+    reader): header profile, schemas, channels, message counts, every message's topic, log
+    time, publish time and sequence, the metadata (but the writer's version) and attachments."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        channels = {c.id: (c.topic, c.message_encoding, dict(c.metadata),
+                           summary.schemas[c.schema_id].name,
+                           summary.schemas[c.schema_id].encoding,
+                           bytes(summary.schemas[c.schema_id].data))
+                    for c in summary.channels.values()}
+        counts = {channels[k][0]: n
+                  for k, n in summary.statistics.channel_message_counts.items()}
+        messages = [(channel.topic, m.log_time, m.publish_time, m.sequence)
+                    for _, channel, m in reader.iter_messages(log_time_order=False)]
+        metadata = {m.name: {k: v for k, v in m.metadata.items() if k != "writer"}
+                    for m in reader.iter_metadata()}
+        attachments = [(a.name, a.media_type, a.log_time, bytes(a.data))
+                       for a in reader.iter_attachments()]
+    return {"profile": header.profile, "library": header.library.split()[0],
+            "channels": sorted(channels.values()), "counts": counts, "messages": messages,
+            "metadata": metadata, "attachments": attachments}
 
 
 def test_bundled_logs_are_what_the_generator_writes(tmp_path):
+    """``data/generate.py`` rewrites the bundled logs: the same files, up to rounding.
+
+    Exact: everything that does not depend on floating-point rounding (schemas, channels,
+    message counts, every stamp and sequence number, metadata, the robot attachment, the cable
+    names). The decoded values are compared with tolerances that follow the computation, so
+    that another CPU (other BLAS kernels, numpy's SIMD sin/exp) still agrees: the kinematic
+    streams (pose, lengths, rates) are closed-form functions of time, correct to a few ulp of
+    their magnitude, allowed 1000 eps relative; the tensions and commands solve
+    ``A A^T x = r`` (``realising_tensions``), whose rounding error grows with the condition
+    number of ``A A^T`` along the path, allowed 1000 eps kappa relative. Both are some nine
+    orders of magnitude below the sensor noise (1 mm, 1 N), so any change to what the
+    generator writes (seed, trajectory, noise, rates, robot) still fails this test.
+    """
     sys.path.insert(0, str(REPO / "data"))
     try:
         import generate
     finally:
         sys.path.pop(0)
     from cableid.io import read_run
+    from cableid.model.kinematics import structure_matrix
 
-    spec = generate.LOGS[0]
-    generate.generate(tmp_path, (spec,))
-    robot = load_robot(ROBOTS / f"{spec.nominal}.toml")
-    a = read_run(REPO / "data" / "logs" / f"{spec.name}.mcap", robot)
-    b = read_run(tmp_path / f"{spec.name}.mcap", robot)
-    for key in ("pose_t", "pose", "cable_t", "length", "tension", "command"):
-        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    generate.generate(tmp_path)
+    eps = np.finfo(float).eps
+    for spec in generate.LOGS:
+        bundled = REPO / "data" / "logs" / f"{spec.name}.mcap"
+        fresh = tmp_path / f"{spec.name}.mcap"
+        assert _log_structure(fresh) == _log_structure(bundled), spec.name
+        truth = load_robot(ROBOTS / f"{spec.truth}.toml")
+        a, b = read_run(bundled, truth), read_run(fresh, truth)
+        assert (a.t0_ns, a.cable_names, a.dimension) == (b.t0_ns, b.cable_names, b.dimension)
+        for key in ("pose_t", "cable_t", "command_t"):   # integer stamps: exact
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+        A = structure_matrix(truth.anchors, a.pose)
+        kappa = float(np.max(np.linalg.cond(np.einsum("ndk,nek->nde", A, A))))
+        for key, k in (("pose", 1.0), ("length", 1.0), ("velocity", 1.0),
+                       ("tension", kappa), ("command", kappa)):
+            x, y = getattr(a, key), getattr(b, key)
+            assert x.shape == y.shape, (spec.name, key)
+            tol = 1000 * k * eps * float(np.max(np.abs(x)))
+            err = float(np.max(np.abs(x - y)))
+            assert err <= tol, f"{spec.name}: {key} differs by {err:.3g} > {tol:.3g}"
     total = sum(p.stat().st_size for p in (REPO / "data" / "logs").glob("*.mcap"))
     assert total < 8e6   # "a few MB in all"
-    encodings = {s.encoding for s in generate.LOGS}
-    assert encodings == {"ros2", "json"}
+    assert {s.encoding for s in generate.LOGS} == {"ros2", "json"}
 
 
 def test_default_pipeline_identifies_a_bundled_log(tmp_path):
@@ -198,14 +258,28 @@ def test_ci_pipeline_is_valid():
                                                "calibrated.tension_violation"}
 
 
-def test_demo_prints_the_report_and_exits_0_even_if_a_gate_fails(tmp_path):
+def test_makefile_demo_passes_the_repository_pipeline():
+    """The demo reads no file from inside the package: ``make demo`` names the pipeline."""
+    demo = [ln for ln in (REPO / "Makefile").read_text().splitlines()
+            if "cableid.demo" in ln]
+    assert demo == ["\t$(BIN)/python -m cableid.demo pipelines/default.toml --out out"]
+    assert "pipelines" not in (REPO / "cableid" / "demo.py").read_text().split('"""')[2]
+
+
+def test_demo_prints_the_report_and_exits_0_even_if_a_gate_fails(tmp_path, monkeypatch):
+    monkeypatch.setenv("PYTHONPATH", str(REPO / "tests"))   # the toy steps
     pipe = tmp_path / "p.toml"
-    pipe.write_text("[[inputs]]\nname='a'\nparams={count=1}\n[[steps]]\nstep='toy_data'\n"
-                    "[[steps]]\nstep='toy_fit'\n[[gates]]\nmetric='slope_std'\nmax=1e-9\n")
-    proc = subprocess.run([sys.executable, "-m", "cableid.demo", "--out", str(tmp_path / "o"),
-                           "--pipeline", str(pipe), "--executor", "serial", "--quiet"],
-                          capture_output=True, text=True, timeout=120, cwd=REPO)
+    pipe.write_text("[[inputs]]\nname='a'\nparams={count=1}\n"
+                    "[[steps]]\nstep='pipeline_toys:toy_data'\n"
+                    "[[steps]]\nstep='pipeline_toys:toy_fit'\n"
+                    "[[gates]]\nmetric='slope_std'\nmax=1e-9\n")
+    proc = subprocess.run([sys.executable, "-m", "cableid.demo", str(pipe), "--out",
+                           str(tmp_path / "o"), "--executor", "serial", "--quiet"],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert f"report: {tmp_path / 'o' / 'demo' / 'report.md'}" in proc.stdout
     assert "1 gate failures" in proc.stdout and "gate 'slope_std' failed" in proc.stdout
     assert (tmp_path / "o" / "demo" / "report.html").is_file()
+    assert proc.stdout.splitlines()[0].split() == [
+        "run", "anchor", "err", "nominal", "[m]", "calibrated", "[m]", "anchor", "std", "[m]",
+        "e_l", "nominal", "[m]", "e_l", "calibrated", "[m]", "gates"]   # the summary table

@@ -8,19 +8,20 @@ import pytest
 from conftest import REPO, THESIS_3_ACTUAL, assert_clean_error, make_robot, run_cli
 from scipy.optimize import linprog
 
+from cableid.cli.robot_cmds import workspace_command
+from cableid.errors import WorkspaceError
 from cableid.io.robotfile import load_robot
 from cableid.model.kinematics import structure_matrix
 from cableid.model.tension import homogeneous_3cable
 from cableid.model.workspace import (
-    WorkspaceError,
+    anchor_box_axes,
     corner_combinations,
     feasible_points,
     homogeneous_grid,
-    plot_workspace,
-    workspace_command,
     workspace_regions,
     wrench_feasible_grid,
 )
+from cableid.plotting.workspace import plot_workspace
 
 ROBOTS = REPO / "data" / "robots"
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -122,6 +123,44 @@ def test_bad_grid_arguments(robot3):
         wrench_feasible_grid(robot3, [1.0, 0.0], [0.0])
     with pytest.raises(WorkspaceError, match="margin"):
         workspace_regions(robot3, [0.0], [0.0], margin=-1.0)
+    with pytest.raises(WorkspaceError, match="positive"):
+        anchor_box_axes(robot3, 0.0)
+    with pytest.raises(WorkspaceError, match="coarser"):
+        anchor_box_axes(robot3, 1e-3)
+
+
+def test_anchor_box_axes_span_the_anchors(robot3):
+    xs, ys = anchor_box_axes(robot3, 1.0)
+    assert (xs[0], ys[0]) == (-15.0, -14.0)
+    assert (xs.size, ys.size) == (33, 29)   # 32 m x 28 m at 1 m
+    np.testing.assert_allclose(np.diff(xs), 1.0)
+
+
+def test_model_workspace_is_maths_only():
+    """No file, plot or robot-file access in the model layer (they live in cli/plotting/io)."""
+    import ast
+
+    import cableid.model.workspace as mod
+
+    tree = ast.parse(open(mod.__file__, encoding="utf-8").read())
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)} | {
+        a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert not any(m and (m.startswith(("cableid.io", "cableid.plotting", "matplotlib"))
+                          or m == "pathlib") for m in imported), imported
+
+
+def test_one_workspace_figure_with_regions_anchors_and_paths(tmp_path, robot3):
+    """The batch report's use of the figure: a region, three anchor sets and paths."""
+    xs, ys = np.linspace(-15, 17, 30), np.linspace(-14, 14, 30)
+    grid = wrench_feasible_grid(robot3, xs, ys, label="truth")
+    anchors = {"nominal": robot3.anchors + 0.5, "calibrated": robot3.anchors + 0.01,
+               "truth": robot3.anchors}
+    t = np.linspace(0, 6, 200)
+    paths = {"logged run": np.c_[3 * np.cos(t), 3 * np.sin(t)]}
+    out = plot_workspace(grid, tmp_path / "ws.png", anchors=anchors, paths=paths, title="x")
+    assert out.read_bytes()[:8] == PNG
+    out = plot_workspace(None, tmp_path / "bare.png", anchors=anchors)   # no region
+    assert out.read_bytes()[:8] == PNG
 
 
 def test_workspace_command_text_and_files(tmp_path):

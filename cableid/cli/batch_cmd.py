@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Optional
 
 import typer
+
+EXIT_GATE_FAILED = 1
+"""Exit status when a run failed or a gate was not met."""
 
 
 def batch(
@@ -21,15 +25,29 @@ def batch(
         False, "--timings", help="Print where the time went (start-up, runs, idle tail ...)."
     ),
 ) -> None:
-    """Run a batch pipeline (simulate -> identify -> validate) and check its gates."""
-    from cableid.pipeline import run_pipeline_command
+    """Run a batch pipeline (simulate -> identify -> validate) and check its gates.
 
-    code = run_pipeline_command(
-        pipeline, out, executor=executor, scheduler=scheduler, workers=workers,
-        progress=not quiet, timings=timings,
-    )
-    if code:
-        raise SystemExit(code)
+    Prints where the report is on stdout; every failed gate (naming the run and the gate) on
+    stderr; with ``--timings`` where the time went on stderr too. Exit status 0 when every run
+    completed and met every gate, 1 otherwise.
+    """
+    from cableid.pipeline import run_batch
+    from cableid.pipeline.timing import format_timings
+
+    result = run_batch(pipeline, out, executor=executor, scheduler=scheduler, workers=workers,
+                       progress=not quiet)
+    n_ok = sum(1 for r in result.runs if r.ok)
+    typer.echo(f"cableid batch {result.name}: {len(result.runs)} runs, {n_ok} completed, "
+               f"{len(result.failures)} gate failures, {result.elapsed:.1f} s; "
+               f"report: {result.reports['markdown']}")
+    if timings:
+        sys.stderr.write(format_timings(result.timings, f"{result.name} ({result.executor})")
+                         + "\n")
+    for g in result.failures:
+        sys.stderr.write(f"cableid: gate failed: {g.message}\n")
+    sys.stderr.flush()
+    if not result.passed:
+        raise SystemExit(EXIT_GATE_FAILED)
 
 
 def register(app: typer.Typer) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Optional
 
@@ -47,10 +48,84 @@ def workspace(
     ),
 ) -> None:
     """Compute the wrench-feasible workspace (thesis eq. 2.31, Figs. 4.7 and 4.12)."""
-    from cableid.model.workspace import workspace_command
-
     typer.echo(workspace_command(robot, plot=plot, margin=margin, resolution=resolution, csv=csv,
                                  robust=not no_robust, alpha=alpha))
+
+
+def workspace_command(
+    robot_path: str | Path,
+    plot: str | Path | None = None,
+    margin: float = 0.25,
+    resolution: float = 0.25,
+    csv: str | Path | None = None,
+    *,
+    robust: bool = True,
+    alpha: float | None = None,
+) -> str:
+    """``cableid workspace``: compute the workspaces of a robot file; return a summary text.
+
+    The grid spans the anchors' bounding box at ``resolution`` [m]
+    (:func:`cableid.model.workspace.anchor_box_axes`), the regions are
+    :func:`cableid.model.workspace.workspace_regions`. ``plot`` writes a PNG, ``csv`` the grid
+    (coordinates and a 0/1 column per region). Outputs are written atomically, and only once
+    everything is computed.
+
+    Raises
+    ------
+    InputFileNotFoundError, RobotFileError
+        For a missing or invalid robot file.
+    WorkspaceError
+        For a non-positive resolution, a negative margin or too fine a grid.
+    """
+    import numpy as np
+
+    from cableid.errors import WorkspaceError
+    from cableid.io.files import atomic_output
+    from cableid.io.robotfile import load_robot
+    from cableid.model.workspace import anchor_box_axes, static_wrench, workspace_regions
+
+    robot = load_robot(robot_path)
+    if not math.isfinite(margin) or margin < 0:
+        raise WorkspaceError(f"margin must be a non-negative number of metres, got {margin}")
+    axes = anchor_box_axes(robot, resolution)
+    ws = workspace_regions(robot, *axes, margin=margin, robust=robust, alpha=alpha)
+    unit = "m^2" if robot.dimension == 2 else "m^3"
+    box = float(np.prod([ax.size * resolution for ax in axes]))
+    w = static_wrench(robot)
+    lines = [
+        f"{robot.name}: wrench-feasible workspace, static wrench "
+        f"{[round(float(x), 6) + 0.0 for x in w]} N, tensions "
+        f"[{robot.tension_min.min():g}, {robot.tension_max.max():g}] N",
+        f"  grid {' x '.join(str(ax.size) for ax in axes)} points at {resolution:g} m over the "
+        f"anchor box ({box:.4g} {unit} of cells)",
+    ]
+    describe = {
+        "actual": "actual anchors",
+        "lower": f"anchors -{margin:g} m",
+        "upper": f"anchors +{margin:g} m",
+        "robust": f"every anchor anywhere in +-{margin:g} m "
+                  f"({ws.n_corner_combinations} corner combinations)",
+        "homogeneous": "" if alpha is None else
+        f"internal tension of eq. 3.5/3.9 with alpha = {alpha:g} in bounds",
+    }
+    for label, grid in ws.regions.items():
+        lines.append(
+            f"  {label:<11} {grid.measure:10.4g} {unit}  ({100 * grid.fraction:5.1f} % of grid)"
+            f"  {describe.get(label, '')}"
+        )
+    if csv is not None:
+        frame = ws.to_frame()
+        for label in ws.regions:
+            frame[label] = frame[label].astype(int)
+        with atomic_output(csv) as tmp:
+            frame.to_csv(tmp, index=False, float_format="%.6g")
+        lines.append(f"  csv: {csv}")
+    if plot is not None:
+        from cableid.plotting.workspace import plot_workspace
+
+        plot_workspace(ws, plot)
+        lines.append(f"  plot: {plot}")
+    return "\n".join(lines)
 
 
 def register(app: typer.Typer) -> None:

@@ -1,4 +1,7 @@
-"""Wrench-feasible workspace (thesis eq. 2.31, Figs. 4.7 and 4.12), as data and as a plot.
+"""Wrench-feasible workspace (thesis eq. 2.31, Figs. 4.7 and 4.12): the maths, on grids.
+
+The figure is :func:`cableid.plotting.workspace.plot_workspace`; ``cableid workspace`` (files,
+text) is :mod:`cableid.cli.robot_cmds`.
 
 A platform position ``p`` belongs to the static wrench-feasible workspace when some tension
 vector within the cable bounds holds the platform at rest there::
@@ -35,14 +38,11 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from cableid.errors import WorkspaceError
-from cableid.io.files import atomic_output
-from cableid.io.robotfile import load_robot
 from cableid.model.kinematics import cable_lengths, structure_matrix
 from cableid.model.robot import Robot
 from cableid.model.tension import distribute
@@ -51,7 +51,7 @@ MAX_CORNER_COMBINATIONS = 256
 """Largest number of anchor-box corner combinations the robust workspace enumerates."""
 
 MAX_GRID_POINTS = 4_000_000
-"""Largest grid :func:`workspace_command` accepts (a finer resolution is refused)."""
+"""Largest grid :func:`anchor_box_axes` gives (a finer resolution is refused)."""
 
 
 
@@ -369,85 +369,19 @@ def workspace_regions(
     return WorkspaceSet(robot=robot, regions=regions, margin=margin, n_corner_combinations=n_comb)
 
 
-_STYLES: dict[str, tuple[str, str]] = {
-    "actual": ("solid", "tab:blue"),
-    "lower": ("dotted", "tab:green"),
-    "upper": ("dashed", "tab:red"),
-    "robust": ("dashdot", "black"),
-    "homogeneous": ((0, (1, 3, 5, 3)), "tab:purple"),  # type: ignore[dict-item]
-}
+def anchor_box_axes(robot: Robot, resolution: float) -> tuple[np.ndarray, ...]:
+    """Grid coordinates [m] over the anchors' bounding box, ``resolution`` [m] apart.
 
+    Returns
+    -------
+    tuple of ndarray
+        ``(xs, ys)`` or ``(xs, ys, zs)``, each starting at the box's lower corner.
 
-def plot_workspace(
-    workspaces: WorkspaceSet | WorkspaceGrid, path: str | Path, *, z: float | None = None,
-    title: str | None = None,
-) -> Path:
-    """Write a PNG of the workspace(s): actual shaded, lower dotted, upper dashed, robust dash-dot.
-
-    For a spatial robot the slice at height ``z`` [m] (default: the grid's middle) is drawn.
-    The file is written atomically (an existing file is replaced only on success).
+    Raises
+    ------
+    WorkspaceError
+        For a non-positive resolution, or one giving more than :data:`MAX_GRID_POINTS` points.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
-
-    if isinstance(workspaces, WorkspaceGrid):
-        regions = {workspaces.label: workspaces}
-        anchors, name = workspaces.anchors, ""
-    else:
-        regions = workspaces.regions
-        anchors, name = workspaces.robot.anchors, workspaces.robot.name
-    first = next(iter(regions.values()))
-    xs, ys = first.axes[0], first.axes[1]
-    k = None
-    if first.dimension == 3:
-        zs = first.axes[2]
-        zz = 0.5 * (zs[0] + zs[-1]) if z is None else float(z)
-        k = int(np.argmin(np.abs(zs - zz)))
-    fig, ax = plt.subplots(figsize=(6.4, 6.4), dpi=110, layout="constrained")
-    try:
-        handles = []
-        for label, grid in regions.items():
-            m = grid.mask if k is None else grid.mask[:, :, k]
-            linestyle, color = _STYLES.get(label, ("solid", "gray"))
-            if label == "actual":
-                ax.contourf(xs, ys, m.T.astype(float), levels=[0.5, 1.5], colors=["#9ecae1"],
-                            alpha=0.6)
-            if np.any(m) and not np.all(m):
-                ax.contour(xs, ys, m.T.astype(float), levels=[0.5], linewidths=1.4,
-                           linestyles=[linestyle], colors=color)
-            unit = "m^2" if grid.dimension == 2 else "m^3"
-            handles.append(Line2D([], [], color=color, linestyle=linestyle,  # type: ignore[arg-type]
-                                  label=f"{label} ({grid.measure:.3g} {unit})"))
-        ax.plot(anchors[:, 0], anchors[:, 1], "k^", ms=7)
-        for i, (x, y) in enumerate(anchors[:, :2]):
-            ax.annotate(f"a{i + 1}", (x, y), textcoords="offset points", xytext=(4, 4))
-        ax.set_aspect("equal")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        if title is None:
-            title = f"{name} wrench-feasible workspace" if name else "wrench-feasible workspace"
-            if k is not None:
-                title += f" (z = {first.axes[2][k]:.3g} m)"
-        ax.set_title(title)
-        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2,
-                  fontsize=8, frameon=False)
-        span = max(float(np.ptp(xs)), float(np.ptp(ys)), 1e-3)
-        ax.set_xlim(min(xs[0], anchors[:, 0].min()) - 0.05 * span,
-                    max(xs[-1], anchors[:, 0].max()) + 0.05 * span)
-        ax.set_ylim(min(ys[0], anchors[:, 1].min()) - 0.05 * span,
-                    max(ys[-1], anchors[:, 1].max()) + 0.05 * span)
-        ax.grid(True, alpha=0.3)
-        with atomic_output(path) as tmp:
-            fig.savefig(tmp, format="png", bbox_inches="tight")
-    finally:
-        plt.close(fig)
-    return Path(path)
-
-
-def _grid_for(robot: Robot, resolution: float) -> tuple[np.ndarray, ...]:
     if not math.isfinite(resolution) or resolution <= 0:
         raise WorkspaceError(f"resolution must be a positive number of metres, got {resolution}")
     a = robot.anchors
@@ -456,86 +390,23 @@ def _grid_for(robot: Robot, resolution: float) -> tuple[np.ndarray, ...]:
     if int(np.prod(counts.astype(float))) > MAX_GRID_POINTS:
         raise WorkspaceError(
             f"resolution {resolution} m gives {int(np.prod(counts.astype(float)))} grid points, "
-            f"more than {MAX_GRID_POINTS}; use a coarser --resolution"
+            f"more than {MAX_GRID_POINTS}; use a coarser resolution"
         )
     return tuple(lo[k] + resolution * np.arange(counts[k]) for k in range(robot.dimension))
 
 
-def workspace_command(
-    robot_path: str | Path,
-    plot: str | Path | None = None,
-    margin: float = 0.25,
-    resolution: float = 0.25,
-    csv: str | Path | None = None,
-    *,
-    robust: bool = True,
-    alpha: float | None = None,
-) -> str:
-    """``cableid workspace``: compute the workspaces of a robot file; return a summary text.
-
-    The grid spans the anchors' bounding box at ``resolution`` [m]. ``plot`` writes a PNG,
-    ``csv`` the grid (coordinates and a 0/1 column per region). Outputs are written atomically.
-
-    Raises
-    ------
-    InputFileNotFoundError, RobotFileError
-        For a missing or invalid robot file.
-    WorkspaceError
-        For a non-positive resolution, a negative margin or too fine a grid.
-    """
-    robot = load_robot(robot_path)
-    if not math.isfinite(margin) or margin < 0:
-        raise WorkspaceError(f"margin must be a non-negative number of metres, got {margin}")
-    axes = _grid_for(robot, resolution)
-    ws = workspace_regions(robot, *axes, margin=margin, robust=robust, alpha=alpha)
-    unit = "m^2" if robot.dimension == 2 else "m^3"
-    box = float(np.prod([ax.size * resolution for ax in axes]))
-    w = static_wrench(robot)
-    lines = [
-        f"{robot.name}: wrench-feasible workspace, static wrench "
-        f"{[round(float(x), 6) + 0.0 for x in w]} N, tensions "
-        f"[{robot.tension_min.min():g}, {robot.tension_max.max():g}] N",
-        f"  grid {' x '.join(str(ax.size) for ax in axes)} points at {resolution:g} m over the "
-        f"anchor box ({box:.4g} {unit} of cells)",
-    ]
-    describe = {
-        "actual": "actual anchors",
-        "lower": f"anchors -{margin:g} m",
-        "upper": f"anchors +{margin:g} m",
-        "robust": f"every anchor anywhere in +-{margin:g} m "
-                  f"({ws.n_corner_combinations} corner combinations)",
-        "homogeneous": f"internal tension of eq. 3.5/3.9 with alpha = {alpha:g} in bounds"
-        if alpha is not None else "",
-    }
-    for label, grid in ws.regions.items():
-        lines.append(
-            f"  {label:<11} {grid.measure:10.4g} {unit}  ({100 * grid.fraction:5.1f} % of grid)"
-            f"  {describe.get(label, '')}"
-        )
-    if csv is not None:
-        frame = ws.to_frame()
-        for label in ws.regions:
-            frame[label] = frame[label].astype(int)
-        with atomic_output(csv) as tmp:
-            frame.to_csv(tmp, index=False, float_format="%.6g")
-        lines.append(f"  csv: {csv}")
-    if plot is not None:
-        plot_workspace(ws, plot)
-        lines.append(f"  plot: {plot}")
-    return "\n".join(lines)
 
 
 __all__ = [
     "MAX_CORNER_COMBINATIONS",
-    "WorkspaceError",
+    "MAX_GRID_POINTS",
     "WorkspaceGrid",
     "WorkspaceSet",
+    "anchor_box_axes",
     "corner_combinations",
     "feasible_points",
     "homogeneous_grid",
-    "plot_workspace",
     "static_wrench",
-    "workspace_command",
     "workspace_regions",
     "wrench_feasible_grid",
 ]

@@ -1,18 +1,25 @@
-"""Batch pipelines: pipeline files, executors, steps, gates and reports.
+"""Batch pipelines: pipeline files, steps, executors, gates and reports.
 
-``cableid batch PIPELINE.toml --out DIR`` reads a pipeline file (:mod:`~cableid.pipeline.spec`),
-runs its steps (:mod:`~cableid.pipeline.steps`: simulate -> identify -> validate) for every run
-on an executor (:mod:`~cableid.pipeline.executors`: process pool, Dask, serial), checks the
-gates (:mod:`~cableid.pipeline.gates`) and writes Markdown/HTML/JSON/PNG reports
-(:mod:`~cableid.pipeline.report`).
+:func:`run_batch` reads a pipeline file (:mod:`~cableid.pipeline.parse` into the types of
+:mod:`~cableid.pipeline.spec`), runs its steps (:mod:`~cableid.pipeline.registry`: the built-in
+simulate -> identify -> validate of :mod:`~cableid.pipeline.steps`, or any
+``module:function``) for every run on an executor (:mod:`~cableid.pipeline.executors`: process
+pool, Dask, serial; each run in :func:`~cableid.pipeline.worker.run_task`), checks the gates
+(:mod:`~cableid.pipeline.gates`) and, given an output directory, writes Markdown/HTML/JSON/PNG
+reports (:mod:`~cableid.pipeline.report`). ``cableid batch`` is a thin layer over it.
+
+Modules depend downwards only: spec <- context <- steps <- registry <- parse, worker <- batch.
 """
 
+from cableid.pipeline.batch import run_batch
+from cableid.pipeline.context import RunContext
 from cableid.pipeline.executors import EXECUTORS, make_executor
-from cableid.pipeline.gates import GateOutcome, evaluate_gates
-from cableid.pipeline.results import BatchResult, RunResult
-from cableid.pipeline.run import run_pipeline, run_pipeline_command
-from cableid.pipeline.spec import PipelineSpec, RunTask, expand_runs, load_pipeline
-from cableid.pipeline.steps import STEPS, RunContext, run_task
+from cableid.pipeline.gates import evaluate_gates
+from cableid.pipeline.parse import load_pipeline, parse_pipeline
+from cableid.pipeline.registry import STEPS, resolve_step
+from cableid.pipeline.results import BatchResult, GateOutcome, RunResult
+from cableid.pipeline.spec import PipelineSpec, RunTask, expand_runs
+from cableid.pipeline.worker import run_task
 
 __all__ = [
     "EXECUTORS",
@@ -27,7 +34,8 @@ __all__ = [
     "expand_runs",
     "load_pipeline",
     "make_executor",
-    "run_pipeline",
-    "run_pipeline_command",
+    "parse_pipeline",
+    "resolve_step",
+    "run_batch",
     "run_task",
 ]

@@ -15,28 +15,24 @@ batch order whatever order they complete in.
     Workers must be able to import :mod:`cableid` and see the input and output paths.
 
 Throughput: :meth:`~Executor.imap` starts the tasks in the ``order`` given (the batch passes
-longest first, :mod:`cableid.pipeline.schedule`) and records a
-:class:`~cableid.pipeline.timing.TaskTiming` per task in ``executor.timings``. Our own
-workers (pool, ``LocalCluster``) import the ``warm`` modules when they start and skip the
-interpreter's clean-up when they exit. Used as a context manager an executor keeps its workers
-between calls, so that the report's plots are drawn there with :meth:`~Executor.map`.
+longest first, :mod:`cableid.pipeline.schedule`). Our own workers (pool, ``LocalCluster``)
+import the ``warm`` modules when they start and skip the interpreter's clean-up when they exit.
+Used as a context manager an executor keeps its workers between calls, so that the report's
+plots are drawn there with :meth:`~Executor.map`.
 """
 
 from __future__ import annotations
 
 import contextlib
-import functools
-import math
+import importlib
 import multiprocessing
 import os
-import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol, Self
 
 from cableid.errors import PipelineError
-from cableid.pipeline.timing import ExecutorTimings, timed_call, warm_up
 
 EXECUTORS = ("process", "dask", "serial")
 """Names accepted by :func:`make_executor`."""
@@ -53,8 +49,6 @@ class Executor(Protocol):
 
     name: str
     workers: int
-    timings: ExecutorTimings | None
-    """The timeline of the last :meth:`imap` call (``None`` before the first)."""
 
     def __enter__(self) -> Self: ...
 
@@ -90,7 +84,6 @@ class SerialExecutor:
     def __init__(self, workers: int | None = None, *, warm: Sequence[str] = ()) -> None:
         del workers, warm
         self.workers = 1
-        self.timings: ExecutorTimings | None = None
 
     def __enter__(self) -> SerialExecutor:
         return self
@@ -101,16 +94,8 @@ class SerialExecutor:
     def imap(self, fn, tasks, on_error, *, order=None):  # type: ignore[no-untyped-def]
         """Yield ``(i, fn(tasks[i]))`` for each task, in index order (``order`` is ignored:
         one at a time, the order changes nothing)."""
-        self.timings = timings = ExecutorTimings(self.name, 1)
-        timings.ready = time.time()
-        cpu0 = time.process_time()
         for i, task in enumerate(tasks):
-            result, timing = timed_call(fn, i, task)
-            timings.tasks.append(timing)
-            timings.finished = time.time()
-            timings.main_cpu = time.process_time() - cpu0
-            yield i, result
-        timings.closed = time.time()
+            yield i, fn(task)
 
     def map(self, fn: Callable[..., Any], kwargs: Sequence[dict[str, Any]]) -> list[Any]:
         """``[fn(**kw) for kw in kwargs]`` here."""
@@ -149,16 +134,23 @@ def _fast_exit() -> None:  # pragma: no cover - runs at a worker's interpreter e
 
 
 def init_worker(modules: tuple[str, ...] = (), fast_exit: bool = True) -> None:
-    """Start-up of a worker process of ours: import ``modules`` up front (timed, reported with
-    the worker's first task) and, with ``fast_exit``, skip the interpreter's clean-up when the
-    process ends (every output is written and closed by then). Never raises."""
+    """Start-up of a worker process of ours: import ``modules`` up front and, with
+    ``fast_exit``, skip the interpreter's clean-up when the process ends (every output is
+    written and closed by then). Never raises: a module that fails to import here fails the
+    runs that need it, with their own error."""
     global _FAST_EXIT_INSTALLED
     if fast_exit and not _FAST_EXIT_INSTALLED:
         import atexit
 
         atexit.register(_fast_exit)
         _FAST_EXIT_INSTALLED = True
-    warm_up(modules)
+    for name in modules:
+        with contextlib.suppress(Exception):
+            if name == "matplotlib.pyplot":   # headless workers: never pick a GUI backend
+                import matplotlib
+
+                matplotlib.use("Agg", force=True)
+            importlib.import_module(name)
 
 
 def _call(fn: Callable[..., Any], kwargs: dict[str, Any]) -> Any:
@@ -208,7 +200,6 @@ class ProcessExecutor(_WorkerSession):
         if self.workers < 1:
             raise PipelineError(f"--workers must be at least 1, got {workers}")
         self.warm = tuple(warm)
-        self.timings: ExecutorTimings | None = None
         self._pool: ProcessPoolExecutor | None = None
         self._size = 0
 
@@ -227,16 +218,11 @@ class ProcessExecutor(_WorkerSession):
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
-            if self.timings is not None:
-                self.timings.closed = time.time()
 
     def imap(self, fn, tasks, on_error, *, order=None):  # type: ignore[no-untyped-def]
         """Yield ``(i, fn(tasks[i]))`` in completion order; submit in ``order`` (default:
         index order)."""
-        self.timings = timings = ExecutorTimings(self.name, self.workers)
-        cpu0 = time.process_time()
         pending = list(range(len(tasks))) if order is None else list(order)
-        call = functools.partial(timed_call, fn)
         isolated = False
         try:
             while pending:
@@ -245,24 +231,19 @@ class ProcessExecutor(_WorkerSession):
                 # the workers start at the first submit and inherit the environment then
                 with _single_threaded_blas():
                     pool = self._get_pool(n)
-                    if math.isnan(timings.ready):
-                        timings.ready = time.time()
-                    futures = {pool.submit(call, i, tasks[i]): i for i in pending}
+                    futures = {pool.submit(fn, tasks[i]): i for i in pending}
                 not_done = set(futures)
                 while not_done:
                     done, not_done = wait(not_done, return_when=FIRST_COMPLETED)
                     for fut in done:
                         i = futures[fut]
                         try:
-                            result, timing = fut.result()
+                            result = fut.result()
                         except BrokenProcessPool:
                             broken.append(i)
                         except Exception as err:  # noqa: BLE001 - e.g. unpicklable result
                             yield i, on_error(i, err)
                         else:
-                            timings.tasks.append(timing)
-                            timings.finished = time.time()
-                            timings.main_cpu = time.process_time() - cpu0
                             yield i, result
                 if broken:
                     self.close()
@@ -327,7 +308,6 @@ class DaskExecutor(_WorkerSession):
         self.workers = int(workers) if workers else default_workers()
         self.scheduler = scheduler
         self.warm = tuple(warm)
-        self.timings: ExecutorTimings | None = None
         self._stack: contextlib.ExitStack | None = None
         self._client: Any = None
 
@@ -336,8 +316,6 @@ class DaskExecutor(_WorkerSession):
         if self._stack is not None:
             stack, self._stack, self._client = self._stack, None, None
             stack.close()
-            if self.timings is not None:
-                self.timings.closed = time.time()
 
     def _connect(self, n_tasks: int) -> Any:
         if self._client is not None:
@@ -378,8 +356,6 @@ class DaskExecutor(_WorkerSession):
         is the order of the tasks' priorities."""
         if not tasks:
             return
-        self.timings = timings = ExecutorTimings(self.name, self.workers)
-        cpu0 = time.process_time()
         import uuid
 
         from distributed import as_completed  # in the timings: 0.6-0.9 s the pool does not pay
@@ -388,22 +364,17 @@ class DaskExecutor(_WorkerSession):
         order = list(range(len(tasks))) if order is None else list(order)
         try:
             client = self._connect(len(tasks))
-            timings.ready = time.time()
             # client.map gives the tasks decreasing priority in list order
-            futures = client.map(functools.partial(timed_call, fn), order,
-                                 [tasks[i] for i in order], pure=False,
+            futures = client.map(fn, [tasks[i] for i in order], pure=False,
                                  key=[f"cableid-{batch}-run-{i}" for i in order])
             index = {f.key: i for f, i in zip(futures, order, strict=True)}
             for fut in as_completed(futures):
                 i = index[fut.key]
                 try:
-                    result, timing = fut.result()
+                    result = fut.result()
                 except Exception as err:  # noqa: BLE001 - a worker died (KilledWorker ...)
                     yield i, on_error(i, err)
                 else:
-                    timings.tasks.append(timing)
-                    timings.finished = time.time()
-                    timings.main_cpu = time.process_time() - cpu0
                     yield i, result
         finally:
             self._close_unless_entered()

@@ -12,57 +12,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
-if TYPE_CHECKING:  # pragma: no cover
-    from cableid.pipeline.results import RunResult
-    from cableid.pipeline.spec import GateSpec
+from cableid.pipeline.results import GateOutcome, RunResult
+from cableid.pipeline.spec import GateSpec
 
 COMPLETED = "completed"
 """Name of the implicit gate every run must pass (all its steps ran)."""
-
-
-@dataclass(frozen=True)
-class GateOutcome:
-    """The check of one gate on one run.
-
-    Attributes
-    ----------
-    run : str
-        Run name.
-    gate : str
-        Gate name (``"completed"`` for the implicit one).
-    condition : str
-        The condition as text, e.g. ``"anchor_std_max <= 0.05"``.
-    status : str
-        ``"pass"``, ``"fail"`` or ``"n/a"`` (metric not produced by this run).
-    value : float or None
-        The metric's value.
-    message : str
-        One line naming the run, the gate and the value, for the console and the reports.
-    """
-
-    run: str
-    gate: str
-    condition: str
-    status: str
-    value: float | None
-    message: str
-    gate_metric: str | None = None
-
-    @property
-    def passed(self) -> bool:
-        """True unless the status is ``"fail"``."""
-        return self.status != "fail"
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict."""
-        v = self.value
-        return {"run": self.run, "gate": self.gate, "condition": self.condition,
-                "status": self.status,
-                "value": v if v is None or math.isfinite(v) else None,
-                "metric": self.gate_metric, "message": self.message}
 
 
 def check_value(value: float, lo: float | None, hi: float | None) -> bool:
@@ -131,4 +86,4 @@ def _check(run: str, metrics: Mapping[str, float], g: GateSpec, produced: bool) 
                        f"(required {cond})", g.metric)
 
 
-__all__ = ["COMPLETED", "GateOutcome", "check_value", "evaluate_gates"]
+__all__ = ["COMPLETED", "check_value", "evaluate_gates"]

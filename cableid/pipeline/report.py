@@ -19,8 +19,11 @@ from typing import Any
 
 import orjson
 
+from cableid.errors import PipelineError
 from cableid.io.files import atomic_output
 from cableid.pipeline.results import BatchResult, RunResult
+from cableid.pipeline.spec import slugify
+from cableid.plotting import pipeline as plots
 
 PLOT_TITLES = {
     "workspace": "Workspace: anchors before/after and paths",
@@ -179,11 +182,11 @@ def run_markdown(r: RunResult, batch: BatchResult, base: Path) -> str:
         lines += [f"### {title}", "", _md_table(header, rows), ""]
     for kind, title in PLOT_TITLES.items():
         if kind in r.artifacts:
-            lines += [f"![{title}]({_rel(r.artifacts[kind], base, batch.out)})", ""]
+            lines += [f"![{title}]({_rel(r.artifacts[kind], base, _out(batch))})", ""]
     files = [k for k in r.artifacts if k not in PLOT_TITLES]
     if files:
         lines += ["Files: " + ", ".join(
-            f"[{k}]({_rel(r.artifacts[k], base, batch.out)})" for k in files), ""]
+            f"[{k}]({_rel(r.artifacts[k], base, _out(batch))})" for k in files), ""]
     warnings = r.info.get("warnings")
     if warnings:
         lines += ["Warnings: " + "; ".join(map(str, warnings)), ""]
@@ -206,9 +209,9 @@ def batch_markdown(batch: BatchResult, plots: dict[str, Path]) -> str:
                   "position error in the last 5 s of the closed-loop validation; L2: the "
                   "contract's `l2_error` of that run.", ""]
     for kind, path in plots.items():
-        lines += [f"![{kind}]({path.relative_to(batch.out).as_posix()})", ""]
+        lines += [f"![{kind}]({path.relative_to(_out(batch)).as_posix()})", ""]
     for r in batch.runs:
-        lines += [run_markdown(r, batch, batch.out), ""]
+        lines += [run_markdown(r, batch, _out(batch)), ""]
     return "\n".join(lines)
 
 
@@ -247,9 +250,9 @@ def batch_html(batch: BatchResult, plots: dict[str, Path]) -> str:
     header, rows = batch_table(batch)
     parts += ["<h2>Runs</h2>", _html_table(header, rows)]
     for kind, path in plots.items():
-        parts.append(f"<img alt='{e(kind)}' src='{e(path.relative_to(batch.out).as_posix())}'>")
+        parts.append(f"<img alt='{e(kind)}' src='{e(path.relative_to(_out(batch)).as_posix())}'>")
     for r in batch.runs:
-        parts += _run_html(r, batch, batch.out)
+        parts += _run_html(r, batch, _out(batch))
     parts.append("</body></html>")
     return "\n".join(parts)
 
@@ -270,7 +273,7 @@ def _run_html(r: RunResult, batch: BatchResult, base: Path) -> list[str]:
         parts += [f"<h3>{e(title)}</h3>", _html_table(h, rws)]
     for kind, title in PLOT_TITLES.items():
         if kind in r.artifacts:
-            src = _rel(r.artifacts[kind], base, batch.out)
+            src = _rel(r.artifacts[kind], base, _out(batch))
             parts.append(f"<figure><img alt='{e(title)}' src='{e(src)}'>"
                          f"<figcaption>{e(title)}</figcaption></figure>")
     return parts
@@ -293,8 +296,7 @@ def batch_plots(batch: BatchResult, plot_map: PlotMap | None = None) -> dict[str
     ``plot_map`` draws them (for example in parallel on the batch's workers, which have
     matplotlib loaded already); if it fails they are drawn here.
     """
-    from cableid.pipeline import plots
-
+    out = _out(batch)
     kinds: list[str] = []
     jobs: list[dict[str, Any]] = []
     pairs = (
@@ -308,7 +310,7 @@ def batch_plots(batch: BatchResult, plot_map: PlotMap | None = None) -> dict[str
         if not runs:
             continue
         kinds.append(kind)
-        jobs.append({"path": batch.out / "plots" / f"{kind}.png",
+        jobs.append({"path": out / "plots" / f"{kind}.png",
                      "runs": [r.name for r in runs],
                      "before": [max(r.metrics[before], 1e-9) for r in runs],
                      "after": [max(r.metrics[after], 1e-9) for r in runs],
@@ -341,12 +343,12 @@ def write_reports(batch: BatchResult, *, html_report: bool = True,
     dict of str to Path
         ``json``, ``markdown``, ``html`` and the batch plots, keyed by kind.
     """
-    out = Path(batch.out)
+    out = _out(batch)
     out.mkdir(parents=True, exist_ok=True)
     pngs = batch_plots(batch, plot_map) if plots else {}
     written: dict[str, Path] = {f"plot_{k}": v for k, v in pngs.items()}
     for r in batch.runs:
-        run_dir = out / "runs" / _slug(r.name)
+        run_dir = out / "runs" / slugify(r.name)
         if run_dir.is_dir():
             _write_text(run_dir / "report.md", run_markdown(r, batch, run_dir))
             if html_report:
@@ -363,10 +365,10 @@ def write_reports(batch: BatchResult, *, html_report: bool = True,
     return written
 
 
-def _slug(name: str) -> str:
-    from cableid.pipeline.spec import slugify
-
-    return slugify(name)
+def _out(batch: BatchResult) -> Path:
+    if batch.out is None:
+        raise PipelineError(f"batch {batch.name!r} has no output directory to write reports to")
+    return batch.out
 
 
 __all__ = ["batch_html", "batch_markdown", "batch_table", "run_html", "run_markdown",

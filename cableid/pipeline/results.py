@@ -1,6 +1,7 @@
-"""Result objects of a batch: one :class:`RunResult` per run, a :class:`BatchResult` overall.
+"""Result objects of a batch: a :class:`RunResult` per run, a :class:`GateOutcome` per gate
+checked, a :class:`BatchResult` overall.
 
-Both are plain, picklable frozen dataclasses holding JSON-friendly values, so a worker process
+All are plain, picklable frozen dataclasses holding JSON-friendly values, so a worker process
 (or a Dask worker on another machine) can send them back, and ``to_dict`` gives the report JSON.
 """
 
@@ -14,8 +15,74 @@ from typing import Any
 
 import pandas as pd
 
-from cableid.pipeline.gates import GateOutcome
-from cableid.pipeline.timing import TaskTiming
+
+@dataclass(frozen=True)
+class TaskTiming:
+    """When, where and at what CPU cost one run executed (diagnostics, not a result).
+
+    Attributes
+    ----------
+    worker : str
+        ``"host:pid"`` of the process that ran it.
+    start, end : float
+        ``time.time()`` [s] at the start and end of the run (comparable across the processes
+        of one host).
+    cpu : float
+        CPU time of the run in its process [s].
+    cpu_before : float
+        CPU time the process had used before the run [s]: for a worker's first run, what its
+        start-up and imports cost.
+    """
+
+    worker: str
+    start: float
+    end: float
+    cpu: float
+    cpu_before: float
+
+
+@dataclass(frozen=True)
+class GateOutcome:
+    """The check of one gate on one run.
+
+    Attributes
+    ----------
+    run : str
+        Run name.
+    gate : str
+        Gate name (``"completed"`` for the implicit one).
+    condition : str
+        The condition as text, e.g. ``"anchor_std_max <= 0.05"``.
+    status : str
+        ``"pass"``, ``"fail"`` or ``"n/a"`` (metric not produced by this run).
+    value : float or None
+        The metric's value.
+    message : str
+        One line naming the run, the gate and the value, for the console and the reports.
+    gate_metric : str or None
+        The metric the gate checks (``None`` for ``completed``).
+    """
+
+    run: str
+    gate: str
+    condition: str
+    status: str
+    value: float | None
+    message: str
+    gate_metric: str | None = None
+
+    @property
+    def passed(self) -> bool:
+        """True unless the status is ``"fail"``."""
+        return self.status != "fail"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict."""
+        v = self.value
+        return {"run": self.run, "gate": self.gate, "condition": self.condition,
+                "status": self.status,
+                "value": v if v is None or math.isfinite(v) else None,
+                "metric": self.gate_metric, "message": self.message}
 
 
 @dataclass(frozen=True)
@@ -47,6 +114,8 @@ class RunResult:
         Files the run wrote (kind -> path relative to the batch output directory).
     elapsed : dict of str to float
         Wall-clock time per step [s] (not part of the reproducible result).
+    timing : TaskTiming or None
+        When and where the run executed (``None`` when its worker died); not in ``to_dict``.
     """
 
     name: str
@@ -60,13 +129,14 @@ class RunResult:
     info: Mapping[str, Any] = field(default_factory=dict)
     artifacts: Mapping[str, str] = field(default_factory=dict)
     elapsed: Mapping[str, float] = field(default_factory=dict)
+    timing: TaskTiming | None = field(default=None, compare=False)
 
     @property
     def ok(self) -> bool:
         """True when every step completed."""
         return self.status == "ok"
 
-    def to_frame(self) -> pd.DataFrame:
+    def to_pandas(self) -> pd.DataFrame:
         """The metrics as a one-column DataFrame indexed by metric name."""
         return pd.DataFrame({self.name: pd.Series(dict(self.metrics), dtype=float)}).rename_axis(
             "metric")
@@ -95,7 +165,7 @@ def _json_float(v: float) -> float | None:
 
 @dataclass(frozen=True)
 class BatchResult:
-    """The outcome of :func:`cableid.pipeline.run_pipeline`.
+    """The outcome of :func:`cableid.pipeline.run_batch`.
 
     Attributes
     ----------
@@ -103,8 +173,8 @@ class BatchResult:
         Pipeline name.
     pipeline : Path
         The pipeline file.
-    out : Path
-        Output directory.
+    out : Path or None
+        Output directory; ``None`` for a batch that wrote nothing (results in memory only).
     executor : str
         Executor that ran the batch (``serial``, ``process`` or ``dask``).
     runs : tuple of RunResult
@@ -112,28 +182,26 @@ class BatchResult:
     gates : tuple of GateOutcome
         One per (run, gate) pair checked, plus a ``completed`` outcome per run.
     reports : dict of str to Path
-        Report files written (``markdown``, ``html``, ``json``, plots ...).
+        Report files written (``markdown``, ``html``, ``json``, plots ...); empty without
+        ``out``.
     elapsed : float
         Wall-clock time of the batch's runs and gates [s] (``timings`` has the rest).
     timings : dict of str to float
         Where the time went [s], for throughput diagnostics: the main process's phases
-        (``prepare.wall``, ``execute.wall``, ``report.wall`` and their ``.cpu``) and the
-        executor's overheads (``executor.startup``, ``executor.tail_idle`` ...; see
-        :meth:`cableid.pipeline.timing.ExecutorTimings.summary`). Not in ``batch.json``.
-    task_timings : tuple of TaskTiming
-        When, where and at what CPU cost each run executed.
+        (``prepare.wall``, ``execute.wall``, ``report.wall``, ``close.wall`` and their
+        ``.cpu``) and the workers' (``executor.task_wall``, ``executor.tail_idle`` ...; see
+        :func:`cableid.pipeline.timing.timeline_summary`). Not in ``batch.json``.
     """
 
     name: str
     pipeline: Path
-    out: Path
+    out: Path | None
     executor: str
     runs: tuple[RunResult, ...]
     gates: tuple[GateOutcome, ...]
     reports: Mapping[str, Path] = field(default_factory=dict)
     elapsed: float = 0.0
     timings: Mapping[str, float] = field(default_factory=dict)
-    task_timings: tuple[TaskTiming, ...] = ()
 
     @property
     def passed(self) -> bool:
@@ -152,7 +220,7 @@ class BatchResult:
                 return r
         raise KeyError(name)
 
-    def to_frame(self) -> pd.DataFrame:
+    def to_pandas(self) -> pd.DataFrame:
         """One row per run: status, error and every metric (columns), indexed by run name."""
         rows = []
         for r in self.runs:
@@ -182,11 +250,13 @@ class BatchResult:
         }
 
 
-def _rel(path: Path, base: Path) -> str:
+def _rel(path: Path, base: Path | None) -> str:
+    if base is None:
+        return str(path)
     try:
-        return str(Path(path).resolve().relative_to(Path(base).resolve()))
+        return Path(path).resolve().relative_to(Path(base).resolve()).as_posix()
     except ValueError:
         return str(path)
 
 
-__all__ = ["BatchResult", "RunResult"]
+__all__ = ["BatchResult", "GateOutcome", "RunResult", "TaskTiming"]

@@ -1,16 +1,16 @@
 """The order in which a batch's runs start: the expected longest first.
 
-With as many runs as a few per worker, the batch ends when its last run ends; every other
-worker sits idle from the end of its own last run until then. Starting the long runs first and
-leaving the short ones for the end (longest processing time first, LPT) keeps that idle tail
-to a fraction of the shortest run. The order changes no result: every run is a pure function
-of its task, and the results are reported in pipeline order.
+With a few runs per worker, the batch ends when its last run ends, and every other worker sits
+idle from the end of its own last run until then. Starting the long runs first and leaving the
+short ones for the end (longest processing time first) keeps that idle tail to a fraction of
+the shortest run. The order changes no result: every run is a pure function of its task, and
+the results are reported in pipeline order.
 
 The cost of a run is estimated from what is known before it runs: how much data it identifies
-from (the log's duration, from its MCAP summary, or the simulated duration), how many cables
-the robot has and whether friction is identified too, and how long the closed-loop validation
-simulates. Only the ranking matters; the weights below are per-second costs measured on the
-benchmark's runs (``benchmarks/bench_pipeline.py``), rounded.
+from (the log's size, or the simulated duration), how many cables the robot has and whether it
+has friction, and how long the closed-loop validation simulates. Only the ranking matters; the
+weights are per-second costs measured on the benchmark's runs (``benchmarks/bench_pipeline.py``),
+rounded.
 """
 
 from __future__ import annotations
@@ -19,6 +19,8 @@ import functools
 from collections.abc import Sequence
 from pathlib import Path
 
+from cableid.errors import CableidError
+from cableid.io.robotfile import load_robot
 from cableid.pipeline.spec import RunTask
 
 IDENTIFY_S_PER_CABLE_SECOND = 0.01
@@ -27,61 +29,42 @@ FRICTION_FACTOR = 1.3
 """Identification also fitting friction costs this much more."""
 VALIDATE_S_PER_CABLE_SECOND = 0.008
 """CPU seconds of the two closed-loop validation runs per simulated second and per cable."""
-LOG_BYTES_PER_SECOND = 15_000.0
-"""Log size per second of data, for a log whose MCAP summary cannot be read."""
-
-
-@functools.lru_cache(maxsize=256)
-def _log_duration(path: Path) -> float:
-    """Duration [s] of a log from its MCAP summary (file size / rate when unreadable)."""
-    try:
-        from mcap.reader import make_reader
-
-        with open(path, "rb") as f:
-            summary = make_reader(f).get_summary()
-        stats = summary.statistics if summary is not None else None
-        if stats is not None and stats.message_end_time > stats.message_start_time:
-            return (stats.message_end_time - stats.message_start_time) / 1e9
-    except Exception:  # noqa: BLE001 - an estimate only; the run will report a bad log
-        pass
-    try:
-        return path.stat().st_size / LOG_BYTES_PER_SECOND
-    except OSError:
-        return 0.0
+LOG_BYTES_PER_SECOND = 22_000.0
+"""Size of one second of a bundled log (both encodings, 100-200 Hz streams)."""
 
 
 @functools.lru_cache(maxsize=64)
 def _robot_shape(path: Path | None) -> tuple[int, bool]:
-    """(number of cables, has friction) of a robot file; (1, False) when unreadable."""
+    """(number of cables, has friction) of a robot file; (1, False) without one."""
     if path is None:
         return 1, False
     try:
-        from cableid.io.robotfile import load_robot
-
         robot = load_robot(path)
-        return robot.n_cables, bool(robot.has_friction)
-    except Exception:  # noqa: BLE001 - an estimate only
+    except CableidError:  # an estimate only; the run will report the bad file
         return 1, False
+    return robot.n_cables, robot.has_friction
+
+
+def _data_seconds(task: RunTask) -> float:
+    if task.log is not None:
+        try:
+            return task.log.stat().st_size / LOG_BYTES_PER_SECOND
+        except OSError:  # an estimate only; the run will report the missing log
+            return 0.0
+    sim = task.input.simulate
+    return 0.0 if sim is None else sim.duration
 
 
 def expected_cost(task: RunTask) -> float:
     """Estimated CPU seconds of one run (for ordering; 0 for steps it knows nothing about)."""
-    names = [s.step for s in task.steps]
-    cost = 0.0
     n_cables, friction = _robot_shape(task.input.robot)
-    if "identify" in names:
-        if task.log is not None:
-            duration = _log_duration(task.log)
-        elif task.input.simulate is not None:
-            duration = task.input.simulate.duration
-        else:
-            duration = 0.0
-        cost += (IDENTIFY_S_PER_CABLE_SECOND * duration * n_cables
-                 * (FRICTION_FACTOR if friction else 1.0))
+    cost = 0.0
     for step in task.steps:
-        if step.step == "validate":
-            params = task.input.params_for(step)
-            duration = float(params.get("duration", 20.0))
+        if step.step == "identify":
+            cost += (IDENTIFY_S_PER_CABLE_SECOND * _data_seconds(task) * n_cables
+                     * (FRICTION_FACTOR if friction else 1.0))
+        elif step.step == "validate":
+            duration = float(task.input.params_for(step).get("duration", 20.0))
             cost += VALIDATE_S_PER_CABLE_SECOND * duration * n_cables
     return cost
 

@@ -1,340 +1,334 @@
-"""Pipeline steps and the worker entry point :func:`run_task`.
+"""The built-in steps: ``simulate``, ``identify``, ``validate``, and the run's workspace figure.
 
-A step is a function ``step(ctx, **params) -> None`` that reads what earlier steps left in the
-:class:`RunContext` and records its own results there (``ctx.metrics``, ``ctx.info``,
-``ctx.artifacts``). Built-in steps:
+They are thin: the work is done by :mod:`cableid.simulation.synthetic` (logging runs with known
+truth), :mod:`cableid.io` (MCAP), :mod:`cableid.identification` and :mod:`cableid.simulation`;
+the steps turn those results into scalar metrics for the gates, details for the reports and
+plots. The science modules are imported when a step first runs (a pipeline file can be checked
+without loading the simulator).
 
-``simulate``
-    For a ``simulate`` input: generate a logging run of the truth robot with the simulator and
-    write it as MCAP; for a ``logs`` input nothing to do.
-``identify``
-    Read the log and identify anchors, length offsets (and friction) from the nominal robot;
-    write the calibrated robot file.
-``validate``
-    Simulate the truth plant in closed loop with the nominal and with the calibrated model and
-    compare the contract summary metrics.
-``toy_data``, ``toy_fit``, ``toy_fail``
-    A seeded straight-line fit and a step that fails on request: small, fast steps that exercise
-    the framework (executors, gates, reports, error isolation) in tests.
+Metrics (all SI):
 
-A pipeline may also name any importable function as ``"package.module:function"``. Steps run
-inside worker processes (possibly on other machines under Dask), so they must be importable,
-not defined in ``__main__``.
+identify
+    ``n_samples``; ``residual_rms.<model>`` (``kinematic`` [m], ``force`` [N], ``friction``
+    [N]); ``identification_success`` (1 or 0); ``anchor_std_max`` [m] (largest anchor
+    coordinate std); ``length_offset_std_max`` [m]; ``friction_std_max``; with a truth robot
+    also ``anchor_error_nominal`` / ``anchor_error_calibrated`` [m] (largest anchor distance to
+    the truth), ``anchor_error_ratio`` (calibrated / nominal), ``length_offset_error`` [m],
+    ``friction_error_max`` [N or N s/m] (largest error of an identified friction parameter).
+validate
+    ``nominal.<key>`` and ``calibrated.<key>`` for every numeric key of the simulator's summary
+    (``l2_error``, ``max_error_first_5s``, ``max_error_last_5s``, ``energy``, ``tension_min``,
+    ``tension_max``, ``final_anchor_error`` ...); ``ratio.<key>`` = calibrated / nominal for the
+    error keys; ``calibrated.tension_violation`` [N] (how far the calibrated run's tensions went
+    outside the plant's bounds, 0 when inside).
 """
 
 from __future__ import annotations
 
-import importlib
-import inspect
 import math
-import time
-import traceback
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cableid.errors import CableidError, PipelineError, SimulationError
-from cableid.pipeline.results import RunResult
-from cableid.pipeline.spec import RunTask
+from cableid.errors import PipelineError
+from cableid.model.robot import FRICTION_IDENTIFIED, Robot, StribeckFriction
+from cableid.pipeline.context import RunContext
+from cableid.plotting import pipeline as plots
+from cableid.plotting.workspace import plot_workspace
 
-StepFunction = Callable[..., None]
+if TYPE_CHECKING:  # pragma: no cover
+    from cableid.identification import IdentificationResult
+    from cableid.simulation import SimulationResult
 
 
-@dataclass
-class RunContext:
-    """Worker-local state of one run, handed from step to step.
+def _max_distance(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.linalg.norm(np.asarray(a) - np.asarray(b), axis=-1)))
 
-    Attributes
-    ----------
-    task : RunTask
-    rng : numpy.random.Generator
-        Seeded with ``task.seed``; the only source of randomness a step may use.
-    log : Path or None
-        The run's log (given, or written by ``simulate``).
-    metrics : dict of str to float
-    info : dict
-    artifacts : dict of str to str
-        Paths relative to the batch output directory.
-    data : dict
-        In-memory objects shared between steps (``run``, ``identification`` ...); not sent
-        back to the parent.
+
+# -- simulate -------------------------------------------------------------------------------
+def simulate_step(ctx: RunContext, encoding: str | None = None) -> None:
+    """Generate the run's logging run (``simulate`` inputs) and write it as ``log.mcap``.
+
+    For a ``logs`` input the log already exists and nothing is done. The run is simulated from
+    the input's ``truth`` robot with :func:`cableid.simulation.synthetic.synthetic_run`, seeded
+    with the run's seed; ``encoding`` overrides the input's.
     """
+    sim = ctx.task.input.simulate
+    if sim is None:
+        return
+    from cableid.io import write_run
+    from cableid.simulation.synthetic import Noise, synthetic_run
 
-    task: RunTask
-    rng: np.random.Generator
-    log: Path | None = None
-    metrics: dict[str, float] = field(default_factory=dict)
-    info: dict[str, Any] = field(default_factory=dict)
-    artifacts: dict[str, str] = field(default_factory=dict)
-    data: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def params(self) -> Mapping[str, Any]:
-        """The input group's free-form ``params`` table."""
-        return self.task.input.params
-
-    @property
-    def out_dir(self) -> Path:
-        """The run's output directory (created on first use)."""
-        self.task.out_dir.mkdir(parents=True, exist_ok=True)
-        return self.task.out_dir
-
-    @property
-    def batch_dir(self) -> Path:
-        """The batch output directory."""
-        return self.task.out_dir.parent.parent
-
-    def add_artifact(self, kind: str, path: Path) -> None:
-        """Record a file the run wrote, relative to the batch directory."""
+    name = ctx.task.input.name
+    kwargs: dict[str, Any] = dict(sim.extra)
+    if "noise" in kwargs:
+        if not isinstance(kwargs["noise"], dict):
+            raise PipelineError(f"input {name!r}: simulate.noise must be a table")
         try:
-            rel = Path(path).resolve().relative_to(self.batch_dir.resolve())
-        except ValueError:
-            rel = Path(path)
-        self.artifacts[kind] = rel.as_posix()
-
-    def robot(self) -> Any:
-        """The nominal robot of the input (loaded once)."""
-        if "robot" not in self.data:
-            from cableid.io.robotfile import load_robot
-
-            if self.task.input.robot is None:
-                raise PipelineError(f"input {self.task.input.name!r} has no 'robot' file")
-            self.data["robot"] = load_robot(self.task.input.robot)
-        return self.data["robot"]
-
-    def truth(self) -> Any:
-        """The truth robot of the input, or ``None`` when the input has none."""
-        if "truth" not in self.data:
-            from cableid.io.robotfile import load_robot
-
-            path = self.task.input.truth
-            self.data["truth"] = None if path is None else load_robot(path)
-        return self.data["truth"]
+            kwargs["noise"] = Noise(**kwargs["noise"])
+        except (TypeError, ValueError) as err:
+            raise PipelineError(f"input {name!r}: simulate.noise: {err}") from None
+    truth = ctx.truth()
+    if truth is None:  # the spec requires one for a simulate input
+        raise PipelineError(f"input {name!r}: a simulate input needs a 'truth' robot")
+    run = synthetic_run(truth, trajectory=sim.trajectory,  # type: ignore[arg-type]
+                        duration=sim.duration, seed=ctx.task.seed, **kwargs)
+    enc = encoding or sim.encoding
+    ctx.log = write_run(ctx.path("log.mcap"), run, truth, encoding=enc)
+    ctx.add_artifact("log", ctx.log)
+    ctx.info["log"] = {"simulated": True, "encoding": enc, "duration_s": sim.duration,
+                       "trajectory": sim.trajectory}
 
 
-# -- the worker entry point -----------------------------------------------------------------
-def run_task(task: RunTask) -> RunResult:
-    """Execute every step of one run; never raises for a failing step.
+# -- identify -------------------------------------------------------------------------------
+def identify_step(ctx: RunContext, method: str = "auto", plot: bool = True,
+                  **options: Any) -> None:
+    """Read the log and identify the robot (anchors, length offsets, friction).
 
     Parameters
     ----------
-    task : RunTask
-
-    Returns
-    -------
-    RunResult
-        ``status == "ok"`` with the metrics, or ``status == "error"`` naming the step and the
-        exception; a failing run does not take the batch down.
+    method : str
+        Passed to :func:`cableid.identification.identify`.
+    plot : bool
+        Draw the convergence and residual plots (when the batch writes plots).
+    **options
+        Further keyword arguments of ``identify``.
     """
-    _headless_matplotlib()
-    ctx = RunContext(task=task, rng=np.random.default_rng(task.seed), log=task.log)
-    elapsed: dict[str, float] = {}
-    status, error, failed = "ok", None, None
-    for step in task.steps:
-        t = time.perf_counter()
+    from cableid.identification import identify
+    from cableid.io import read_run
+    from cableid.io.robotfile import save_robot
+
+    if ctx.log is None:
+        raise PipelineError(
+            f"run {ctx.task.name}: no log to identify from (add a 'simulate' step before "
+            "'identify' for a simulate input)"
+        )
+    robot = ctx.robot()
+    run = read_run(ctx.log, robot, ctx.task.input.topics)
+    res = identify(run, robot, method=method, **options)
+    cal = res.robot
+    ctx.data["run"] = run
+    ctx.data["calibrated"] = cal
+    truth = ctx.truth()
+
+    m = ctx.metrics
+    m["n_samples"] = float(sum(res.n_samples.values()))
+    for model, rms in res.residual_rms.items():  # kinematic [m], force [N], friction [N]
+        m[f"residual_rms.{model}"] = float(rms)
+    m["identification_success"] = 1.0 if res.success else 0.0
+    stds = [c.anchor_std for c in cal.cables if c.anchor_std is not None]
+    if stds:
+        m["anchor_std_max"] = float(np.max(stds))
+    ostd = [c.length_offset_std for c in cal.cables if c.length_offset_std is not None]
+    if ostd:
+        m["length_offset_std_max"] = float(np.max(ostd))
+    fstd = [s for c in cal.cables if c.friction is not None
+            for s in _friction_std(c.friction) if s is not None]
+    if fstd:
+        m["friction_std_max"] = float(np.max(fstd))
+    info: dict[str, Any] = {
+        "cables": list(cal.cable_names),
+        "anchors_nominal": robot.anchors, "anchors_calibrated": cal.anchors,
+        "anchor_std": [c.anchor_std for c in cal.cables],
+        "length_offsets_nominal": robot.length_offsets,
+        "length_offsets_calibrated": cal.length_offsets,
+        "length_offset_std": [c.length_offset_std for c in cal.cables],
+        "message": res.message,
+        "method": res.method,
+        "success": res.success,
+    }
+    if cal.has_friction:
+        info["friction_calibrated"] = {c.name: _friction_values(c.friction)
+                                       for c in cal.cables if c.friction is not None}
+    if truth is not None:
+        info["anchors_truth"] = truth.anchors
+        info["length_offsets_truth"] = truth.length_offsets
+        m["anchor_error_nominal"] = _max_distance(robot.anchors, truth.anchors)
+        m["anchor_error_calibrated"] = _max_distance(cal.anchors, truth.anchors)
+        if m["anchor_error_nominal"] > 0:
+            m["anchor_error_ratio"] = m["anchor_error_calibrated"] / m["anchor_error_nominal"]
+        m["length_offset_error"] = float(np.max(np.abs(cal.length_offsets
+                                                       - truth.length_offsets)))
+        if cal.has_friction and truth.has_friction:
+            err = [np.abs(c.friction.theta - t.friction.theta)
+                   for c, t in zip(cal.cables, truth.cables, strict=True)
+                   if c.friction is not None and t.friction is not None]
+            m["friction_error_max"] = float(np.max(err))
+            info["friction_truth"] = {c.name: _friction_values(c.friction)
+                                      for c in truth.cables if c.friction is not None}
+    ctx.info["identification"] = info
+    if ctx.task.outputs.robots:
+        ctx.add_artifact("calibrated_robot", save_robot(cal, ctx.path("calibrated.toml")))
+    if plot and ctx.plots:
+        _identification_plots(ctx, res, truth)
+
+
+def _friction_values(f: StribeckFriction) -> dict[str, float]:
+    return {k: float(getattr(f, k)) for k in FRICTION_IDENTIFIED}
+
+
+def _friction_std(f: StribeckFriction) -> list[float | None]:
+    return [getattr(f, f"{k}_std") for k in FRICTION_IDENTIFIED]
+
+
+def _identification_plots(ctx: RunContext, res: IdentificationResult,
+                          truth: Robot | None) -> None:
+    from cableid.identification.result import nominal_theta
+
+    hist = res.history
+    if hist is not None and len(hist.t) > 1:
+        ref = None if truth is None else nominal_theta(truth, hist.names)
+        if ref is not None and not np.all(np.isfinite(ref)):
+            ref = None
+        ctx.add_artifact("convergence", plots.convergence_plot(
+            ctx.path("convergence.png"), hist.theta, hist.names, ref, t=hist.t,
+            title=f"{ctx.task.name}: convergence"))
+    if res.residuals:
+        series = {}
+        for model, r in res.residuals.items():
+            r2 = np.asarray(r, dtype=float).reshape(len(r), -1)
+            unit = "m" if model == "kinematic" else "N"
+            series[f"{model} [{unit}]"] = (res.residual_t[model], r2,
+                                           _residual_labels(r2.shape[1], res.robot))
+        ctx.add_artifact("residuals", plots.residuals_plot(
+            ctx.path("residuals.png"), series, title=f"{ctx.task.name}: residuals"))
+
+
+def _residual_labels(m: int, robot: Robot) -> list[str]:
+    if m == robot.n_cables:
+        return list(robot.cable_names)
+    if m == robot.dimension:
+        return ["x", "y", "z"][:m]
+    return [f"r{j}" for j in range(m)]
+
+
+# -- validate -------------------------------------------------------------------------------
+_NOT_RESULTS = frozenset({"wall_time_s", "dt", "duration"})
+"""Summary keys that are settings or timings, not reproducible results."""
+_ERROR_KEYS = ("l2_error", "max_error_first_5s", "max_error_last_5s", "final_anchor_error")
+
+
+def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "none",
+                  duration: float = 20.0, target: list[float] | None = None,
+                  plot: bool = True, **options: Any) -> None:
+    """Closed-loop validation: the truth plant with the nominal and the calibrated model.
+
+    Runs :func:`cableid.simulation.validate_calibration` and records its results as metrics.
+
+    The controller (PID by default, which cannot adapt, so a model error shows as an offset)
+    believes first the nominal robot, then the calibrated one; both runs use the same plant,
+    set point, duration and seed (the run's). Summary metrics are recorded as ``nominal.*``,
+    ``calibrated.*`` and ``ratio.*`` (calibrated / nominal).
+
+    Parameters
+    ----------
+    controller, estimator : str
+        As for ``cableid simulate``.
+    duration : float
+        Simulated time [s].
+    target : list of float, optional
+        Set point [m] (default: the simulator's, thesis (6, -10) for planar robots).
+    **options
+        Further keyword arguments of :func:`cableid.simulation.simulate` (``dt``,
+        ``compensation``, ``friction_estimation``, ``start``, ``seed`` ...); a ``gains`` table
+        becomes :class:`cableid.simulation.controllers.Gains`.
+    """
+    from cableid.simulation.controllers import Gains
+    from cableid.simulation.validate import validate_calibration
+
+    truth = ctx.truth()
+    if truth is None:
+        raise PipelineError(
+            f"step 'validate' needs a 'truth' robot (the plant) in input {ctx.task.input.name!r}"
+        )
+    if "calibrated" not in ctx.data:
+        raise PipelineError("step 'validate' needs 'identify' before it")
+    kwargs = dict(options)
+    if isinstance(kwargs.get("gains"), dict):
         try:
-            fn = resolve_step(step.step)
-            fn(ctx, **task.input.params_for(step))
-        except CableidError as err:
-            status, error, failed = "error", f"{type(err).__name__}: {err}", step.step
-        except Exception as err:  # noqa: BLE001 - isolate the run, report what broke
-            where = traceback.extract_tb(err.__traceback__)[-1]
-            status, failed = "error", step.step
-            error = (f"{type(err).__name__}: {err} "
-                     f"(at {Path(where.filename).name}:{where.lineno})")
-        elapsed[step.step] = time.perf_counter() - t
-        if status != "ok":
-            break
-    if status == "ok":
-        try:
-            workspace_figure(ctx)
-        except Exception as err:  # noqa: BLE001 - a plot must not fail the run
-            ctx.info.setdefault("warnings", []).append(f"workspace plot: {err}")
-    return RunResult(
-        name=task.name, input=task.input.name, index=task.index, seed=task.seed,
-        status=status, error=error, failed_step=failed,
-        metrics={k: float(v) for k, v in ctx.metrics.items()},
-        info=_jsonable(ctx.info), artifacts=dict(ctx.artifacts), elapsed=elapsed,
-    )
+            kwargs["gains"] = Gains(**kwargs["gains"])
+        except TypeError as err:
+            raise PipelineError(f"step 'validate': gains: {err}") from None
+    if target is not None:
+        kwargs["target"] = np.asarray(target, dtype=float)
+    kwargs.setdefault("seed", ctx.task.seed)
+    val = validate_calibration(truth, ctx.robot(), ctx.data["calibrated"], controller,
+                               estimator, duration=duration, **kwargs)
+    summaries: dict[str, dict[str, Any]] = {}
+    traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    paths: dict[str, np.ndarray] = {}
+    for label, res in (("nominal", val.nominal), ("calibrated", val.calibrated)):
+        summary = {k: v for k, v in res.summary().items() if k != "wall_time_s"}
+        summaries[label] = summary
+        for k, v in summary.items():
+            if k not in _NOT_RESULTS and isinstance(v, int | float) and not isinstance(v, bool):
+                ctx.metrics[f"{label}.{k}"] = float(v)
+        traces[label] = (res.t, _error_norm(res))
+        paths[f"validation {label}"] = res.p
+    for k in _ERROR_KEYS:
+        a, b = ctx.metrics.get(f"nominal.{k}"), ctx.metrics.get(f"calibrated.{k}")
+        if a is not None and b is not None:
+            ctx.metrics[f"ratio.{k}"] = _ratio(b, a)
+    cal = summaries["calibrated"]
+    tmin, tmax = float(np.min(truth.tension_min)), float(np.max(truth.tension_max))
+    ctx.metrics["calibrated.tension_violation"] = max(
+        0.0, tmin - float(cal["tension_min"]), float(cal["tension_max"]) - tmax)
+    ctx.info["validation"] = {"controller": controller, "estimator": estimator,
+                              "duration_s": duration, "summaries": summaries}
+    ctx.data["validation_paths"] = paths
+    if plot and ctx.plots:
+        ctx.add_artifact("validation", plots.validation_plot(
+            ctx.path("validation.png"), traces,
+            title=f"{ctx.task.name}: {controller} on the truth plant, nominal vs calibrated model",
+        ))
 
 
-def _headless_matplotlib() -> None:
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, Path):
-        return str(value)
-    return value
+def _error_norm(res: SimulationResult) -> np.ndarray:
+    """``|p - p_d|`` [m] of a closed-loop run, (N,)."""
+    return np.asarray(np.linalg.norm(res.error, axis=-1))
 
 
-# -- registry -------------------------------------------------------------------------------
-def resolve_step(name: str) -> StepFunction:
-    """The function of a step name (built-in or ``"package.module:function"``).
-
-    Raises
-    ------
-    PipelineError
-        If the name is unknown or the function cannot be imported.
-    """
-    if name in STEPS:
-        return STEPS[name]
-    if ":" in name:
-        module, _, attr = name.partition(":")
-        try:
-            fn = getattr(importlib.import_module(module), attr)
-        except (ImportError, AttributeError) as err:
-            raise PipelineError(f"step {name!r} cannot be imported ({err})") from None
-        if not callable(fn):
-            raise PipelineError(f"step {name!r} is not a function")
-        return fn  # type: ignore[no-any-return]
-    raise PipelineError(
-        f"unknown step {name!r} (expected one of {sorted(STEPS)} or 'module:function')"
-    )
+def _ratio(num: float, den: float) -> float:
+    if den == 0:
+        return 1.0 if num == 0 else math.inf
+    return num / den
 
 
-_REAL_STEP_MODULES = ("cableid.io", "cableid.identification", "cableid.simulation",
-                      "cableid.simulation.synthetic", "cableid.model.workspace")
+# -- after the last step --------------------------------------------------------------------
+WORKSPACE_GRID = 90
+"""Grid points per axis of the wrench-feasible region behind a planar run's workspace plot."""
 
 
-def worker_modules(steps: Sequence[str], plots: bool) -> tuple[str, ...]:
-    """Modules a worker imports before its first run of these steps (its warm-up).
+def workspace_figure(ctx: RunContext) -> None:
+    """Workspace plot of the run: anchors before/after/truth, identification and validation
+    paths over the wrench-feasible workspace (drawn once all steps ran, from what they left
+    in the context)."""
+    if not ctx.plots or "calibrated" not in ctx.data:
+        return
+    from cableid.model.workspace import wrench_feasible_grid
 
-    The built-in science steps need the log reader, identification, simulator and workspace
-    modules, plots need matplotlib, and a ``"package.module:function"`` step its module.
-    """
-    mods = ["cableid.pipeline.steps"]
-    if any(s in ("simulate", "identify", "validate") for s in steps):
-        mods += _REAL_STEP_MODULES
-    mods += [s.partition(":")[0] for s in steps if ":" in s]
-    if plots:
-        mods.append("matplotlib.pyplot")
-    return tuple(dict.fromkeys(mods))
-
-
-def step_parameters(name: str) -> tuple[str, ...]:
-    """Keyword parameters a step accepts (for validating pipeline files)."""
-    sig = inspect.signature(resolve_step(name))
-    return tuple(p for p in list(sig.parameters)[1:])
-
-
-# -- toy steps (framework tests) ------------------------------------------------------------
-def toy_data(ctx: RunContext, n: int = 200, slope: float = 2.0, intercept: float = 1.0,
-             noise: float = 0.1) -> None:
-    """Draw ``y = intercept + slope * x + noise * N(0, 1)`` at ``n`` points ``x`` in [0, 1].
-
-    The input's ``params`` override the step's parameters, so that input groups differ.
-    """
-    p = {"n": n, "slope": slope, "intercept": intercept, "noise": noise}
-    p.update({k: v for k, v in ctx.params.items() if k in p})
-    x = np.linspace(0.0, 1.0, int(p["n"]))
-    y = p["intercept"] + p["slope"] * x + p["noise"] * ctx.rng.standard_normal(x.shape)
-    ctx.data["x"], ctx.data["y"] = x, y
-    ctx.info["toy_truth"] = {"slope": float(p["slope"]), "intercept": float(p["intercept"])}
+    calibrated: Robot = ctx.data["calibrated"]
+    anchors = {"nominal": ctx.robot().anchors, "calibrated": calibrated.anchors}
+    truth = ctx.truth()
+    if truth is not None:
+        anchors["truth"] = truth.anchors
+    paths: dict[str, np.ndarray] = {}
+    run = ctx.data.get("run")
+    if run is not None:
+        paths["logged run"] = run.pose[:: max(1, len(run.pose) // 3000)]
+    paths.update(ctx.data.get("validation_paths", {}))
+    robot = truth if truth is not None else calibrated
+    grid = None
+    if robot.dimension == 2:
+        lo, hi = robot.anchors.min(axis=0), robot.anchors.max(axis=0)
+        grid = wrench_feasible_grid(robot, np.linspace(lo[0], hi[0], WORKSPACE_GRID),
+                                    np.linspace(lo[1], hi[1], WORKSPACE_GRID),
+                                    label="wrench-feasible, truth" if truth is not None
+                                    else "wrench-feasible, calibrated")
+    ctx.add_artifact("workspace", plot_workspace(
+        grid, ctx.path("workspace.png"), anchors=anchors, paths=paths,
+        title=f"{ctx.task.name}: anchors and paths"))
 
 
-def toy_fit(ctx: RunContext, plot: bool = False) -> None:
-    """Least-squares line fit of ``toy_data``: metrics ``slope``, ``slope_std``, ``residual_rms``.
-
-    ``slope_std`` is the usual ``sqrt(s^2 (X^T X)^-1)`` with ``s^2 = RSS / (n - 2)``.
-    """
-    if "x" not in ctx.data:
-        raise PipelineError("step 'toy_fit' needs 'toy_data' before it")
-    x, y = ctx.data["x"], ctx.data["y"]
-    X = np.column_stack([np.ones_like(x), x])
-    theta, *_ = np.linalg.lstsq(X, y, rcond=None)
-    r = y - X @ theta
-    s2 = float(r @ r) / max(len(x) - 2, 1)
-    cov = s2 * np.linalg.inv(X.T @ X)
-    ctx.metrics.update({
-        "intercept": float(theta[0]), "slope": float(theta[1]),
-        "slope_std": float(np.sqrt(cov[1, 1])), "residual_rms": float(np.sqrt(np.mean(r * r))),
-    })
-    if plot and ctx.task.outputs.plots:
-        from cableid.pipeline import plots
-
-        path = ctx.out_dir / "residuals.png"
-        plots.residuals_plot(path, {"y": (x, r[:, None], ["y"])}, title=ctx.task.name,
-                             xlabel="x")
-        ctx.add_artifact("residuals", path)
-
-
-def toy_fail(ctx: RunContext, message: str = "toy failure requested") -> None:
-    """Raise :class:`~cableid.errors.SimulationError` when the input's ``params.fail`` is
-    true or the run name is in ``params.fail_runs``; otherwise do nothing."""
-    runs = ctx.params.get("fail_runs", [])
-    if ctx.params.get("fail", False) or ctx.task.name in runs:
-        raise SimulationError(f"{message} (run {ctx.task.name})")
-
-
-def toy_raise(ctx: RunContext) -> None:
-    """Raise a plain ``ZeroDivisionError`` (an unexpected bug) for the runs in
-    ``params.fail_runs``: the batch must report it like any other failure."""
-    if ctx.task.name in ctx.params.get("fail_runs", []):
-        _ = 1 / 0
-
-
-def toy_exit(ctx: RunContext) -> None:
-    """Kill the worker process (``os._exit``) for the runs in ``params.exit_runs``: a crash
-    no ``try`` can catch, as a segfault or the out-of-memory killer would be. In the main
-    process (serial executor) it raises instead, so it never ends the batch itself."""
-    import multiprocessing
-    import os
-
-    if ctx.task.name in ctx.params.get("exit_runs", []):
-        if multiprocessing.parent_process() is None:
-            raise SimulationError(f"toy_exit in the main process (run {ctx.task.name})")
-        os._exit(17)
-
-
-# -- real steps -----------------------------------------------------------------------------
-from cableid.pipeline._real import (  # noqa: E402
-    identify_step,
-    simulate_step,
-    validate_step,
-    workspace_figure,
-)
-
-STEPS: dict[str, StepFunction] = {
-    "simulate": simulate_step,
-    "identify": identify_step,
-    "validate": validate_step,
-    "toy_data": toy_data,
-    "toy_fit": toy_fit,
-    "toy_fail": toy_fail,
-    "toy_raise": toy_raise,
-    "toy_exit": toy_exit,
-}
-"""Built-in steps by name."""
-
-__all__ = [
-    "STEPS",
-    "RunContext",
-    "identify_step",
-    "resolve_step",
-    "run_task",
-    "simulate_step",
-    "step_parameters",
-    "toy_data",
-    "toy_exit",
-    "toy_fail",
-    "toy_fit",
-    "toy_raise",
-    "validate_step",
-    "worker_modules",
-]
+__all__ = ["WORKSPACE_GRID", "identify_step", "simulate_step", "validate_step",
+           "workspace_figure"]

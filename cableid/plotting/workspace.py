@@ -1,0 +1,128 @@
+"""The workspace figure: wrench-feasible regions, anchors and platform paths in the x-y plane.
+
+One figure for both uses: ``cableid workspace --plot`` (the regions of a robot for its actual
+anchors and their uncertainty bounds, thesis Figs. 4.7 and 4.12) and the batch report (the
+truth robot's region with the nominal, calibrated and true anchors and the logged and
+validation paths).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from cableid.model.workspace import WorkspaceGrid, WorkspaceSet
+from cableid.plotting import COLOURS, figure, save
+
+REGION_STYLES: dict[str, tuple[object, str]] = {
+    "actual": ("solid", "tab:blue"),
+    "lower": ("dotted", "tab:green"),
+    "upper": ("dashed", "tab:red"),
+    "robust": ("dashdot", "black"),
+    "homogeneous": ((0, (1, 3, 5, 3)), "tab:purple"),
+}
+"""Line style and colour of each region's boundary (others: solid grey)."""
+
+_ANCHOR_MARKERS = {"nominal": "x", "calibrated": "+", "truth": "o"}
+
+
+def plot_workspace(
+    workspaces: WorkspaceSet | WorkspaceGrid | None,
+    path: str | Path,
+    *,
+    anchors: Mapping[str, np.ndarray] | None = None,
+    paths: Mapping[str, np.ndarray] | None = None,
+    z: float | None = None,
+    title: str | None = None,
+) -> Path:
+    """Write a PNG of the workspace(s), anchors and paths (x-y plane, metres).
+
+    The first region is shaded; every region's boundary is drawn in its style of
+    :data:`REGION_STYLES` (lower dotted, upper dashed, robust dash-dot ...) and its area (or
+    volume) is in the legend.
+
+    Parameters
+    ----------
+    workspaces : WorkspaceSet or WorkspaceGrid or None
+        The regions to draw; for a spatial robot the slice at height ``z`` [m] (default: the
+        grid's middle). ``None`` draws anchors and paths only.
+    path : path
+        PNG to write (atomically).
+    anchors : mapping of label to ndarray, shape (n, d), optional
+        Anchor sets [m] (``"nominal"``, ``"calibrated"``, ``"truth"`` have their own markers
+        and colours); default: the workspace's anchors, numbered.
+    paths : mapping of label to ndarray, shape (N, d), optional
+        Platform positions [m]; spatial ones are projected on x-y.
+    title : str, optional
+    """
+    regions: dict[str, WorkspaceGrid] = {}
+    name = ""
+    if isinstance(workspaces, WorkspaceGrid):
+        regions = {workspaces.label: workspaces}
+    elif isinstance(workspaces, WorkspaceSet):
+        regions, name = dict(workspaces.regions), workspaces.robot.name
+    numbered = None
+    if anchors is None and regions:
+        numbered = next(iter(regions.values())).anchors
+    plt, fig, axes = figure(size=(6.4, 6.4))
+    ax = axes[0, 0]
+    k = None
+    box: list[np.ndarray] = []
+    for n, (label, grid) in enumerate(regions.items()):
+        xs, ys = grid.axes[0], grid.axes[1]
+        box += [np.array([xs[0], ys[0]]), np.array([xs[-1], ys[-1]])]
+        if grid.dimension == 3 and k is None:
+            zs = grid.axes[2]
+            k = int(np.argmin(np.abs(zs - (0.5 * (zs[0] + zs[-1]) if z is None else z))))
+        m = (grid.mask if k is None else grid.mask[:, :, k]).T.astype(float)
+        linestyle, color = REGION_STYLES.get(label, ("solid", "0.5"))
+        if n == 0:
+            ax.contourf(xs, ys, m, levels=[0.5, 1.5], colors=["#9ecae1"], alpha=0.6)
+        if np.any(m) and not np.all(m):
+            ax.contour(xs, ys, m, levels=[0.5], linewidths=1.4, linestyles=[linestyle],
+                       colors=color)
+        unit = "m^2" if grid.dimension == 2 else "m^3"
+        ax.plot([], [], color=color, linestyle=linestyle,  # the legend entry
+                label=f"{label} ({grid.measure:.3g} {unit})")
+    if numbered is not None:
+        ax.plot(numbered[:, 0], numbered[:, 1], "k^", ms=7, label="anchors")
+        for i, (x, y) in enumerate(numbered[:, :2]):
+            ax.annotate(f"a{i + 1}", (x, y), textcoords="offset points", xytext=(4, 4))
+        box.append(numbered[:, :2])
+    for label, a in (anchors or {}).items():
+        a = np.asarray(a, dtype=float)
+        hollow = label == "truth"
+        ax.scatter(a[:, 0], a[:, 1], marker=_ANCHOR_MARKERS.get(label, "s"), s=60,
+                   facecolors="none" if hollow else None,
+                   c=None if hollow else COLOURS.get(label),
+                   edgecolors="black" if hollow else None, label=f"anchors {label}")
+        box.append(a[:, :2])
+    if anchors:
+        outline = np.asarray(anchors.get("truth", next(iter(anchors.values()))), dtype=float)
+        closed = np.vstack([outline, outline[:1]])
+        ax.plot(closed[:, 0], closed[:, 1], color="0.7", lw=0.8)
+    for label, p in (paths or {}).items():
+        p = np.asarray(p, dtype=float)
+        ax.plot(p[:, 0], p[:, 1], lw=0.8, label=label, color=COLOURS.get(label.split()[-1]))
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+    if box:
+        pts = np.vstack([np.atleast_2d(b) for b in box])
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        pad = 0.05 * max(float(np.max(hi - lo)), 1e-3)
+        ax.set_xlim(lo[0] - pad, hi[0] + pad)
+        ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    if title is None:
+        title = f"{name} wrench-feasible workspace" if name else "wrench-feasible workspace"
+        if k is not None:
+            title += f" (z = {next(iter(regions.values())).axes[2][k]:.3g} m)"
+    ax.set_title(title)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, fontsize=8, frameon=False)
+    return save(plt, fig, path)
+
+
+__all__ = ["REGION_STYLES", "plot_workspace"]
