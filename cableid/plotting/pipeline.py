@@ -14,6 +14,10 @@ import numpy as np
 
 from cableid.plotting import COLOURS, figure, save
 
+MAX_POINTS = 4000
+"""Samples per line a trace is thinned to at most (a 40 s closed-loop run has 40 001): it looks
+the same and draws several times faster."""
+
 
 def parameter_unit(name: str) -> str:
     """SI unit of an identified parameter from its name (``"c1.anchor_x"`` -> ``"m"``)."""
@@ -84,7 +88,7 @@ def residuals_plot(path: str | Path,
     for row, (model, (x, r, labels)) in enumerate(series.items()):
         x = np.asarray(x, dtype=float)
         r = np.asarray(r, dtype=float).reshape(len(x), -1)
-        step = max(1, len(x) // 5000)
+        step = max(1, -(-len(x) // MAX_POINTS))   # ceil: at most MAX_POINTS
         for j in range(r.shape[1]):
             lab = labels[j] if j < len(labels) else f"r{j}"
             ax[row, 0].plot(x[::step], r[::step, j], lw=0.5, label=lab)
@@ -111,10 +115,13 @@ def validation_plot(path: str | Path, traces: Mapping[str, tuple[np.ndarray, np.
     path : path
         PNG to write.
     traces : mapping of label to (t (N,) [s], error (N,) [m])
+        Drawn at most :data:`MAX_POINTS` samples each (every k-th).
     """
     plt, fig, ax = figure(1, 2, (9.0, 3.6))
     for label, (t, e) in traces.items():
         c = COLOURS.get(label)
+        k = max(1, -(-len(t) // MAX_POINTS))
+        t, e = np.asarray(t)[::k], np.asarray(e)[::k]
         ax[0, 0].plot(t, e, lw=1, label=label, color=c)
         ax[0, 1].semilogy(t, np.maximum(e, 1e-6), lw=1, label=label, color=c)
     ax[0, 0].set_ylabel("|p - p_d| [m]")
@@ -154,5 +161,5 @@ def batch_plot(path: str | Path, runs: Sequence[str], before: Sequence[float],
     return save(plt, fig, path)
 
 
-__all__ = ["batch_plot", "convergence_plot", "parameter_unit", "residuals_plot",
+__all__ = ["MAX_POINTS", "batch_plot", "convergence_plot", "parameter_unit", "residuals_plot",
            "validation_plot"]

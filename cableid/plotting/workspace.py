@@ -25,6 +25,9 @@ REGION_STYLES: dict[str, tuple[object, str]] = {
 }
 """Line style and colour of each region's boundary (others: solid grey)."""
 
+MAX_PATH_POINTS = 4000
+"""Samples a path is thinned to at most (every k-th); a 40 s closed-loop run has 40 001."""
+
 _ANCHOR_MARKERS = {"nominal": "x", "calibrated": "+", "truth": "o"}
 
 
@@ -54,7 +57,8 @@ def plot_workspace(
         Anchor sets [m] (``"nominal"``, ``"calibrated"``, ``"truth"`` have their own markers
         and colours); default: the workspace's anchors, numbered.
     paths : mapping of label to ndarray, shape (N, d), optional
-        Platform positions [m]; spatial ones are projected on x-y.
+        Platform positions [m]; spatial ones are projected on x-y; drawn at most
+        :data:`MAX_PATH_POINTS` samples each.
     title : str, optional
     """
     regions: dict[str, WorkspaceGrid] = {}
@@ -105,6 +109,7 @@ def plot_workspace(
         ax.plot(closed[:, 0], closed[:, 1], color="0.7", lw=0.8)
     for label, p in (paths or {}).items():
         p = np.asarray(p, dtype=float)
+        p = p[:: max(1, -(-len(p) // MAX_PATH_POINTS))]
         ax.plot(p[:, 0], p[:, 1], lw=0.8, label=label, color=COLOURS.get(label.split()[-1]))
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x [m]")
@@ -125,4 +130,4 @@ def plot_workspace(
     return save(plt, fig, path)
 
 
-__all__ = ["REGION_STYLES", "plot_workspace"]
+__all__ = ["MAX_PATH_POINTS", "REGION_STYLES", "plot_workspace"]
