@@ -15,7 +15,7 @@ import numpy as np
 
 from cableid.errors import PipelineError, SimulationError
 from cableid.pipeline.context import RunContext
-from cableid.plotting.pipeline import residuals_plot
+from cableid.plotting.identification import residuals_plot
 
 
 def toy_data(ctx: RunContext, n: int = 200, slope: float = 2.0, intercept: float = 1.0,
@@ -50,8 +50,8 @@ def toy_fit(ctx: RunContext, plot: bool = False) -> None:
         "slope_std": float(np.sqrt(cov[1, 1])), "residual_rms": float(np.sqrt(np.mean(r * r))),
     })
     if plot and ctx.plots:
-        path = residuals_plot(ctx.path("residuals.png"), {"y [1]": (x, r[:, None], ["y"])},
-                              title=ctx.task.name, xlabel="x [1]")
+        path = residuals_plot(ctx.path("residuals.png"), {"y": r[:, None]}, {"y": x},
+                              units={"y": "1"})
         ctx.add_artifact("residuals", path)
 
 

@@ -7,10 +7,10 @@ the shortest run. The order changes no result: every run is a pure function of i
 the results are reported in pipeline order.
 
 The cost of a run is estimated from what is known before it runs: how much data it identifies
-from (the log's size, or the simulated duration), how many cables the robot has and whether it
-has friction, and how long the closed-loop validation simulates. Only the ranking matters; the
-weights are per-second costs measured on the benchmark's runs (``benchmarks/bench_pipeline.py``),
-rounded.
+from (the log's duration from its MCAP summary, or the simulated duration), how many cables the
+robot has and whether it has friction, and how long the closed-loop validation simulates. Only
+the ranking matters; the weights are per-second costs measured on the benchmark's runs
+(``benchmarks/bench_pipeline.py``), rounded.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from cableid.errors import CableidError
+from cableid.io.reader import log_duration
 from cableid.io.robotfile import load_robot
 from cableid.pipeline.spec import RunTask
 
@@ -30,7 +31,8 @@ FRICTION_FACTOR = 1.3
 VALIDATE_S_PER_CABLE_SECOND = 0.008
 """CPU seconds of the two closed-loop validation runs per simulated second and per cable."""
 LOG_BYTES_PER_SECOND = 22_000.0
-"""Size of one second of a bundled log (both encodings, 100-200 Hz streams)."""
+"""Size of one second of a bundled log (both encodings, 100-200 Hz streams), for a log whose
+summary has no statistics."""
 
 
 @functools.lru_cache(maxsize=64)
@@ -45,12 +47,19 @@ def _robot_shape(path: Path | None) -> tuple[int, bool]:
     return robot.n_cables, robot.has_friction
 
 
+@functools.lru_cache(maxsize=256)
+def _log_seconds(path: Path) -> float:
+    """Duration [s] of a log from its summary (its size / rate without statistics)."""
+    try:
+        duration = log_duration(path)
+        return duration if duration is not None else path.stat().st_size / LOG_BYTES_PER_SECOND
+    except (CableidError, OSError):  # an estimate only; the run will report the bad log
+        return 0.0
+
+
 def _data_seconds(task: RunTask) -> float:
     if task.log is not None:
-        try:
-            return task.log.stat().st_size / LOG_BYTES_PER_SECOND
-        except OSError:  # an estimate only; the run will report the missing log
-            return 0.0
+        return _log_seconds(task.log)
     sim = task.input.simulate
     return 0.0 if sim is None else sim.duration
 

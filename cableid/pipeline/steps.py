@@ -34,6 +34,7 @@ from cableid.errors import PipelineError
 from cableid.model.robot import FRICTION_IDENTIFIED, Robot, StribeckFriction
 from cableid.pipeline.context import RunContext
 from cableid.plotting import pipeline as plots
+from cableid.plotting.identification import residuals_plot
 from cableid.plotting.workspace import plot_workspace
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -182,24 +183,10 @@ def _identification_plots(ctx: RunContext, res: IdentificationResult,
             ref = None
         ctx.add_artifact("convergence", plots.convergence_plot(
             ctx.path("convergence.png"), hist.theta, hist.names, ref, t=hist.t,
-            title=f"{ctx.task.name}: convergence"))
+            units=hist.units, title=f"{ctx.task.name}: convergence"))
     if res.residuals:
-        series = {}
-        for model, r in res.residuals.items():
-            r2 = np.asarray(r, dtype=float).reshape(len(r), -1)
-            unit = "m" if model == "kinematic" else "N"
-            series[f"{model} [{unit}]"] = (res.residual_t[model], r2,
-                                           _residual_labels(r2.shape[1], res.robot))
-        ctx.add_artifact("residuals", plots.residuals_plot(
-            ctx.path("residuals.png"), series, title=f"{ctx.task.name}: residuals"))
-
-
-def _residual_labels(m: int, robot: Robot) -> list[str]:
-    if m == robot.n_cables:
-        return list(robot.cable_names)
-    if m == robot.dimension:
-        return ["x", "y", "z"][:m]
-    return [f"r{j}" for j in range(m)]
+        ctx.add_artifact("residuals", residuals_plot(
+            ctx.path("residuals.png"), res.residuals, res.residual_t))
 
 
 # -- validate -------------------------------------------------------------------------------

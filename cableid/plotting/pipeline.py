@@ -1,5 +1,7 @@
-"""Figures of the batch reports: per run convergence, residuals and closed-loop validation; per
-batch the before/after bars. (The run's workspace figure is :mod:`cableid.plotting.workspace`.)
+"""Figures of the batch reports: per run convergence against the truth and closed-loop
+validation; per batch the before/after bars. (A run's residuals are
+:func:`cableid.plotting.identification.residuals_plot`, its workspace figure
+:mod:`cableid.plotting.workspace`.)
 
 Each function takes plain arrays, draws one figure through :func:`cableid.plotting.figure`,
 writes it with :func:`cableid.plotting.save` and returns the path.
@@ -19,20 +21,14 @@ MAX_POINTS = 4000
 the same and draws several times faster."""
 
 
-def parameter_unit(name: str) -> str:
-    """SI unit of an identified parameter from its name (``"c1.anchor_x"`` -> ``"m"``)."""
-    key = name.rpartition(".")[2]
-    if key.startswith("anchor_") or key == "length_offset":
-        return "m"
-    if key == "viscous":
-        return "N s/m"
-    return "N"
-
-
 def convergence_plot(path: str | Path, history: np.ndarray, names: Sequence[str],
                      reference: np.ndarray | None = None, *, t: np.ndarray | None = None,
-                     title: str = "") -> Path:
-    """Estimate history of an identification, as error against a reference; one panel per unit.
+                     units: Sequence[str] = (), title: str = "") -> Path:
+    """Estimate history of an identification as the error against a reference (the truth
+    robot's values in a batch), on a log scale; one panel per unit.
+
+    (:func:`cableid.plotting.identification.history_plot` draws the same history against its
+    final value with the +-2 sigma band, one panel per parameter.)
 
     Parameters
     ----------
@@ -46,63 +42,29 @@ def convergence_plot(path: str | Path, history: np.ndarray, names: Sequence[str]
         Values to subtract (truth when known, otherwise the final estimate).
     t : ndarray, shape (K,), optional
         Times of the estimates [s] (default: update index).
+    units : sequence of str, length P, optional
+        Unit of each parameter (``History.units``); without them one panel, unlabelled.
     """
     h = np.asarray(history, dtype=float)
     ref = h[-1] if reference is None else np.asarray(reference, dtype=float)
     labels = [names[j] if j < len(names) else f"p{j}" for j in range(h.shape[1])]
-    units = list(dict.fromkeys(parameter_unit(n) for n in labels))
-    plt, fig, axes = figure(len(units), 1, (7.5, 3.2 * len(units)))
+    unit_of = list(units) if len(units) == h.shape[1] else [""] * h.shape[1]
+    panels = list(dict.fromkeys(unit_of))
+    plt, fig, axes = figure(len(panels), 1, (7.5, 3.2 * len(panels)))
     x = np.arange(h.shape[0]) if t is None else np.asarray(t, dtype=float)
     err = np.abs(h - ref)
     against = "final" if reference is None else "truth"
-    for row, unit in enumerate(units):
+    for row, unit in enumerate(panels):
         ax = axes[row, 0]
-        cols = [j for j, n in enumerate(labels) if parameter_unit(n) == unit]
+        cols = [j for j in range(h.shape[1]) if unit_of[j] == unit]
         for j in cols:
             ax.semilogy(x, np.maximum(err[:, j], 1e-7), lw=1, label=labels[j])
-        ax.set_ylabel(f"|estimate - {against}| [{unit}]")
+        ax.set_ylabel(f"|estimate - {against}|" + (f" [{unit}]" if unit else ""))
         ax.grid(True, which="both", alpha=0.3)
         if len(cols) <= 16:
             ax.legend(fontsize=6, ncols=2)
     axes[-1, 0].set_xlabel("update" if t is None else "data used up to t [s]")
     axes[0, 0].set_title(title or "convergence")
-    return save(plt, fig, path)
-
-
-def residuals_plot(path: str | Path,
-                   series: Mapping[str, tuple[np.ndarray, np.ndarray, Sequence[str]]], *,
-                   title: str = "", xlabel: str = "t [s]") -> Path:
-    """Residual traces and their histograms, one row per model.
-
-    Parameters
-    ----------
-    path : path
-        PNG to write.
-    series : mapping of label to (x (N,), residuals (N, m), labels (m,))
-        The label names the model and its unit, e.g. ``"kinematic [m]"``.
-    xlabel : str
-        Label of the traces' x axis, with its unit.
-    """
-    rows = max(len(series), 1)
-    plt, fig, ax = figure(rows, 2, (9.0, 2.8 * rows))
-    for row, (model, (x, r, labels)) in enumerate(series.items()):
-        x = np.asarray(x, dtype=float)
-        r = np.asarray(r, dtype=float).reshape(len(x), -1)
-        step = max(1, -(-len(x) // MAX_POINTS))   # ceil: at most MAX_POINTS
-        for j in range(r.shape[1]):
-            lab = labels[j] if j < len(labels) else f"r{j}"
-            ax[row, 0].plot(x[::step], r[::step, j], lw=0.5, label=lab)
-            finite = r[:, j][np.isfinite(r[:, j])]
-            ax[row, 1].hist(finite, bins=60, histtype="step", label=lab)
-        ax[row, 0].set_ylabel(f"residual, {model}")
-        ax[row, 1].set_xlabel(f"residual, {model}")
-        ax[row, 1].set_ylabel("samples")
-        for a in ax[row]:
-            a.grid(True, alpha=0.3)
-        if r.shape[1] <= 8:
-            ax[row, 1].legend(fontsize=6)
-    ax[rows - 1, 0].set_xlabel(xlabel)
-    fig.suptitle(title or "residuals")
     return save(plt, fig, path)
 
 
@@ -161,5 +123,4 @@ def batch_plot(path: str | Path, runs: Sequence[str], before: Sequence[float],
     return save(plt, fig, path)
 
 
-__all__ = ["MAX_POINTS", "batch_plot", "convergence_plot", "parameter_unit", "residuals_plot",
-           "validation_plot"]
+__all__ = ["MAX_POINTS", "batch_plot", "convergence_plot", "validation_plot"]
