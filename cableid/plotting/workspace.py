@@ -70,7 +70,7 @@ def plot_workspace(
     numbered = None
     if anchors is None and regions:
         numbered = next(iter(regions.values())).anchors
-    plt, fig, axes = figure(size=(6.4, 6.4))
+    plt, fig, axes = figure(size=(6.4, 7.2))
     ax = axes[0, 0]
     k = None
     box: list[np.ndarray] = []
@@ -126,7 +126,7 @@ def plot_workspace(
         if k is not None:
             title += f" (z = {next(iter(regions.values())).axes[2][k]:.3g} m)"
     ax.set_title(title)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, fontsize=8, frameon=False)
+    fig.legend(loc="outside lower center", ncols=2, fontsize=8, frameon=False)
     return save(plt, fig, path)
 
 
