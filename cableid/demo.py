@@ -56,11 +56,18 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     from cableid.errors import CableidError
-    from cableid.pipeline import run_batch
+    from cableid.pipeline import load_pipeline, run_batch
 
     out = args.out / "demo"
     try:
-        batch = run_batch(args.pipeline, out, executor=args.executor, workers=args.workers,
+        spec = load_pipeline(args.pipeline)
+        if any(s.step == "validate" for s in spec.steps):
+            from cableid.simulation import warm_up
+
+            # compile the closed-loop simulator here, once and announced (first use: about a
+            # minute), rather than silently in every worker at the same time
+            warm_up(progress=not args.quiet)
+        batch = run_batch(spec, out, executor=args.executor, workers=args.workers,
                           progress=not args.quiet)
     except CableidError as err:
         sys.stderr.write(f"cableid.demo: error: {err}\n")

@@ -50,7 +50,7 @@ def resolve_step(name: str) -> StepFunction:
             raise PipelineError(f"step {name!r} cannot be imported ({err})") from None
         if not callable(fn):
             raise PipelineError(f"step {name!r} is not a function")
-        return fn  # type: ignore[no-any-return]
+        return fn
     raise PipelineError(
         f"unknown step {name!r} (expected one of {sorted(STEPS)} or 'module:function')"
     )

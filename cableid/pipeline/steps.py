@@ -58,7 +58,8 @@ def simulate_step(ctx: RunContext, encoding: str | None = None) -> None:
     if sim is None:
         return
     from cableid.io import write_run
-    from cableid.simulation.synthetic import Noise, synthetic_run
+    from cableid.simulation.sensors import SensorNoise
+    from cableid.simulation.synthetic import synthetic_run
 
     name = ctx.task.input.name
     kwargs: dict[str, Any] = dict(sim.extra)
@@ -66,13 +67,13 @@ def simulate_step(ctx: RunContext, encoding: str | None = None) -> None:
         if not isinstance(kwargs["noise"], dict):
             raise PipelineError(f"input {name!r}: simulate.noise must be a table")
         try:
-            kwargs["noise"] = Noise(**kwargs["noise"])
+            kwargs["noise"] = SensorNoise(**kwargs["noise"])
         except (TypeError, ValueError) as err:
             raise PipelineError(f"input {name!r}: simulate.noise: {err}") from None
     truth = ctx.truth()
     if truth is None:  # the spec requires one for a simulate input
         raise PipelineError(f"input {name!r}: a simulate input needs a 'truth' robot")
-    run = synthetic_run(truth, trajectory=sim.trajectory,  # type: ignore[arg-type]
+    run = synthetic_run(truth, trajectory=sim.trajectory,
                         duration=sim.duration, seed=ctx.task.seed, **kwargs)
     enc = encoding or sim.encoding
     ctx.log = write_run(ctx.path("log.mcap"), run, truth, encoding=enc)
@@ -200,7 +201,7 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
                   plot: bool = True, **options: Any) -> None:
     """Closed-loop validation: the truth plant with the nominal and the calibrated model.
 
-    Runs :func:`cableid.simulation.validate_calibration` and records its results as metrics.
+    Runs :func:`cableid.simulation.validate` and records its results as metrics.
 
     The controller (PID by default, which cannot adapt, so a model error shows as an offset)
     believes first the nominal robot, then the calibrated one; both runs use the same plant,
@@ -221,7 +222,7 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
         becomes :class:`cableid.simulation.controllers.Gains`.
     """
     from cableid.simulation.controllers import Gains
-    from cableid.simulation.validate import validate_calibration
+    from cableid.simulation.validate import validate
 
     truth = ctx.truth()
     if truth is None:
@@ -239,13 +240,13 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
     if target is not None:
         kwargs["target"] = np.asarray(target, dtype=float)
     kwargs.setdefault("seed", ctx.task.seed)
-    val = validate_calibration(truth, ctx.robot(), ctx.data["calibrated"], controller,
-                               estimator, duration=duration, **kwargs)
+    val = validate(truth, ctx.robot(), ctx.data["calibrated"], controller=controller,
+                   estimator=estimator, duration=duration, **kwargs)
     summaries: dict[str, dict[str, Any]] = {}
     traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     paths: dict[str, np.ndarray] = {}
     for label, res in (("nominal", val.nominal), ("calibrated", val.calibrated)):
-        summary = {k: v for k, v in res.summary().items() if k != "wall_time_s"}
+        summary = {k: v for k, v in res.summary.items() if k != "wall_time_s"}
         summaries[label] = summary
         for k, v in summary.items():
             if k not in _NOT_RESULTS and isinstance(v, int | float) and not isinstance(v, bool):
