@@ -49,6 +49,9 @@ if TYPE_CHECKING:
     from cableid.identification.friction import LoadCellFriction
     from cableid.identification.result import Estimate, IdentificationResult
 
+MIN_POSE_SAMPLES = 8
+"""A run with fewer pose samples is self-calibrated, those poses taken as known."""
+
 Progress = bool | Callable[[str], None]
 PathLike = str | os.PathLike[str]
 
@@ -121,6 +124,13 @@ def identify(
     say = progress_printer(progress)
     run, log_name = _read(log_or_run, nominal, topics, progress is True, log_name)
     check_run(run, nominal)
+    if method == "selfcal" or run.pose_t.size < MIN_POSE_SAMPLES:
+        # CONTRACT "Self-calibration": no pose stream -> the poses are unknowns (#14); a few
+        # poses (too few for a pose-based fit: home, hand-measured ones) are known poses
+        from cableid.identification.selfcal.result import identify_selfcal
+
+        return identify_selfcal(run, nominal, method=method, log_name=log_name,
+                                max_std=max_std, say=say)
     say("aligning streams")
     data = align(run)
     plan = plan_for(method, data, nominal)
@@ -279,6 +289,8 @@ def _block_summaries(est: Estimate, data: AlignedData
     noise: dict[str, float] = {"pose_m": float(data.smooth.noise)}
     info: dict[str, Any] = {"camera_glitches": int(data.smooth.outlier.sum())}
     for b in est.blocks:
+        if b.name == "prior":  # not a measurement model
+            continue
         residuals[b.name] = b.raw(est.theta)
         residual_t[b.name] = b.t[b.keep]
         rms[b.name] = b.rms(est.theta)
@@ -308,6 +320,10 @@ def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
     if "offsets" in layout:
         calibrated = calibrated.with_length_offsets(layout.get(theta, "offsets"),
                                                     layout.get(std, "offsets"))
+    if "spool_radius" in layout or "spool_buildup" in layout:  # spools identified (#14)
+        from cableid.identification.selfcal.result import spools_with
+
+        calibrated = calibrated.with_spools(spools_with(calibrated, layout, theta, std))
     residuals, residual_t, rms, n_samples, noise, info = _block_summaries(est, data)
     frictions = [c.friction for c in nominal.cables]
     names, units, theta_all, cov_all = layout.names, layout.units, theta, cov

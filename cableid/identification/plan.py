@@ -41,14 +41,18 @@ from typing import TYPE_CHECKING, Literal
 
 from cableid.errors import IdentificationError, MethodError
 from cableid.identification.layout import Layout
+from cableid.identification.priors import has_priors, sensor_groups
 from cableid.model.robot import Robot
 
 if TYPE_CHECKING:
     from cableid.identification.data import AlignedData
 
-METHODS = ("auto", "kinematic", "force", "joint", "dynamics", "rls", "gradient", "kalman", "ukf")
+METHODS = ("auto", "kinematic", "force", "joint", "dynamics", "rls", "gradient", "kalman", "ukf",
+           "selfcal")
 """Estimators of ``--method``: ``auto`` fuses everything the run carries; ``dynamics`` is the
-kinematic fit plus friction from the dynamics (commands without load cells)."""
+kinematic fit plus friction from the dynamics (commands without load cells); ``selfcal``
+calibrates from the cable lengths alone, the poses unknown (what ``auto`` does on a log without
+a pose stream; :mod:`cableid.identification.selfcal`)."""
 
 OFFLINE = ("kinematic", "force", "joint")
 """Estimators of the offline (nonlinear least-squares) fit."""
@@ -140,7 +144,8 @@ class FitPlan:
     def staged(self) -> bool:
         """Offline with the kinematic block and others: lengths first, then the other blocks
         weighted by their noise and agreement with it, then all together."""
-        return not self.recursive and self.blocks[0] == "kinematic" and len(self.blocks) > 1
+        data = [b for b in self.blocks if b != "prior"]
+        return not self.recursive and data[0] == "kinematic" and len(data) > 1
 
 
 def check_method(method: str) -> str:
@@ -168,6 +173,10 @@ def _estimator(method: str, carries: Carries) -> str:
         if tension:
             return "force"
         raise IdentificationError("the run has neither encoder lengths nor tensions to identify")
+    if method == "selfcal":  # carried out by cableid.identification.selfcal (no pose needed)
+        if not lengths:
+            raise MethodError("method 'selfcal' needs encoder lengths; the run has none")
+        return "selfcal"
     if method in ("kinematic", "joint", "ukf") and not lengths:
         raise MethodError(f"method {method!r} needs encoder lengths; the run has none")
     if method in ("force", "joint") and not tension:
@@ -200,7 +209,7 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
             blocks=("kinematic",) if on_lengths else ("force",),
             layout=Layout(names, d, ("anchors", "offsets") if on_lengths else ("anchors",)),
             friction="none", starts=("nominal",), fusion="all")
-    kinematic = estimator in ("kinematic", "joint")
+    kinematic = estimator in ("kinematic", "joint", "selfcal")
     force = estimator in ("force", "joint")
     friction: Friction = "none"
     if robot.has_friction and carries.command:
@@ -214,6 +223,9 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
         ("dynamics",) if friction == "dynamics" else ())
     groups = ("anchors",) + (("offsets",) if kinematic else ()) + (
         ("friction",) if friction == "dynamics" else ())
+    if kinematic:  # spools identified and the nominal file's priors (#14)
+        groups += sensor_groups(robot)
+        blocks += ("prior",) if has_priors(robot) else ()
     starts: tuple[Start, ...] = ("nominal", "squared_lengths") if kinematic else (
         ("nominal", "force_balance"))
     return FitPlan(
@@ -236,6 +248,7 @@ _DESCRIPTIONS = {
     "gradient": "normalised gradient law",
     "kalman": "Kalman filter on random-walk parameters",
     "ukf": "unscented Kalman filter on the kinematic model",
+    "selfcal": "self-calibration: cable lengths alone, platform poses as unknowns",
 }
 
 
