@@ -61,12 +61,6 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out / "demo"
     try:
         spec = load_pipeline(args.pipeline)
-        if any(s.step == "validate" for s in spec.steps):
-            from cableid.simulation import warm_up
-
-            # compile the closed-loop simulator here, once and announced (first use: about a
-            # minute), rather than silently in every worker at the same time
-            warm_up(progress=not args.quiet)
         batch = run_batch(spec, out, executor=args.executor, workers=args.workers,
                           progress=not args.quiet)
     except CableidError as err:

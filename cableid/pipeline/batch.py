@@ -75,6 +75,13 @@ def run_batch(
         raise PipelineError(f"output directory {out_dir} exists and is not a directory")
     tasks = expand_runs(spec, out_dir)
     order = longest_first(tasks)
+    if ex.name != "serial" and len(tasks) > 1 and any(s.step == "validate" for s in spec.steps):
+        from cableid.simulation import warm_up
+
+        # compile the closed-loop simulator here, once and announced when progress is shown
+        # (first use after an install: about a minute; later a cache load of ~1 s), rather
+        # than silently in every worker at the same time
+        warm_up(progress=progress)
     clock.mark("prepare")
     t0, started = time.perf_counter(), time.time()
     results: list[RunResult | None] = [None] * len(tasks)
