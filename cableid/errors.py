@@ -64,6 +64,21 @@ class LengthPoseMismatchError(NotIdentifiableError):
     or the frame of the log are not what the topic map says (``[units]``, ``[pose]``)."""
 
 
+class TooFewPosesError(NotIdentifiableError):
+    """A self-calibration log has too few samples or distinct poses for its unknowns (the
+    message says how many more are needed)."""
+
+
+class CsvFormatError(CableidError, ValueError):
+    """A CSV file of samples (``cableid log import``) has missing or unknown columns, values
+    that are not numbers, or cables that are not the robot's."""
+
+
+class DesignError(CableidError, ValueError):
+    """A calibration run cannot be designed (``cableid plan``): invalid options, or no
+    wrench-feasible pose in the workspace."""
+
+
 class InfeasibleTensionError(CableidError, ValueError):
     """No tension vector within the bounds produces the requested wrench."""
 
@@ -118,6 +133,8 @@ __all__ = [
     "CableidError",
     "CdrError",
     "ControllerError",
+    "CsvFormatError",
+    "DesignError",
     "EstimatorInputError",
     "FrictionModelError",
     "GateFailedError",
@@ -137,6 +154,7 @@ __all__ = [
     "SimulationError",
     "SimulationInputError",
     "TensionInputError",
+    "TooFewPosesError",
     "TopicMapError",
     "WorkspaceError",
 ]

@@ -5,7 +5,8 @@ Z-up motion-capture system seeing a robot in a vertical plane, two axes swapped,
 the kinematic fit fail in ways that look like "too little motion". Before blaming the motion,
 :func:`units_and_frame` compares how the encoder lengths and the pose move together:
 
-- the changes of the encoder lengths are regressed on the changes of the pose, ``de ~ dp M``
+- the changes of the encoder lengths (through the robot's spools where it has any) are
+  regressed on the changes of the pose, ``de ~ dp M``
   (M is d x n). For a right set-up column ``M_i`` is close to ``-u_i`` (the cable's unit
   vector): its norm is about 1 whatever the geometry, so a norm of 33 says "rad on a 30 mm
   drum", 1000 "mm";
@@ -33,6 +34,7 @@ import numpy as np
 
 from cableid.identification.data import AlignedData
 from cableid.identification.models import length_positions
+from cableid.model.cable_model import encoder_lengths
 from cableid.model.kinematics import unit_vectors_and_lengths
 from cableid.model.robot import Robot
 
@@ -180,8 +182,9 @@ def units_and_frame(data: AlignedData, robot: Robot,
     d = robot.dimension
     if ok.sum() < 20 * d:
         return None
+    lengths = encoder_lengths(robot, data.encoder[ok])  # through the spools where it has any
     P = data.pose[ok] - data.pose[ok].mean(axis=0)
-    E = data.encoder[ok] - data.encoder[ok].mean(axis=0)
+    E = lengths - lengths.mean(axis=0)
     if np.max(np.ptp(P, axis=0)) < 1e-3:
         return None
     M, *_ = np.linalg.lstsq(P, E, rcond=None)  # (d, n): de ~ dp M
@@ -193,7 +196,7 @@ def units_and_frame(data: AlignedData, robot: Robot,
     norms = np.linalg.norm(M, axis=0)
     scale = float(np.median(norms))
     # the cable directions where the lengths put the platform (nominal geometry, scale fixed)
-    e_mean = np.abs(data.encoder[ok].mean(axis=0)) / (scale if scale > 0 else 1.0)
+    e_mean = np.abs(lengths.mean(axis=0)) / (scale if scale > 0 else 1.0)
     centre = robot.anchors.mean(axis=0)
     try:
         p_star = length_positions(robot.anchors, robot.length_offsets, e_mean[None, :],
@@ -221,7 +224,7 @@ def units_and_frame(data: AlignedData, robot: Robot,
     near = [c for c in candidates if c[0] <= lowest + 0.02]
     if len(near) > 1:
         pick = slice(None, None, max(1, int(ok.sum()) // 500))
-        pose_s, enc_s = data.pose[ok][pick], data.encoder[ok][pick]
+        pose_s, enc_s = data.pose[ok][pick], lengths[pick]
         fits = [_geometric_rms(c[3], c[4] / scale, pose_s, enc_s, robot, p_star) for c in near]
         near = [near[int(np.argmin(fits))]]
     score, _, _, Pm, s = near[0]

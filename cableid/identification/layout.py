@@ -72,6 +72,10 @@ def _groups(dimension: int) -> dict[str, Group]:
         "friction": Group("friction", FRICTION_IDENTIFIED, ("N", "N", "N", "N", "N s/m")),
         # a pose stamped t shows the platform at t - latency (the camera lags the encoders)
         "latency": Group("latency", ("pose_latency",), ("s",), per_cable=False),
+        # spools (#14): winding radius and buildup of cables whose spool.identify lists them
+        # (the other cables' entries are held at their nominal values by the priors)
+        "spool_radius": Group("spool_radius", ("spool_radius",), ("m",), scalar=True),
+        "spool_buildup": Group("spool_buildup", ("spool_buildup",), ("m",), scalar=True),
     }
 
 

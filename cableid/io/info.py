@@ -28,6 +28,7 @@ _DIMENSION_FROM = {
     "robot": "from the robot file",
     "attachment": "from the robot file attached to the log",
     "pose": "from the pose data",
+    "default": "no pose stream, no robot file: spatial assumed",
 }
 _MAX_JOINTS_SHOWN = 24
 
@@ -106,7 +107,9 @@ def _stream_lines(s: Scan, role: str, t0: int, problem: CableidError | None,
             return [f"{role}: {topic} has no messages"]
         hint = ("" if role in ("command", "tension") or explicit else
                 " (give its topic in a topic map: --topics MAP.toml; "
-                "`cableid log info LOG --suggest-topics` proposes one)")
+                "`cableid log info LOG --suggest-topics` proposes one"
+                + ("; without a pose stream the log is self-calibrated)" if role == "pose"
+                   else ")"))
         return [f"{role}: {topic} not in the log{hint}"]
     r = d.report
     t = (d.stamp_ns - t0) * 1e-9

@@ -1076,6 +1076,12 @@ def _pose_dimension(acc: _PoseAcc, settings: PoseSettings) -> int:
     return 2
 
 
+def pose_optional(topics: TopicMap) -> bool:
+    """True when a log may lack the pose stream: no topic map names a pose topic (the pose
+    topic is the default one), so a log without it is self-calibrated (CONTRACT.md)."""
+    return topics.pose == TopicMap().pose
+
+
 def scan(
     path: str | os.PathLike[str],
     topics: TopicMap | str | os.PathLike[str] | None = None,
@@ -1149,16 +1155,24 @@ def _finish(source: LogSource, tm: TopicMap, col: _Collector,
             raise err
         problems.setdefault(role, err)
 
+    # self-calibration (#14): a log without a pose topic, when no topic map names one, is read
+    # without a pose stream (the platform poses become unknowns of the fit)
+    missing: list[str] = []
+    required: list[str] = []
     for role in _REQUIRED:
         if role in problems:
             continue
-        topic = tm.topic_of(role)
         acc = col.streams.get(role)
         if acc is None or acc.messages == 0:
-            listing = ", ".join(found) if found else "none"
             what = "not in the log" if acc is None else "has no messages"
-            problem(role, MissingStreamError(f"{role.replace('_', ' ')} topic {topic} {what} "
-                                             f"(topics found: {listing})"))
+            missing.append(f"{role.replace('_', ' ')} topic {tm.topic_of(role)} {what}")
+            if not (role == "pose" and acc is None and pose_optional(tm)):
+                required.append(role)
+    if required:
+        listing = ", ".join(found) if found else "none"
+        err = MissingStreamError(f"{' and '.join(missing)} (topics found: {listing})")
+        for role in required:
+            problem(role, err)
     pose = col.streams.get("pose")
     if isinstance(pose, _PoseAcc) and "pose" not in problems and pose.samples == 0 \
             and pose.messages:
@@ -1175,9 +1189,11 @@ def _finish(source: LogSource, tm: TopicMap, col: _Collector,
     if dimension is None:
         dimension = _attached_dimension(w)
         source_dim = "attachment"
-        if dimension is None:
+        if dimension is None and not isinstance(pose, _PoseAcc):
+            dimension, source_dim = 3, "default"  # no pose stream, no robot: spatial assumed
+        elif dimension is None:
             source_dim = "pose"
-            dimension = (_pose_dimension(pose, settings) if isinstance(pose, _PoseAcc) else 2)
+            dimension = _pose_dimension(pose, settings) if isinstance(pose, _PoseAcc) else 2
     names: tuple[str, ...] = ()
     if "cable_state" not in problems:
         try:
@@ -1282,6 +1298,9 @@ def read_run(
     Returns
     -------
     Run
+        Without a pose topic in the log (and none named by ``topics``) the run has no pose
+        samples (``pose_t`` empty): a log for self-calibration; without a robot its dimension
+        is then that of the attached robot file, or 3.
         Times relative to ``t0_ns`` (earliest sample of any stream); the pose in the robot
         frame, its known latency taken out of ``pose_t``; ``orientation`` the platform's
         quaternions; ``velocity``/``tension`` None when the log has no usable such arrays;
@@ -1298,8 +1317,8 @@ def read_run(
     NotMcapError
         Empty file or not MCAP.
     MissingStreamError
-        Pose or cable-state topic missing (the message lists the topics found), or one of them
-        left with no valid samples.
+        Cable-state topic missing, or a pose topic that the topic map names (the message lists
+        the topics found), or one of them left with no valid samples.
     CableNameError
         A robot cable absent from a stream (naming the joint ``[cables]`` maps it to), a
         ``[cables]`` or ``[arrays]`` entry that is not a cable.
@@ -1329,7 +1348,7 @@ def run_from_scan(s: Scan) -> Run:
     def rel(stamp: np.ndarray) -> np.ndarray:
         return (stamp - t0).astype(np.float64) * 1e-9
 
-    pose = s.streams["pose"]
+    pose = s.streams.get("pose")  # None: no pose stream, a self-calibration log
     cable = s.streams["cable_state"]
     command = s.streams.get("command")
     tension = s.streams.get("tension")
@@ -1343,8 +1362,9 @@ def run_from_scan(s: Scan) -> Run:
         t0_ns=t0,
         cable_names=s.cable_names,
         dimension=s.dimension,
-        pose_t=rel(pose.stamp_ns),
-        pose=np.ascontiguousarray(pose.values[:, : s.dimension]),
+        pose_t=np.empty(0) if pose is None else rel(pose.stamp_ns),
+        pose=(np.empty((0, s.dimension)) if pose is None
+              else np.ascontiguousarray(pose.values[:, : s.dimension])),
         cable_t=rel(cable.stamp_ns),
         length=cable.values,
         velocity=cable.velocity,
@@ -1352,7 +1372,7 @@ def run_from_scan(s: Scan) -> Run:
         tension_t=tension_t,
         command_t=None if command is None else rel(command.stamp_ns),
         command=None if command is None else command.values,
-        orientation=pose.orientation,
+        orientation=None if pose is None else pose.orientation,
         pose_latency=s.topics.pose_settings.latency,
         source=str(s.path),
         report=s.report,

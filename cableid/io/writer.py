@@ -146,6 +146,8 @@ def _streams(run: Run, encoding: str, topics: TopicMap) -> list[_Stream]:
          {"position": run.length, "velocity": run.velocity,
           "effort": None if own_tension else run.tension}),
     ]
+    if run.pose_t.size == 0:  # a run without poses (self-calibration) has no pose topic
+        jobs = jobs[1:]
     if run.command is not None and run.command_t is not None:
         jobs.append(("joint", topics.command, _stamps(run.t0_ns, run.command_t),
                      {"position": None, "velocity": None, "effort": run.command}))
