@@ -59,6 +59,11 @@ class NotIdentifiableError(IdentificationError, ValueError):
     """The run does not determine the parameters (too little motion, rank deficiency)."""
 
 
+class LengthPoseMismatchError(NotIdentifiableError):
+    """The encoder lengths and the pose disagree by a scale, a sign or an axis swap: the units
+    or the frame of the log are not what the topic map says (``[units]``, ``[pose]``)."""
+
+
 class TooFewPosesError(NotIdentifiableError):
     """A self-calibration log has too few samples or distinct poses for its unknowns (the
     message says how many more are needed)."""
@@ -136,6 +141,7 @@ __all__ = [
     "IdentificationError",
     "InfeasibleTensionError",
     "InputFileNotFoundError",
+    "LengthPoseMismatchError",
     "LogError",
     "MethodError",
     "MissingStreamError",

@@ -68,7 +68,8 @@ def test_a_run_and_a_robot_object_give_the_same_result(result):
     np.testing.assert_array_equal(r.theta, result.theta)
     np.testing.assert_array_equal(r.cov, result.cov)
     assert r.names == result.names and r.method == result.method
-    assert r.robot.identification["log"] == ""
+    # the run was read from the log and says so (Run.source): batch runs name their log too
+    assert r.robot.identification["log"] == str(REPO / LOG)
     assert r.t0_ns == run.t0_ns and r.damage == run.report
     with pytest.raises(TopicMapError, match="already read"):
         I.identify(run, nominal, topics=REPO / "pipelines")
@@ -82,7 +83,9 @@ def test_save_writes_the_calibrated_robot_and_the_report_on_request(result, tmp_
         assert (rep / name).stat().st_size > 0
     text = (rep / "report.md").read_text()
     assert "| c1.anchor_x |" in text and "## Log repairs" in text
-    assert result.summary_lines()[0].startswith("identified 9 parameters with kinematic")
+    # anchors (6), offsets (3) and the pose latency: the log's latency is estimated (CONTRACT,
+    # [pose] latency = "estimate" is the default when a pose stream is read from a log)
+    assert result.summary_lines()[0].startswith("identified 10 parameters with kinematic")
 
 
 def test_progress_goes_where_it_is_asked(capfd):

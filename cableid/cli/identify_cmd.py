@@ -9,7 +9,7 @@ import typer
 
 
 def identify(
-    log: Path = typer.Argument(..., help="Log file (MCAP) of the run."),
+    log: Path = typer.Argument(..., help="Log of the run: an MCAP file or a rosbag2 directory."),
     robot: Path = typer.Option(..., "--robot", help="Nominal robot file (TOML)."),
     output: Path = typer.Option(..., "--output", help="Calibrated robot file to write (TOML)."),
     topics: Optional[Path] = typer.Option(None, "--topics", help="Topic map (TOML)."),  # noqa: UP045

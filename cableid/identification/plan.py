@@ -32,6 +32,12 @@ Friction (robots with ``friction`` tables, runs with commands): ``load_cells`` w
 has measured tensions (a linear fit after the geometry), ``dynamics`` (a parameter group of the
 fit) for ``--method dynamics`` without load cells, otherwise ``nominal`` (kept, with a note);
 ``none`` without tables or commands, and for the recursive estimators.
+
+Pose latency (CONTRACT.md, ``[pose] latency``): when the run's latency is not known
+(``Run.pose_latency`` None, the default of a log) and it has encoder lengths, the offline plans
+estimate it with the other parameters (a ``latency`` group, last in ``theta``); a known latency
+is taken as it is. The recursive estimators do not estimate it (the residuals' lag is reported
+instead).
 """
 
 from __future__ import annotations
@@ -84,16 +90,20 @@ class Carries:
         Measured tensions (load cells).
     command : bool
         Commanded tensions.
+    latency : bool
+        The pose latency is unknown (to be estimated) and the run has lengths.
     """
 
     lengths: bool
     tension: bool
     command: bool
+    latency: bool = False
 
     @classmethod
     def of(cls, data: AlignedData) -> Carries:
         """What ``data`` carries."""
-        return cls(lengths=data.has_lengths, tension=data.has_tension, command=data.has_command)
+        return cls(lengths=data.has_lengths, tension=data.has_tension, command=data.has_command,
+                   latency=data.estimates_latency)
 
 
 @dataclass(frozen=True)
@@ -226,6 +236,8 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
     if kinematic:  # spools identified and the nominal file's priors (#14)
         groups += sensor_groups(robot)
         blocks += ("prior",) if has_priors(robot) else ()
+    if carries.latency and kinematic:  # the pose latency, last in theta
+        groups += ("latency",)
     starts: tuple[Start, ...] = ("nominal", "squared_lengths") if kinematic else (
         ("nominal", "force_balance"))
     return FitPlan(

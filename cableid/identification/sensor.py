@@ -37,9 +37,10 @@ class EncoderKinematicBlock(KinematicBlock):
 
     def __init__(self, p: np.ndarray, position: np.ndarray, layout: Layout, sigma_p: float,
                  sigma_e: float, robot: Robot, *, t: np.ndarray | None = None,
-                 name: str = "kinematic") -> None:
+                 name: str = "kinematic",
+                 motion: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         super().__init__(p, encoder_lengths(robot, position), layout, sigma_p, sigma_e, t=t,
-                         name=name)
+                         name=name, motion=motion)
         self.position = position
         self.robot = robot
 
@@ -50,7 +51,7 @@ class EncoderKinematicBlock(KinematicBlock):
     def raw(self, theta: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
         k = self.keep if keep is None else keep
         a = self.layout.get(theta, "anchors")
-        geo = np.linalg.norm(a[None] - self.p[k][:, None, :], axis=-1)
+        geo = np.linalg.norm(a[None] - self.positions(theta)[k][:, None, :], axis=-1)
         return geo - self._lengths(theta, k).unstretched
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
@@ -63,12 +64,14 @@ class EncoderKinematicBlock(KinematicBlock):
 
 
 def kinematic_block(p: np.ndarray, position: np.ndarray, layout: Layout, sigma_p: float,
-                    sigma_e: float, robot: Robot, *, t: np.ndarray | None = None
-                    ) -> KinematicBlock:
-    """The kinematic block for ``robot``: through the spools where it has any."""
+                    sigma_e: float, robot: Robot, *, t: np.ndarray | None = None,
+                    motion: tuple[np.ndarray, np.ndarray] | None = None) -> KinematicBlock:
+    """The kinematic block for ``robot``: through the spools where it has any (``motion``:
+    the smoothed velocity and acceleration, for the pose latency)."""
     if robot.has_spools:
-        return EncoderKinematicBlock(p, position, layout, sigma_p, sigma_e, robot, t=t)
-    return KinematicBlock(p, position, layout, sigma_p, sigma_e, t=t)
+        return EncoderKinematicBlock(p, position, layout, sigma_p, sigma_e, robot, t=t,
+                                     motion=motion)
+    return KinematicBlock(p, position, layout, sigma_p, sigma_e, t=t, motion=motion)
 
 
 __all__ = ["EncoderKinematicBlock", "kinematic_block"]
