@@ -248,3 +248,35 @@ def test_latency_estimated_by_default_on_a_bag(lab):
     assert "pose latency: " in proc.stdout and "(estimated)" in proc.stdout
     table = tomllib.loads(out.read_text())["identification"]
     assert abs(table["pose_latency"]) < max(4 * table["pose_latency_std"], 1e-3)
+
+
+def test_batch_takes_a_directory_of_bags_as_runs_named_after_them(lab, tmp_path):
+    """A pipeline's logs input over a directory holding a rosbag2 bag: the bag is one run named
+    after the bag (not its split files), and the calibrated file names the bag as its log."""
+    work, bag = lab
+    (tmp_path / "p.toml").write_text(f'''
+name = "lab-bags"
+[[inputs]]
+name = "lab"
+robot = "{work / 'robot.toml'}"
+topics = "{work / 'topics.toml'}"
+logs = ["{work}"]
+[[steps]]
+step = "identify"
+[outputs]
+plots = false
+html = false
+robots = true
+''')
+    from cableid.pipeline import load_pipeline
+    from cableid.pipeline.spec import expand_runs
+
+    spec = load_pipeline(tmp_path / "p.toml")
+    assert spec.inputs[0].logs == (bag.resolve(),)
+    assert [t.name for t in expand_runs(spec)] == ["lab/lab_2024-05-01_run3"]
+    proc = run_cli("batch", tmp_path / "p.toml", "--out", tmp_path / "out", "--executor",
+                   "serial", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    cal = list((tmp_path / "out").rglob("*.toml"))
+    assert len(cal) == 1
+    assert tomllib.loads(cal[0].read_text())["identification"]["log"] == str(bag.resolve())

@@ -57,6 +57,7 @@ from pathlib import Path
 from typing import Any
 
 from cableid.errors import CableidError, PipelineError
+from cableid.io.bag import is_bag_dir, is_log
 from cableid.io.files import check_readable
 from cableid.io.robotfile import load_robot
 from cableid.pipeline.registry import resolve_step
@@ -132,10 +133,15 @@ def _parse_logs(base: Path, value: Any, where: str) -> tuple[Path, ...]:
     found: list[Path] = []
     for pattern in patterns:
         full = pattern if Path(pattern).is_absolute() else str(base / pattern)
-        if Path(full).is_dir():
-            full = str(Path(full) / "*.mcap")
-        matches = sorted(Path(m).resolve() for m in glob.glob(full, recursive=True))
-        matches = [m for m in matches if m.is_file()]
+        if Path(full).is_dir() and not is_bag_dir(Path(full)):
+            # a directory of logs: its .mcap files and its rosbag2 directories
+            names = [*glob.glob(str(Path(full) / "*.mcap")),
+                     *(str(d) for d in Path(full).iterdir() if is_bag_dir(d))]
+        else:
+            names = glob.glob(full, recursive=True)
+        # files, and rosbag2 directories as one log each (not their split .mcap files)
+        matches = sorted({Path(m).resolve() for m in names})
+        matches = [m for m in matches if is_log(m) and not is_bag_dir(m.parent)]
         if not matches:
             raise _fail(where, f"no log matches {pattern!r} (relative to {base})")
         found.extend(m for m in matches if m not in found)

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from cableid.io.bag import log_name
+
 
 @dataclass(frozen=True)
 class SimulateSpec:
@@ -216,7 +218,7 @@ def expand_runs(spec: PipelineSpec, out: str | Path | None = None) -> list[RunTa
     for inp in spec.inputs:
         names: list[tuple[str, Path | None]] = []
         if inp.kind == "logs":
-            stems = [f"{inp.name}/{p.name.removesuffix('.mcap')}" for p in inp.logs]
+            stems = [f"{inp.name}/{log_name(p)}" for p in inp.logs]
             # two logs with the same stem in different directories: make names unique
             names = [(n if stems.count(n) == 1 else f"{n}-{k}", p)
                      for k, (n, p) in enumerate(zip(stems, inp.logs, strict=True))]
