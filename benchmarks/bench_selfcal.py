@@ -157,29 +157,46 @@ def scale() -> None:
 
 
 def plan(seeds: int) -> None:
+    """The designed run against random runs of the same length (positions uniform in the
+    feasible workspace, new ones per seed): predicted and realised (simulated with noise,
+    self-calibrated, spread over seeds) std, for D and A, pose-free; pose-based predicted."""
+    from cableid.identification.design import design_trajectory, random_poses
+
     truth = robot(HP, HP_OFF)
     nominal = robot(HP + 0.03, np.zeros(4))
-    d = design_run(nominal, 40, noise=1e-4, candidates=2000)
-    from cableid.identification.design import candidate_poses
-
-    rand = candidate_poses(nominal, 2000, seed=7)
-    est = {"designed": [], "random": []}
-    for seed in range(seeds):
-        for kind, P in (("designed", d.poses),
-                        ("random", rand[np.random.default_rng(seed).choice(rand.shape[0], 40,
-                                                                          replace=False)])):
-            run = rest_pose_run(truth, P, encoder_noise=1e-4, seed=seed)
-            r = identify(run, nominal)
-            est[kind].append(np.r_[r.robot.anchors.ravel(), r.robot.length_offsets])
-    ok = d.std > 0
-    real = np.array(est["designed"]).std(axis=0, ddof=1)
-    real_r = np.array(est["random"]).std(axis=0, ddof=1)
-    ratio = real[ok] / d.std[ok]
-    print(f"plan: 40 designed rest poses, realised/predicted std {ratio.min():.2f}-"
-          f"{ratio.max():.2f} (median {np.median(ratio):.2f}, {seeds} seeds); random runs of "
-          f"the same length (new random poses per seed): realised std / designed "
-          f"{np.median(real_r[ok] / real[ok]):.2f}x median, predicted for one random run "
-          f"{d.gain():.2f}x")
+    for crit in ("D", "A"):
+        t0 = time.perf_counter()
+        d = design_run(nominal, 40, noise=1e-4, candidates=2000, criterion=crit)
+        dt = time.perf_counter() - t0
+        ok = d.std > 0
+        est: dict[str, list] = {"designed": [], "random": []}
+        for seed in range(seeds):
+            rand = random_poses(nominal, 40, seed=1000 + seed)
+            for kind, P in (("designed", d.poses), ("random", rand)):
+                run = rest_pose_run(truth, P, encoder_noise=1e-4, seed=seed)
+                r = identify(run, nominal)
+                est[kind].append(np.r_[r.robot.anchors.ravel(), r.robot.length_offsets])
+        real = np.array(est["designed"]).std(axis=0, ddof=1)[ok]
+        real_r = np.array(est["random"]).std(axis=0, ddof=1)[ok]
+        ratio = real / d.std[ok]
+        pred_gain = d.random_std[ok] / d.std[ok]
+        print(f"plan {crit}-optimal, 40 rest poses, Hangprinter-like, 0.1 mm ({dt:.1f} s): "
+              f"predicted gain over uniform random {np.median(pred_gain):.2f}x median "
+              f"({pred_gain.min():.2f}-{pred_gain.max():.2f}); realised/predicted std "
+              f"{ratio.min():.2f}-{ratio.max():.2f} (median {np.median(ratio):.2f}, {seeds} "
+              f"seeds); realised random/designed {np.median(real_r / real):.2f}x median "
+              f"({(real_r / real).min():.2f}-{(real_r / real).max():.2f}); realised random / "
+              f"predicted random {np.median(real_r / d.random_std[ok]):.2f}")
+    dp = design_run(nominal, 40, noise=1e-4, candidates=2000, mode="pose")
+    okp = dp.std > 0
+    print(f"plan D-optimal pose-based (camera), 40 poses: predicted gain "
+          f"{np.median(dp.random_std[okp] / dp.std[okp]):.2f}x median")
+    t0 = time.perf_counter()
+    tr = design_trajectory(nominal, d, speed=0.1, rate=100.0)
+    print(f"plan --trajectory through the 40 designed poses at 0.1 m/s, 100 Hz: "
+          f"{tr.t[-1]:.0f} s, {tr.t.size} samples, predicted median std "
+          f"{np.median(tr.std[ok]) * 1000:.3f} mm (rest poses: "
+          f"{np.median(d.std[ok]) * 1000:.3f} mm) ({time.perf_counter() - t0:.1f} s)")
 
 
 def real() -> None:

@@ -21,13 +21,24 @@ def plan(
         None, "--log", help="An existing pose-free log: design the poses to add to it."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="PNG of the design."),  # noqa: UP045
     seed: int = typer.Option(0, "--seed", help="Seed of the candidate poses."),
+    candidates: int = typer.Option(
+        2000, "--candidates",
+        help="Random feasible candidate poses (as many more on the workspace boundary)."),
+    trajectory: bool = typer.Option(
+        False, "--trajectory",
+        help="Write a continuous trajectory (t, x, y[, z]) through the designed poses."),
+    speed: float = typer.Option(0.1, "--speed", help="Trajectory top speed [m/s]."),
+    rate: float = typer.Option(100.0, "--rate", help="Trajectory sample rate [Hz]."),
+    dwell: float = typer.Option(0.0, "--dwell", help="Trajectory rest at each pose [s]."),
 ) -> None:
-    """Design rest poses in the wrench-feasible workspace that minimise the predicted std."""
+    """Design rest poses (or a trajectory) in the wrench-feasible workspace that minimise the
+    predicted std."""
     from cableid.identification.planning import plan_files
 
     for line in plan_files(robot, output, poses=poses, mode=mode, criterion=criterion,
                            noise=noise, samples_per_pose=samples, log=log, plot=plot,
-                           seed=seed):
+                           seed=seed, candidates=candidates, trajectory=trajectory,
+                           speed=speed, rate=rate, dwell=dwell):
         typer.echo(line)
 
 
