@@ -8,7 +8,8 @@ resetting encoder ref often" rows, which the author notes did not work, are not 
 "rough approximations from manual measuring" of the anchors [mm]. Encoders were zeroed with
 the platform at home (the origin), so a row of zeros is a sample at home.
 
-Writes ``hp4_odrive_degrees.csv`` (``cableid log import`` layout: ``time, A.deg ... D.deg,
+Writes ``hp4_odrive_degrees_xyz.csv`` (the same rows with the platform position the file gives
+for every one, below) and ``hp4_odrive_degrees.csv`` (``cableid log import`` layout: ``time, A.deg ... D.deg,
 x, y, z`` with the position given only for the home row, the origin)
 and ``hp4_nominal.toml`` (the hand-measured anchors, offsets = distance from home, HP4 spools:
 75 mm, 12.75:1 gearing, 2:1 / 4:1 line blocks, buildup factor 0.05 mm per line; the spool radii
@@ -41,6 +42,24 @@ MOTOR_DEGREES = [
 
 HOME = 8
 """Row of MOTOR_DEGREES taken at home (all motors at their zero)."""
+
+XYZ_MM = [
+    [-204.986, 481.404, 61.3799], [286.227, 478.716, 63.8561], [120.141, -71.862, 587.729],
+    [-217.577, 293.977, 626.494], [-479.619, 188.839, 756.471], [233.685, 351.62, 469.438],
+    [67.3321, 325.857, 239.275], [-198.748, 63.0038, 0.0],
+    # on the bed (z set to 0 in the repository)
+    [0.315936, -0.23533, 0.0], [-97.4069, 52.5763, 0.0], [-61.9536, 165.719, 0.0],
+    [99.6092, 192.1, 0.0], [88.8442, -340.808, 0.0], [-381.458, -352.703, 0.0],
+    [-362.571, 8.45596, 0.0], [-375.109, 256.785, 0.0], [-381.863, 500.241, 0.0],
+    [-79.1355, 492.18, 0.0], [134.763, 494.109, 0.0], [337.757, 492.722, 0.0],
+    [326.147, 60.5438, 0.0], [-48.7167, -326.732, 0.0], [-1.86399, -34.6713, 744.696],
+]
+"""The platform positions [mm] the same file pairs with these rows (its ``xyz_of_samp``, the
+rows left active, in order): the author's solver takes them as known. Where they come from is
+not said there (the trailing comments give the z each bed row had before it was set to 0,
+which suggests positions estimated earlier, or measured with hp-mark); they are not
+independent of the solver's own output, so the benchmark uses them as a second, "positions
+given" variant only."""
 
 HAND_MEASURED_MM = [
     [0.0, -1620.0, -150.0],
@@ -78,6 +97,12 @@ def main() -> None:
              for k, r in enumerate(MOTOR_DEGREES)]
     (HERE / "hp4_odrive_degrees.csv").write_text("\n".join(rows) + "\n")
     (HERE / "hp4_nominal.toml").write_text(robot_toml())
+    # the same rows with every position the repository gives (the author's usage)
+    rows = ["time,A.deg,B.deg,C.deg,D.deg,x,y,z"]
+    rows += [f"{k},{','.join(f'{v:.2f}' for v in r)},"
+             + ",".join(f"{v / 1000.0:.7f}" for v in xyz)
+             for k, (r, xyz) in enumerate(zip(MOTOR_DEGREES, XYZ_MM, strict=True))]
+    (HERE / "hp4_odrive_degrees_xyz.csv").write_text("\n".join(rows) + "\n")
 
 
 if __name__ == "__main__":

@@ -154,7 +154,8 @@ class Problem:
 
     # -- residuals -----------------------------------------------------------------------------
     def evaluate(self, theta: np.ndarray, samples: PoseSamples, poses: Poses,
-                 w_len: np.ndarray, w_force: np.ndarray | None, *, with_theta: bool = True
+                 w_len: np.ndarray, w_force: np.ndarray | None, *, with_theta: bool = True,
+                 robot: Robot | None = None
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """Weighted residuals and Jacobians of every bin.
 
@@ -169,6 +170,9 @@ class Problem:
             ``1 / sigma_f`` of each bin's force balance [1/N] (0: no force rows there).
         with_theta : bool
             Also the Jacobian wrt the free parameters.
+        robot : Robot, optional
+            ``robot_at(theta)`` when the caller has it (the per-pose solve evaluates one
+            ``theta`` many times).
 
         Returns
         -------
@@ -176,7 +180,7 @@ class Problem:
         Jp : ndarray, shape (B, rows, dof)
         Jt : ndarray, shape (B, rows, P_free), or None
         """
-        rob = self.robot_at(theta)
+        rob = self.robot_at(theta) if robot is None else robot
         n, d = rob.n_cables, rob.dimension
         geo = cable_geometry(rob, poses.p, poses.R)
         tension = samples.tension if rob.has_elastic_cables else None
@@ -254,7 +258,9 @@ class Problem:
         of every bin (B,)."""
         poses = poses.copy()
         d = self.robot.dimension
-        r, Jp, _ = self.evaluate(theta, samples, poses, w_len, w_force, with_theta=False)
+        rob = self.robot_at(theta)
+        r, Jp, _ = self.evaluate(theta, samples, poses, w_len, w_force, with_theta=False,
+                                 robot=rob)
         cost = np.sum(r * r, axis=1)
         eye = np.eye(self.dof)
         for _ in range(iterations):
@@ -263,14 +269,15 @@ class Problem:
             step = -np.linalg.solve(H, g[..., None])[..., 0]
             step[samples.known_mask, :d] = 0.0  # known positions stay
             trial = poses.moved(step)
-            r2, Jp2, _ = self.evaluate(theta, samples, trial, w_len, w_force, with_theta=False)
+            r2, Jp2, _ = self.evaluate(theta, samples, trial, w_len, w_force, with_theta=False,
+                                       robot=rob)
             c2 = np.sum(r2 * r2, axis=1)
             worse = ~(c2 <= cost)
             if np.any(worse):
                 half = poses.take(worse).moved(0.5 * step[worse])
                 trial.put(worse, half)
                 r2, Jp2, _ = self.evaluate(theta, samples, trial, w_len, w_force,
-                                           with_theta=False)
+                                           with_theta=False, robot=rob)
                 c2 = np.sum(r2 * r2, axis=1)
                 still = ~(c2 <= cost)
                 if np.any(still):  # keep the old pose where even half a step is worse
