@@ -14,6 +14,9 @@
 * ``start`` — the nominal 20-30 cm off against 2-5 cm off on the same data (Hangprinter-like
   40 rest poses, spatial 8-cable continuous): the same optimum?
 * ``honest`` — reported std vs actual spread over many seeds (Hangprinter-like);
+* ``rigid`` — a spatial rigid platform, attachments known;
+* ``author`` / ``real_given`` — the Hangprinter author's cost (reimplemented) on the real
+  samples, and cableid with every position the repository gives;
 * ``real`` — the public Hangprinter samples (data/hangprinter): estimates against the
   hand-measured anchors, leave-one-out prediction.
 
@@ -330,6 +333,35 @@ def real() -> None:
           f"{np.sqrt(np.mean(np.square(base))) * 1000:.2f} mm")
 
 
+def rigid() -> None:
+    """A rigid platform self-calibrated with its attachments taken as known (contract): the
+    spatial 8-cable rigid robot (data/robots/spatial8_rigid_*.toml), 60 rest poses tilted up
+    to 0.15 rad, 20 um, no pose stream, nominal anchors up to 3 cm off; attachments known
+    exactly, and the nominal file's (3 mm off the truth's)."""
+    from cableid.model.rotation import so3_exp
+
+    truth = load_robot(Path("data/robots/spatial8_rigid_actual.toml"))
+    nom = load_robot(Path("data/robots/spatial8_rigid_nominal.toml"))
+    rng = np.random.default_rng(0)
+    lo, hi = truth.anchors.min(axis=0), truth.anchors.max(axis=0)
+    c = 0.5 * (lo + hi)
+    P = rng.uniform(c + 0.3 * (lo - c), c + 0.3 * (hi - c), (60, 3))
+    R = so3_exp(rng.uniform(-0.15, 0.15, (60, 3)))
+    run = rest_pose_run(truth, P, rotations=R, encoder_noise=2e-5, seed=1)
+    exact = replace(nom, cables=tuple(replace(c, attachment=t.attachment)
+                                      for c, t in zip(nom.cables, truth.cables, strict=True)))
+    for label, nominal in (("attachments known exactly", exact),
+                           ("the nominal file's attachments (3 mm off)", nom)):
+        t0 = time.perf_counter()
+        r = identify(run, nominal.with_length_offsets(np.zeros(truth.n_cables)))
+        dt = time.perf_counter() - t0
+        ea, sa, eo, so, _ = errors(r, truth)
+        print(f"rigid spatial8, 60 rest poses, 20 um, {label}: max aligned anchor error "
+              f"{np.max(np.linalg.norm(ea, axis=1)) * 1000:.2f} mm, max offset error "
+              f"{np.max(np.abs(eo)) * 1000:.2f} mm (max {np.max(np.abs(eo) / so):.1f} std), "
+              f"gauge {r.robot.identification['gauge']}, {dt:.0f} s")
+
+
 # -- the Hangprinter author's solver, reimplemented from reading simulation.py ---------------
 # (tobbelobb/auto-calibration-simulation-for-hangprinter, commit 00be078): its cost is the sum
 # over samples and cables of (|a_k - p_i| - |a_k| - dl_ik)^2 [mm^2], the line length relative to
@@ -508,10 +540,10 @@ if __name__ == "__main__":
         seeds = int(sys.argv[sys.argv.index("--seeds") + 1])
         args = [a for a in args if a != str(seeds)]
     todo = args or ["hangprinter", "continuous", "scale", "plan", "real", "real_given",
-                    "author", "start", "honest"]
+                    "author", "start", "honest", "rigid"]
     print(f"# bench_selfcal ({time.strftime('%Y-%m-%d')}, {seeds} seeds)")
     for name in todo:
         {"hangprinter": lambda: hangprinter(seeds), "continuous": lambda: continuous(seeds),
          "scale": scale, "plan": lambda: plan(seeds), "real": real,
          "start": lambda: start(seeds), "honest": lambda: honest(seeds), "author": author,
-         "real_given": real_given}[name]()
+         "real_given": real_given, "rigid": rigid}[name]()

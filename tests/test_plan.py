@@ -161,3 +161,12 @@ def test_cli_plan_bad_input(tmp_path):
     assert_clean_error(run_cli("plan", HP, "--output", out, "--log", tmp_path / "x.mcap"),
                        "x.mcap")
     assert not out.exists() and not (tmp_path / "run_std.csv").exists()
+
+
+def test_design_for_a_rigid_platform_uses_level_poses():
+    """A rigid platform's candidates are level positions (its attachments known): the design
+    runs, stays feasible as a point mass and beats random runs."""
+    robot = load_robot("data/robots/planar4_rigid_nominal.toml")
+    d = design_run(robot, 20, candidates=300, starts=0)
+    assert np.all(feasible_points(robot, d.poses))
+    assert np.all(np.isfinite(d.std)) and d.gain() > 1.5

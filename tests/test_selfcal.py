@@ -176,6 +176,21 @@ def test_planar_rigid_platform_with_known_attachments():
                                                     "rotation about z"]
 
 
+def test_spatial_rigid_platform_with_six_cables_is_refused_clearly():
+    """Six cables for six pose coordinates: the lengths alone cannot tell the poses from the
+    geometry; the refusal says why and what is needed."""
+    a = np.array([[-2.0, -1.5, 1.5], [2.0, -1.5, 1.5], [2.0, 1.5, 1.5], [-2.0, 1.5, 1.5],
+                  [0.0, -1.5, -1.5], [0.0, 1.5, -1.5]])
+    b = 0.1 * np.sign(a)
+    truth = make_robot(a, mass=2.0, gravity=[0.0, 0.0, -9.81], tmin=1.0, tmax=500.0,
+                       offsets=np.zeros(6)).as_rigid(b, np.eye(3) * 0.05)
+    run = rest_pose_run(truth, poses(30, 4, (-0.3, -0.3, -0.3), (0.3, 0.3, 0.3)),
+                        encoder_noise=1e-5)
+    with pytest.raises(TooFewPosesError, match="redundant cables.*6 cables for 6 pose"
+                                               ".*at least 7 cables, or a pose stream"):
+        identify(run, truth)
+
+
 # -- the command line ----------------------------------------------------------------------------
 def _robot_file(path, robot):
     from cableid.io.robotfile import save_robot
