@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# the suite runs on two workers (pytest-xdist): a 2-core machine runs it in about half the time
+TEST_WORKERS ?= 2
 
 .PHONY: venv demo test bench lint clean data
 
@@ -18,7 +20,7 @@ demo: $(STAMP)
 	$(BIN)/python -m cableid.demo pipelines/default.toml --out out
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
