@@ -396,9 +396,31 @@ def hp_residuals(x: np.ndarray, deg: np.ndarray, known: np.ndarray) -> np.ndarra
     return (rel - hp_line(deg, r)[:u]).ravel()
 
 
-def hp_solve(deg: np.ndarray, known: np.ndarray, starts: int, seed: int):
-    """The author's cost minimised from ``starts`` random starts; (anchors (4, 3) [mm],
-    positions (u, 3), radii (4,), cost [mm^2])."""
+def hp_jacobian(x: np.ndarray, deg: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """d residuals / d x of :func:`hp_residuals` (u*4, x.size)."""
+    u = deg.shape[0]
+    free = ~np.all(np.isfinite(known), axis=1)
+    a = x[:12].reshape(4, 3)
+    p = known.copy()
+    p[free] = x[12:12 + 3 * int(free.sum())].reshape(-1, 3)
+    v = a[None] - p[:, None]
+    e = v / np.linalg.norm(v, axis=2, keepdims=True)
+    J = np.zeros((u, 4, x.size))
+    for k in range(4):
+        J[:, k, 3 * k:3 * k + 3] = e[:, k] - a[k] / np.linalg.norm(a[k])
+    col = 12 + 3 * np.cumsum(free) - 3
+    for i in np.flatnonzero(free):
+        J[i, :, col[i]:col[i] + 3] = -e[i]
+    theta = np.deg2rad(deg) / HP_GEAR
+    for k in range(4):
+        J[:, k, x.size - 4 + k] = -theta[:, k] / HP_MECH[k]
+    return J.reshape(u * 4, x.size)
+
+
+def hp_solve(deg: np.ndarray, known: np.ndarray, starts: int, seed: int,
+             warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None):
+    """The author's cost minimised from ``starts`` random starts (and from ``warm``: anchors,
+    positions, radii); (anchors (4, 3) [mm], positions (u, 3), radii (4,), cost [mm^2])."""
     from scipy.optimize import least_squares
 
     free = ~np.all(np.isfinite(known), axis=1)
@@ -407,10 +429,12 @@ def hp_solve(deg: np.ndarray, known: np.ndarray, starts: int, seed: int):
     hi = np.r_[HP_ANCHOR_HI, np.tile(HP_POS_HI, k), np.full(4, 80.0)]
     rng = np.random.default_rng(seed)
     best = None
-    for _ in range(starts):
-        x0 = rng.uniform(lo, hi)
-        sol = least_squares(hp_residuals, x0, bounds=(lo, hi), args=(deg, known),
-                            method="trf", x_scale="jac", max_nfev=3000)
+    inits = [rng.uniform(lo, hi) for _ in range(starts)]
+    if warm is not None:
+        inits.append(np.clip(np.r_[warm[0].ravel(), warm[1][free].ravel(), warm[2]], lo, hi))
+    for x0 in inits:
+        sol = least_squares(hp_residuals, x0, jac=hp_jacobian, bounds=(lo, hi),
+                            args=(deg, known), method="trf", x_scale="jac", max_nfev=500)
         if best is None or sol.cost < best.cost:
             best = sol
     assert best is not None
@@ -451,7 +475,7 @@ def hp_frame(a: np.ndarray) -> np.ndarray:
     return b @ Rz.T
 
 
-def author(starts: int = 20) -> None:
+def author(starts: int = 10) -> None:
     """The author's cost on the same real samples as ``real``: home the one known position
     (as cableid), and every position the repository gives known (the author's usage); residual
     RMS, leave-one-out, anchors in the author's frame against the hand-measured ones."""
@@ -480,7 +504,9 @@ def author(starts: int = 20) -> None:
             if k == mod.HOME:
                 continue
             keep = np.arange(u) != k
-            ak, _, rk, _ = hp_solve(deg[keep], known[keep], max(starts // 4, 3), k + 1)
+            # one random start and the full fit's solution (the author restarts at random;
+            # the warm start only saves time)
+            ak, _, rk, _ = hp_solve(deg[keep], known[keep], 1, k + 1, (a, p[keep], r))
             given = None if label == "home known" else xyz[k]
             loo.append(hp_predict(ak, rk, deg[k], given))
         print(f"author's cost, {label} ({u} samples, {starts} starts, {dt:.1f} s): residual RMS "

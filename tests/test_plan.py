@@ -160,6 +160,10 @@ def test_cli_plan_bad_input(tmp_path):
                        "--rate")
     assert_clean_error(run_cli("plan", HP, "--output", out, "--log", tmp_path / "x.mcap"),
                        "x.mcap")
+    bad = tmp_path / "bad.mcap"
+    bad.write_text("hello\n")
+    assert_clean_error(run_cli("plan", HP, "--output", out, "--log", bad, "--candidates", "50",
+                               "--poses", "5"), "bad.mcap", "not an mcap")
     assert not out.exists() and not (tmp_path / "run_std.csv").exists()
 
 
