@@ -470,7 +470,7 @@ def hp_frame(a: np.ndarray) -> np.ndarray:
     R = np.eye(3) if s < 1e-12 else Rotation.from_rotvec(
         axis / s * np.arctan2(s, d[2])).as_matrix()
     b = a @ R.T
-    phi = np.arctan2(b[0, 0], -b[0, 1])
+    phi = np.arctan2(-b[0, 0], -b[0, 1])  # A.x -> 0, A.y < 0
     Rz = Rotation.from_euler("z", phi).as_matrix()
     return b @ Rz.T
 
@@ -498,7 +498,9 @@ def author(starts: int = 10) -> None:
         dt = time.perf_counter() - t0
         res = hp_residuals(np.r_[a.ravel(), p[~np.all(np.isfinite(known), axis=1)].ravel(), r],
                            deg, known)
-        af = hp_frame(a)
+        # home known: the rotation is free (left to the bounds), so rotate into the author's
+        # frame; positions given: they fix the frame
+        af = hp_frame(a) if label == "home known" else a
         loo = []
         for k in range(u):
             if k == mod.HOME:
@@ -511,7 +513,7 @@ def author(starts: int = 10) -> None:
             loo.append(hp_predict(ak, rk, deg[k], given))
         print(f"author's cost, {label} ({u} samples, {starts} starts, {dt:.1f} s): residual RMS "
               f"{np.sqrt(np.mean(res ** 2)):.2f} mm; radii {np.round(r, 2).tolist()} mm; "
-              f"anchors (author's frame) {np.round(af, 0).tolist()} mm; minus hand-measured "
+              f"anchors {np.round(af, 0).tolist()} mm; minus hand-measured "
               f"{np.round(af - hand, 0).tolist()} mm; leave-one-out RMS "
               f"{np.sqrt(np.mean(np.square(loo))):.2f} mm (median {np.median(loo):.2f} mm)")
 
