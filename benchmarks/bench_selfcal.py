@@ -268,7 +268,7 @@ def plan(seeds: int) -> None:
           f"{np.median(dp.random_std[okp] / dp.std[okp]):.2f}x median")
     t0 = time.perf_counter()
     tr = design_trajectory(nominal, d, speed=0.1, rate=100.0)
-    print(f"plan --trajectory through the 40 designed poses at 0.1 m/s, 100 Hz: "
+    print(f"plan --trajectory through the 40 A-optimal poses at 0.1 m/s, 100 Hz: "
           f"{tr.t[-1]:.0f} s, {tr.t.size} samples, predicted median std "
           f"{np.median(tr.std[ok]) * 1000:.3f} mm (rest poses: "
           f"{np.median(d.std[ok]) * 1000:.3f} mm) ({time.perf_counter() - t0:.1f} s)")
