@@ -158,3 +158,11 @@ __all__ = [
     "TopicMapError",
     "WorkspaceError",
 ]
+
+
+class InputTooLargeError(CableidError, ValueError):
+    """An input file is larger than what it can hold (a robot file of megabytes, a device that
+    gives endless bytes); the message gives the size and the limit."""
+
+
+__all__ += ["InputTooLargeError"]

@@ -9,6 +9,7 @@ tracebacks of unexpected errors.
 from __future__ import annotations
 
 import os
+import signal
 import sys
 
 import click
@@ -74,6 +75,8 @@ for _module in (robot_cmds, log_cmds, identify_cmd, plan_cmd, simulate_cmd, batc
 
 def main(argv: list[str] | None = None) -> None:
     """Console entry point."""
+    if hasattr(signal, "SIGXFSZ"):  # a file-size limit: an OSError (one clean line), not a kill
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     try:
         rv = app(args=argv, prog_name="cableid", standalone_mode=False)
     except CableidError as err:

@@ -31,6 +31,10 @@ def batch(
     stderr; with ``--timings`` where the time went on stderr too. Exit status 0 when every run
     completed and met every gate, 1 otherwise.
     """
+    from cableid.io.files import check_output_dir, check_readable
+
+    check_readable(pipeline, "pipeline file")
+    check_output_dir(out, "output directory")
     from cableid.pipeline import run_batch
     from cableid.pipeline.timing import format_timings
 

@@ -28,6 +28,11 @@ def identify(
 ) -> None:
     """Identify anchors, length offsets and friction from LOG; write the calibrated robot."""
     # identify_files checks every input before it loads the numerical stack
+    from cableid.io.files import check_output_dir, check_writable
+
+    check_writable(output, "output")
+    if report is not None:
+        check_output_dir(report, "report directory")
     from cableid.identification.api import identify_files
 
     identify_files(

@@ -28,6 +28,13 @@ def simulate(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Print no summary."),
 ) -> None:
     """Run the closed-loop simulator: PLANT is integrated, ROBOT is what the controller knows."""
+    from cableid.io.files import check_readable, check_writable
+
+    for path, what in ((plant, "plant robot file"), (robot, "robot file")):
+        check_readable(path, what)
+    for out, what in ((output, "output"), (summary, "summary"), (plot, "plot")):
+        if out is not None:
+            check_writable(out, what)
     from cableid.simulation import simulate_files
 
     simulate_files(

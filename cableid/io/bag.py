@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cableid.errors import InputFileNotFoundError, LogError
-from cableid.io.files import check_readable
+from cableid.errors import InputFileNotFoundError, InputTooLargeError, LogError
+from cableid.io.files import check_readable, read_input_text
 
 METADATA = "metadata.yaml"
 """The rosbag2 metadata file that makes a directory a bag."""
@@ -94,15 +94,10 @@ def _natural(path: Path) -> tuple[Any, ...]:
 
 def _metadata(directory: Path) -> dict[str, Any]:
     meta = directory / METADATA
-    check_readable(meta, "rosbag2 metadata")
     try:
-        size = meta.stat().st_size
-        if size > _MAX_METADATA_BYTES:
-            raise LogError(f"{meta}: {size} bytes, more than a rosbag2 metadata file holds "
-                           f"({_MAX_METADATA_BYTES} at most)")
-        text = meta.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise LogError(f"{meta}: cannot be read as text ({err})") from None
+        text = read_input_text(meta, "rosbag2 metadata", _MAX_METADATA_BYTES, error=LogError)
+    except InputTooLargeError as err:
+        raise LogError(str(err)) from None
     import yaml
 
     try:

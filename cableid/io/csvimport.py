@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from cableid.errors import CsvFormatError
-from cableid.io.files import check_readable
+from cableid.io.files import read_input_text
 from cableid.io.run import Run
 from cableid.model.robot import Robot
 
@@ -138,11 +138,8 @@ def read_csv(path: str | os.PathLike[str], robot: Robot | None = None) -> Import
     CsvFormatError
         See the module docstring.
     """
-    p = check_readable(path, "CSV file")
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as err:
-        raise CsvFormatError(f"{p}: not a text (UTF-8) CSV file ({err.reason})") from None
+    p = Path(path)
+    text = read_input_text(p, "CSV file", encoding="utf-8-sig", error=CsvFormatError)
     lines = [(k + 1, ln) for k, ln in enumerate(text.splitlines())
              if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from cableid.errors import LogError, NotMcapError
+from cableid.io.files import open_input
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -251,12 +252,12 @@ def walk(
         For an unsupported chunk compression.
     """
     p = Path(path)
-    size = p.stat().st_size
     result = WalkResult() if result is None else result
-    result.size = size
-    if size == 0:
-        raise NotMcapError(f"{p}: empty file, expected an MCAP log")
-    with p.open("rb") as fh:
+    with open_input(p, "log") as fh:
+        size = os.fstat(fh.fileno()).st_size
+        result.size = size
+        if size == 0:
+            raise NotMcapError(f"{p}: empty file, expected an MCAP log")
         if size < len(MAGIC) or fh.read(len(MAGIC)) != MAGIC:
             raise NotMcapError(f"{p}: not an MCAP file (no MCAP magic at the start)")
         with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
@@ -499,7 +500,7 @@ def read_statistics(path: str | os.PathLike[str]) -> SummaryStatistics | None:
         If the file cannot be read.
     """
     p = Path(path)
-    with p.open("rb") as fh:
+    with open_input(p, "log") as fh:
         size = os.fstat(fh.fileno()).st_size
         if size == 0:
             raise NotMcapError(f"{p}: empty file, expected an MCAP log")

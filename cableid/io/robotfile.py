@@ -12,7 +12,6 @@ that a read-write round trip loses nothing. Every error names the key.
 from __future__ import annotations
 
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import fields
 from pathlib import Path
@@ -22,7 +21,7 @@ import numpy as np
 import tomli_w
 
 from cableid.errors import RobotFileError
-from cableid.io.files import atomic_output, check_readable
+from cableid.io.files import atomic_output, load_toml
 from cableid.model.robot import (
     FRICTION_CONSTANTS,
     FRICTION_IDENTIFIED,
@@ -50,6 +49,8 @@ _PULLEY_KEYS = ("radius", "radius_std", "axis", "axis_std")
 _SPOOL_KEYS = ("radius", "radius_std", "buildup", "buildup_std", "line_count", "encoder",
                "counts_per_rev", "gear_ratio", "direction", "identify")
 _START_KEYS = ("position", "orientation", "yaw")
+MAX_CABLES = 256
+"""Most cables a robot file may have (real robots have 4 to 12)."""
 _REQUIRED_ROBOT = ("name", "dimension", "mass", "gravity", "cables")
 _REQUIRED_CABLE = ("name", "anchor", "length_offset", "tension_min", "tension_max")
 _FRICTION_REQUIRED = ("model", *FRICTION_IDENTIFIED, *FRICTION_CONSTANTS)
@@ -74,6 +75,9 @@ def robot_from_dict(data: Mapping[str, Any]) -> Robot:
     raw_cables = data["cables"]
     if not isinstance(raw_cables, list) or not all(isinstance(c, dict) for c in raw_cables):
         raise RobotFileError("cables must be an array of tables ([[cables]])")
+    if len(raw_cables) > MAX_CABLES:
+        raise RobotFileError(f"{len(raw_cables)} cables, more than a robot file may have "
+                             f"({MAX_CABLES} at most)")
     gravity = data["gravity"]
     if not isinstance(gravity, list):
         raise RobotFileError(f"gravity must be a vector of {dim} numbers, got {gravity!r}")
@@ -414,11 +418,8 @@ def load_robot(path: str | os.PathLike[str]) -> Robot:
     RobotFileError
         If it is not valid TOML or not a valid robot; the message starts with the file name.
     """
-    p = check_readable(path, "robot file")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise RobotFileError(f"{p}: not a valid TOML robot file ({err})") from None
+    p = Path(path)
+    data = load_toml(p, "robot file", RobotFileError)
     try:
         return robot_from_dict(data)
     except RobotFileError as err:

@@ -13,15 +13,15 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cableid.errors import TopicMapError
-from cableid.io.files import check_readable
+from cableid.io.files import load_toml
 
 STREAMS = ("pose", "cable_state", "command", "tension")
 """Stream roles, in the order cableid reports them. ``tension`` is the measured tensions on a
@@ -339,11 +339,8 @@ def load_topic_map(path: str | os.PathLike[str]) -> TopicMap:
         If it is not TOML, has none of the tables, unknown tables or keys, or values of the
         wrong type or shape (see :class:`TopicMap`, :class:`PoseSettings`).
     """
-    p = check_readable(path, "topic map")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as err:
-        raise TopicMapError(f"{p}: not a valid TOML topic map ({err})") from None
+    p = Path(path)
+    data = load_toml(p, "topic map", TopicMapError)
     return topic_map_from_dict(data, str(p))
 
 

@@ -51,14 +51,13 @@ from __future__ import annotations
 import glob
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from cableid.errors import CableidError, PipelineError
 from cableid.io.bag import is_bag_dir, is_log
-from cableid.io.files import check_readable
+from cableid.io.files import check_readable, load_toml
 from cableid.io.robotfile import load_robot
 from cableid.pipeline.registry import resolve_step
 from cableid.pipeline.spec import (
@@ -331,11 +330,8 @@ def load_pipeline(path: str | Path) -> PipelineSpec:
     PipelineError
         If it is not TOML or not a valid pipeline (the message starts with the file name).
     """
-    p = check_readable(path, "pipeline file")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise PipelineError(f"{p}: not a valid TOML pipeline file ({err})") from None
+    p = Path(path)
+    data = load_toml(p, "pipeline file", PipelineError)
     try:
         return parse_pipeline(data, p)
     except PipelineError as err:
