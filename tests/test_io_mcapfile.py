@@ -36,7 +36,7 @@ def _first_chunk(path):
             usize, comp, start, n = _chunk_head(data, pos + 9)
             raw = data[start:start + n]
             records = zstandard.ZstdDecompressor().decompress(raw, max_output_size=usize)
-            return records, _message_indexes(data, pos + 9 + length, len(data))
+            return records, _message_indexes(data, pos + 9 + length, len(data))[0]
         pos += 9 + length
 
 
@@ -158,8 +158,9 @@ def test_log_duration_of_bad_files(tmp_path):
         log_duration(tmp_path / "notes.mcap")
 
 
-def test_broken_chunk_stops_the_walk_like_a_truncation(tmp_path):
+def test_broken_chunk_costs_only_its_own_messages(tmp_path):
     path = write_run(tmp_path / "b.mcap", make_run(n_cable=20000, n_pose=2000), ROBOT4)
+    whole = walk(path, lambda batch: None)
     data = bytearray(path.read_bytes())
     from cableid.io.mcapfile import _REC, OP_CHUNK, _chunk_head
 
@@ -173,5 +174,8 @@ def test_broken_chunk_stops_the_walk_like_a_truncation(tmp_path):
     data[start:start + n] = bytes(n)  # the second chunk's zstd frame zeroed
     path.write_bytes(bytes(data))
     res = walk(path, lambda batch: None)
-    assert res.truncated and res.truncated_at == chunks[1]
-    assert "cannot be decompressed" in res.truncated_reason and res.chunks == 1
+    assert not res.truncated and res.footer
+    assert res.chunks_damaged == 1 and res.chunks == whole.chunks - 1
+    assert "cannot be decompressed" in res.damage[0] and f"byte {chunks[1]}" in res.damage[0]
+    assert res.messages + res.messages_lost == whole.messages
+    assert 0 < res.messages_lost < whole.messages / 2

@@ -53,7 +53,10 @@ class LogSource:
 def is_bag_dir(path: str | os.PathLike[str]) -> bool:
     """True when ``path`` is a directory holding a rosbag2 ``metadata.yaml``."""
     p = Path(path)
-    return p.is_dir() and (p / METADATA).is_file()
+    try:
+        return p.is_dir() and (p / METADATA).is_file()
+    except (OSError, ValueError):
+        return False
 
 
 def is_log(path: str | os.PathLike[str]) -> bool:
@@ -85,6 +88,21 @@ def log_name(path: str | os.PathLike[str]) -> str:
         return p.name
     name = p.name
     return name[: -len(".mcap")] if name.endswith(".mcap") and len(name) > 5 else name
+
+
+def _is_dir(p: Path) -> bool:
+    """``p.is_dir()``, False for a path the system refuses (too long, a loop ...)."""
+    try:
+        return p.is_dir()
+    except (OSError, ValueError):
+        return False
+
+
+def _exists(p: Path) -> bool:
+    try:
+        return p.exists()
+    except (OSError, ValueError):
+        return False
 
 
 def _natural(path: Path) -> tuple[Any, ...]:
@@ -152,7 +170,7 @@ def _bag(directory: Path) -> LogSource:
     for rel in listed:
         f = Path(rel)
         f = f if f.is_absolute() else directory / f
-        if not f.exists() and (directory / Path(rel).name).exists():
+        if not _exists(f) and _exists(directory / Path(rel).name):
             f = directory / Path(rel).name  # a bag moved with absolute paths in its metadata
         files.append(check_readable(f, f"bag file listed in {METADATA}"))
     if not files:  # metadata without a file list: the directory's MCAP files
@@ -187,8 +205,8 @@ def log_source(path: str | os.PathLike[str]) -> LogSource:
         file by file.
     """
     p = Path(path)
-    if p.is_dir():
-        if not (p / METADATA).exists():
+    if _is_dir(p):
+        if not _exists(p / METADATA):
             raise InputFileNotFoundError(
                 f"log is a directory without {METADATA}, expected an MCAP file or a rosbag2 "
                 f"directory: {p}")

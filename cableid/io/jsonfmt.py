@@ -120,10 +120,13 @@ def _floats(values: list, topic: str, name: str, width: int | None = None) -> np
         except (TypeError, ValueError):
             pass  # nulls or strings: let numpy say
     try:
-        return np.array(values, dtype=np.float64)
-    except (TypeError, ValueError):
+        out = np.array(values, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError, RecursionError):
+        out = None
+    if out is None or out.ndim != 2 or out.shape[0] != len(values):
         raise LogError(f"topic {topic}: field {name} holds values that are not numbers "
-                       "or arrays of unequal length") from None
+                       "or arrays of unequal length")
+    return out
 
 
 def _quaternions(orient: list, topic: str, name: str) -> np.ndarray | None:
@@ -283,6 +286,8 @@ def joint_state_columns(
         raise _field_error(msgs, topic, [("header", "stamp", "sec"),
                                          ("header", "stamp", "nanosec"), ("name",),
                                          ("position",)]) from None
+    if not all(isinstance(n, str) for key in set(names) for n in key):
+        raise LogError(f"topic {topic}: field name holds values that are not strings")
     stamp = _stamp(sec, nsec, topic, "header.stamp")
     groups: dict[tuple[str, ...], list[int]] = {}
     if names and names.count(names[0]) == len(names):

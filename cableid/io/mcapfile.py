@@ -12,6 +12,7 @@ from __future__ import annotations
 import mmap
 import os
 import struct
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,6 +42,17 @@ _U64 = struct.Struct("<Q")
 _CHUNK_HEAD = struct.Struct("<QQQI")
 MESSAGE_HEADER_SIZE = 9 + 22
 """Bytes before a message's data: opcode, record length, channel, sequence, log/publish time."""
+
+MAX_CHUNK_BYTES = 512 << 20
+"""Largest uncompressed chunk inflated (writers make chunks of about 1 MiB)."""
+MAX_CHUNK_RATIO = 1024
+"""Largest compression ratio of a chunk declaring more than 16 MiB (a bomb declares more)."""
+_RATIO_FLOOR = 16 << 20
+MAX_ATTACHMENT_BYTES = 16 << 20
+"""Largest attachment kept (cableid reads only the robot file attached to its logs)."""
+MAX_DAMAGE_NOTES = 8
+_MAX_SCAN = 1 << 20
+OP_CHUNK_INDEX = 0x08
 
 ROBOT_ATTACHMENT = "robot.toml"
 """Name of the attachment holding the robot file in a log cableid writes."""
@@ -108,6 +120,24 @@ class WalkResult:
     truncated_at: int | None = None
     truncated_reason: str = ""
     size: int = 0
+    messages: int = 0
+    """Message records handed on."""
+    chunks_damaged: int = 0
+    """Chunks skipped (or read in part) because they are damaged."""
+    messages_lost: int = 0
+    """Messages of damaged chunks known lost (from the message indexes after them)."""
+    bytes_skipped: int = 0
+    """Damaged bytes jumped over to the next chunk."""
+    damage: list[str] = field(default_factory=list)
+    """What was found damaged, with byte offsets (the first few)."""
+    chunk_starts: list[int] = field(default_factory=list)
+    """Record offsets of the chunks met."""
+    summary_messages: int | None = None
+    """Messages the summary's statistics list (None without statistics)."""
+    chunks_missing: int = 0
+    """Chunks the summary's chunk index lists beyond those in the file (deleted ones)."""
+    messages_missing: int = 0
+    """Messages the statistics list beyond those read or known lost."""
 
 
 def rows_at(buf: np.ndarray, pos: np.ndarray, width: int) -> np.ndarray:
@@ -136,60 +166,143 @@ def make_batch(buf: np.ndarray, positions: list[int] | np.ndarray) -> MessageBat
     )
 
 
-def _string(buf, pos: int) -> tuple[str, int]:
+def _string(buf, pos: int, end: int | None = None) -> tuple[str, int]:
+    """A length-prefixed string at ``pos`` that must end by ``end`` (the record's end)."""
+    limit = len(buf) if end is None else end
+    if pos + 4 > limit:
+        raise struct.error("string length runs past the end of the record")
     (n,) = _U32.unpack_from(buf, pos)
-    end = pos + 4 + n
-    if end > len(buf):
+    stop = pos + 4 + n
+    if stop > limit:
         raise struct.error("string runs past the end of the record")
-    return bytes(buf[pos + 4:end]).decode("utf-8", errors="replace"), end
+    return bytes(buf[pos + 4:stop]).decode("utf-8", errors="replace"), stop
 
 
-def _string_map(buf, pos: int) -> tuple[dict[str, str], int]:
+def _string_map(buf, pos: int, end: int | None = None) -> tuple[dict[str, str], int]:
+    limit = len(buf) if end is None else end
+    if pos + 4 > limit:
+        raise struct.error("map length runs past the end of the record")
     (n,) = _U32.unpack_from(buf, pos)
     pos += 4
-    end = pos + n
+    stop = pos + n
+    if stop > limit:
+        raise struct.error("map runs past the end of the record")
     out = {}
-    while pos < end:
-        k, pos = _string(buf, pos)
-        v, pos = _string(buf, pos)
+    while pos < stop:
+        k, pos = _string(buf, pos, stop)
+        v, pos = _string(buf, pos, stop)
         out[k] = v
-    return out, end
+    return out, stop
+
+
+class ChunkDamage(Exception):  # noqa: N818 - internal signal, never escapes the walker
+    """A chunk cannot be inflated within its limits (caught by the walker: damage)."""
+
+
+def chunk_limit(usize: int, compressed: int) -> int:
+    """Most bytes a chunk of ``compressed`` bytes declaring ``usize`` may inflate to.
+
+    Raises :class:`ChunkDamage` when the declared size itself is past the limits
+    (:data:`MAX_CHUNK_BYTES`, or :data:`MAX_CHUNK_RATIO` times the compressed size above
+    16 MiB): a decompression bomb or a damaged header, not a chunk a writer makes.
+    """
+    if usize > MAX_CHUNK_BYTES:
+        raise ChunkDamage(f"declares {usize} bytes uncompressed, more than a chunk may hold "
+                          f"({MAX_CHUNK_BYTES})")
+    if usize > max(_RATIO_FLOOR, MAX_CHUNK_RATIO * compressed):
+        raise ChunkDamage(f"declares {usize} bytes uncompressed from {compressed} compressed "
+                          f"bytes (over {MAX_CHUNK_RATIO}:1)")
+    return usize
 
 
 class _Decompressor:
-    """Chunk decompression (zstd, lz4 or none), including the readable prefix of a cut chunk."""
+    """Chunk decompression (zstd, lz4 or none) that never inflates past a limit, including the
+    readable prefix of a cut chunk."""
 
     def __init__(self) -> None:
         self._zstd: Any = None
 
-    def full(self, compression: str, data, size: int) -> bytes:
-        if compression == "":
-            return bytes(data)
-        if compression == "zstd":
-            import zstandard
+    def _dctx(self) -> Any:
+        import zstandard
 
-            if self._zstd is None:
-                self._zstd = zstandard.ZstdDecompressor()
-            return self._zstd.decompress(data, max_output_size=max(size, 1))
+        if self._zstd is None:
+            self._zstd = zstandard.ZstdDecompressor()
+        return self._zstd
+
+    def _inflate(self, compression: str, data, limit: int, partial: bool) -> bytes:
+        """At most ``limit + 1`` bytes inflated from ``data`` (streamed: a bomb stops there)."""
+        if compression == "zstd":
+            out: list[bytes] = []
+            got = 0
+            try:
+                with self._dctx().stream_reader(bytes(data), read_across_frames=True) as r:
+                    while got <= limit:
+                        block = r.read(min(limit + 1 - got, 1 << 22))
+                        if not block:
+                            break
+                        out.append(block)
+                        got += len(block)
+            except Exception as err:  # noqa: BLE001 - zstd raises its own ZstdError
+                if not partial:
+                    raise ChunkDamage(f"cannot be decompressed ({type(err).__name__})") from None
+            return b"".join(out)
         if compression == "lz4":
             import lz4.frame
 
-            return lz4.frame.decompress(bytes(data))
+            try:
+                return lz4.frame.LZ4FrameDecompressor().decompress(bytes(data),
+                                                                  max_length=limit + 1)
+            except Exception as err:  # noqa: BLE001 - lz4 raises RuntimeError
+                if partial:
+                    return b""
+                raise ChunkDamage(f"cannot be decompressed ({type(err).__name__})") from None
         raise LogError(f"unsupported chunk compression {compression!r}; expected zstd, lz4 or none")
 
-    def partial(self, compression: str, data) -> bytes:
+    def full(self, compression: str, data, size: int) -> bytes:
+        """The records of a whole chunk declaring ``size`` bytes; :class:`ChunkDamage` when it
+        cannot be inflated or inflates past ``size``."""
         if compression == "":
             return bytes(data)
-        if compression == "zstd":
-            import zstandard
+        limit = chunk_limit(size, len(data))
+        out = self._inflate(compression, data, limit, partial=False)
+        if len(out) > limit:
+            raise ChunkDamage(f"inflates past its declared {size} bytes")
+        return out
 
-            obj = zstandard.ZstdDecompressor().decompressobj()
-            return obj.decompress(bytes(data))
-        if compression == "lz4":
-            import lz4.frame
+    def partial(self, compression: str, data, size: int | None = None) -> bytes:
+        """What can be inflated of a chunk cut off (at most its declared size, or the limit)."""
+        if compression == "":
+            return bytes(data)
+        if compression not in ("zstd", "lz4"):
+            return b""
+        try:
+            limit = chunk_limit(size if size is not None else 0, len(data))
+        except ChunkDamage:
+            return b""
+        if size is None or size == 0:
+            limit = max(_RATIO_FLOOR, min(MAX_CHUNK_BYTES, MAX_CHUNK_RATIO * len(data)))
+        return self._inflate(compression, data, limit, partial=True)[:limit]
 
-            return lz4.frame.LZ4FrameDecompressor().decompress(bytes(data))
-        return b""
+
+def _schema(buf, body: int, end: int, result: WalkResult) -> None:
+    (sid,) = _U16.unpack_from(buf, body)
+    name, p = _string(buf, body + 2, end)
+    enc, p = _string(buf, p, end)
+    if p + 4 > end:
+        raise struct.error("schema data runs past the end of the record")
+    (n,) = _U32.unpack_from(buf, p)
+    if p + 4 + n > end:
+        raise struct.error("schema data runs past the end of the record")
+    result.schemas[sid] = SchemaInfo(sid, name, enc, bytes(buf[p + 4:p + 4 + n]))
+
+
+def _channel(buf, body: int, end: int, result: WalkResult) -> None:
+    if body + 4 > end:
+        raise struct.error("channel record too short")
+    cid, sid = struct.unpack_from("<HH", buf, body)
+    topic, p = _string(buf, body + 4, end)
+    enc, p = _string(buf, p, end)
+    result.channels[cid] = ChannelInfo(cid, topic, enc, sid)
 
 
 def walk_records(
@@ -198,7 +311,8 @@ def walk_records(
     """Walk records in ``buf[start:end]``; return message positions, stop offset, break reason.
 
     Schema and channel records are stored in ``result``. The break reason is empty when the
-    walk reached ``end`` (or a footer) cleanly.
+    walk reached ``end`` (or a footer) cleanly. Every length is checked against the bytes
+    left before it is used.
     """
     unpack = _REC.unpack_from
     positions: list[int] = []
@@ -208,24 +322,19 @@ def walk_records(
         if pos + 9 > end:
             return positions, pos, "record header cut off"
         op, length = unpack(buf, pos)
-        nxt = pos + 9 + length
-        if nxt > end:
+        if length > end - pos - 9:
             return positions, pos, f"record (opcode 0x{op:02x}) cut off"
+        nxt = pos + 9 + length
         if op == OP_MESSAGE:
             if length < 22:
                 return positions, pos, "malformed message record"
             append(pos)
-        elif op == OP_SCHEMA:
-            (sid,) = _U16.unpack_from(buf, pos + 9)
-            name, p = _string(buf, pos + 11)
-            enc, p = _string(buf, p)
-            (n,) = _U32.unpack_from(buf, p)
-            result.schemas[sid] = SchemaInfo(sid, name, enc, bytes(buf[p + 4:p + 4 + n]))
-        elif op == OP_CHANNEL:
-            cid, sid = struct.unpack_from("<HH", buf, pos + 9)
-            topic, p = _string(buf, pos + 13)
-            enc, p = _string(buf, p)
-            result.channels[cid] = ChannelInfo(cid, topic, enc, sid)
+        elif op == OP_SCHEMA or op == OP_CHANNEL:
+            try:
+                (_schema if op == OP_SCHEMA else _channel)(buf, pos + 9, nxt, result)
+            except (struct.error, ValueError, IndexError):
+                what = "schema" if op == OP_SCHEMA else "channel"
+                return positions, pos, f"malformed {what} record"
         elif in_chunk:
             pass  # only schemas, channels and messages live in chunks
         elif op in (OP_CHUNK, OP_FOOTER, OP_HEADER, OP_METADATA, OP_ATTACHMENT, OP_DATA_END):
@@ -244,10 +353,20 @@ def walk(
     Schemas and channels are stored in ``result`` (a new :class:`WalkResult` by default) as
     they are met, so ``on_batch`` can look up the channels of its messages there.
 
+    A damaged chunk (failed CRC, compression that does not inflate or inflates past its
+    declared size, a broken record inside) costs only its own messages: the walk goes on with
+    the next chunk, found through the chunk's own length, the summary's chunk index or by
+    scanning for the next chunk record. What was skipped is counted in ``result``
+    (``chunks_damaged``, ``messages_lost``, ``damage``), and what was read is compared with
+    the summary's statistics and chunk index (``chunks_missing``, ``messages_missing``). A
+    file cut off is read up to the break (``truncated``).
+
     Raises
     ------
     NotMcapError
         If the file is empty or does not start with the MCAP magic.
+    InputFileNotFoundError
+        If the file is not a readable regular file.
     LogError
         For an unsupported chunk compression.
     """
@@ -260,8 +379,15 @@ def walk(
             raise NotMcapError(f"{p}: empty file, expected an MCAP log")
         if size < len(MAGIC) or fh.read(len(MAGIC)) != MAGIC:
             raise NotMcapError(f"{p}: not an MCAP file (no MCAP magic at the start)")
-        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+        mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        try:
             _walk_file(mm, size, result, on_batch)
+            _compare_summary(mm, size, result)
+        finally:
+            try:
+                mm.close()
+            except BufferError:  # a batch still holds a view: closed when it is released
+                pass
     return result
 
 
@@ -286,9 +412,37 @@ def _truncate(result: WalkResult, at: int, reason: str) -> None:
     result.truncated_reason = reason
 
 
+def _note(result: WalkResult, at: int, what: str) -> None:
+    if len(result.damage) < MAX_DAMAGE_NOTES:
+        result.damage.append(f"byte {at}: {what}")
+
+
+_PLAUSIBLE = frozenset(range(0x01, 0x10))
+
+
+def _plausible(mm, pos: int, size: int) -> bool:
+    """A record could start at ``pos``: a known opcode whose length fits the file (or the
+    file's end, or a chunk cut off by it)."""
+    if pos == size:
+        return True
+    if pos + 9 > size:
+        return False
+    op, length = _REC.unpack_from(mm, pos)
+    return op in _PLAUSIBLE and (length <= size - pos - 9 or op == OP_CHUNK)
+
+
+def _counted(result: WalkResult, on_batch):
+    def hand(batch: MessageBatch) -> None:
+        result.messages += int(batch.channel.size)
+        on_batch(batch)
+    return hand
+
+
 def _walk_file(mm, size: int, result: WalkResult, on_batch) -> None:
     whole = np.frombuffer(mm, dtype=np.uint8)
+    hand = _counted(result, on_batch)
     dec = _Decompressor()
+    index = _Resync(mm, size)
     pos = len(MAGIC)
     released = 0
     try:
@@ -297,13 +451,27 @@ def _walk_file(mm, size: int, result: WalkResult, on_batch) -> None:
                 released = _release(mm, released, pos)
             positions, stop, reason = walk_records(mm, pos, size, result, in_chunk=False)
             if positions:
-                on_batch(make_batch(whole, positions))
+                hand(make_batch(whole, positions))
             if reason:
-                if stop + 9 <= size and _REC.unpack_from(mm, stop)[0] == OP_CHUNK:
-                    _partial_chunk(mm, stop, size, result, dec, on_batch)
+                nxt = index.next_chunk(stop + 1)
+                cut_chunk = stop + 9 <= size and _REC.unpack_from(mm, stop)[0] == OP_CHUNK
+                if nxt is None:  # nothing readable after the break: the file was cut off
+                    if cut_chunk:
+                        _partial_chunk(mm, stop, size, result, dec, hand)
+                    else:
+                        _truncate(result, stop, reason)
+                    return
+                result.bytes_skipped += nxt - stop
+                if cut_chunk:  # a chunk whose length is damaged: read what inflates of it
+                    result.chunk_starts.append(stop)
+                    got = _partial_chunk(mm, stop, nxt, result, dec, hand, cut=False)
+                    result.chunks_damaged += 1
+                    _note(result, stop, f"chunk record length damaged; {got} messages read from "
+                                        f"it, resumed at byte {nxt}")
                 else:
-                    _truncate(result, stop, reason)
-                return
+                    _note(result, stop, f"{reason}; skipped to the chunk at byte {nxt}")
+                pos = nxt
+                continue
             if stop >= size:
                 _truncate(result, stop, "file ends without a footer")
                 return
@@ -314,53 +482,98 @@ def _walk_file(mm, size: int, result: WalkResult, on_batch) -> None:
                 result.footer = True
                 return
             if op == OP_CHUNK:
-                broken = _chunk(mm, body, result, dec, on_batch, _message_indexes(mm, nxt, size))
+                result.chunk_starts.append(stop)
+                indexed, listed = _message_indexes(mm, nxt, size)
+                broken, got = _chunk(mm, body, nxt, result, dec, hand, indexed)
                 if broken:
-                    _truncate(result, stop, broken)
-                    return
-            elif op == OP_HEADER:
-                result.profile, p = _string(mm, body)
-                result.library, _ = _string(mm, p)
-            elif op == OP_METADATA:
-                name, p = _string(mm, body)
-                result.metadata[name], _ = _string_map(mm, p)
-            elif op == OP_ATTACHMENT:
-                name, p = _string(mm, body + 16)
-                _media, p = _string(mm, p)
-                (n,) = _U64.unpack_from(mm, p)
-                result.attachments[name] = bytes(mm[p + 8:p + 8 + n])
+                    result.chunks_damaged += 1
+                    lost = max(listed - got, 0)
+                    result.messages_lost += lost
+                    known = f"{lost} messages lost" if listed else f"{got} messages read"
+                    _note(result, stop, f"chunk skipped: {broken} ({known})")
+            else:
+                try:
+                    _top_record(mm, op, body, nxt, result)
+                except (struct.error, ValueError, IndexError):
+                    _note(result, stop, f"malformed record (opcode 0x{op:02x}) skipped")
+            if not _plausible(mm, nxt, size):
+                again = index.next_chunk(nxt)
+                if again is not None:
+                    result.bytes_skipped += again - nxt
+                    _note(result, nxt, f"no record where one should start; skipped to the "
+                                       f"chunk at byte {again}")
+                    nxt = again
             pos = nxt
     finally:
         del whole
 
 
-def _chunk_head(mm, body: int):
-    start, end, usize, _crc = _CHUNK_HEAD.unpack_from(mm, body)
-    compression, p = _string(mm, body + 28)
+def _top_record(mm, op: int, body: int, end: int, result: WalkResult) -> None:
+    """Header, metadata and attachment records (outside chunks)."""
+    if op == OP_HEADER:
+        result.profile, p = _string(mm, body, end)
+        result.library, _ = _string(mm, p, end)
+    elif op == OP_METADATA:
+        name, p = _string(mm, body, end)
+        result.metadata[name], _ = _string_map(mm, p, end)
+    elif op == OP_ATTACHMENT:
+        name, p = _string(mm, body + 16, end)
+        _media, p = _string(mm, p, end)
+        if p + 8 > end:
+            raise struct.error("attachment data runs past the end of the record")
+        (n,) = _U64.unpack_from(mm, p)
+        if p + 8 + n > end:
+            raise struct.error("attachment data runs past the end of the record")
+        if n <= MAX_ATTACHMENT_BYTES:
+            result.attachments[name] = bytes(mm[p + 8:p + 8 + n])
+
+
+def _chunk_head(mm, body: int, end: int | None = None):
+    """(uncompressed size, compression, data start, compressed size) of a chunk body."""
+    usize, _crc, compression, data_start, n = _chunk_fields(mm, body, end)
+    return usize, compression, data_start, n
+
+
+def _chunk_fields(mm, body: int, end: int | None = None):
+    """(uncompressed size, CRC, compression, data start, compressed size); the data checked
+    to lie within the record (``end``)."""
+    limit = len(mm) if end is None else end
+    if body + _CHUNK_HEAD.size > limit:
+        raise struct.error("chunk header cut off")
+    _start, _end, usize, crc = _CHUNK_HEAD.unpack_from(mm, body)
+    compression, p = _string(mm, body + 28, limit)
+    if p + 8 > limit:
+        raise struct.error("chunk header cut off")
     (n,) = _U64.unpack_from(mm, p)
-    return usize, compression, p + 8, n
+    return usize, crc, compression, p + 8, n
 
 
-def _message_indexes(mm, pos: int, size: int) -> np.ndarray | None:
-    """Offsets listed by the message-index records that follow a chunk (None if there are none).
+def _message_indexes(mm, pos: int, size: int) -> tuple[np.ndarray | None, int]:
+    """Offsets listed by the message-index records that follow a chunk (None if there are
+    none or they are malformed), and how many messages they list.
 
     Writers put one message index per channel right after each chunk; it lists every message
-    record's offset in the chunk, which spares walking the chunk record by record.
+    record's offset in the chunk, which spares walking the chunk record by record (and tells
+    how many messages a damaged chunk held).
     """
     found = []
+    listed = 0
+    bad = False
     while pos + 15 <= size:
         op, length = _REC.unpack_from(mm, pos)
-        if op != 0x07 or pos + 9 + length > size:
+        if op != 0x07 or length > size - pos - 9 or length < 6:
             break
         (n,) = _U32.unpack_from(mm, pos + 11)
         if 6 + n > length or n % 16:
-            return None
-        pairs = np.frombuffer(mm, dtype="<u8", count=n // 8, offset=pos + 15)
-        found.append(pairs[1::2].astype(np.int64))
+            bad = True
+        else:
+            pairs = np.frombuffer(mm, dtype="<u8", count=n // 8, offset=pos + 15)
+            found.append(pairs[1::2].astype(np.int64))
+            listed += n // 16
         pos += 9 + length
-    if not found:
-        return None
-    return np.concatenate(found)
+    if not found or bad:
+        return None, listed
+    return np.concatenate(found), listed
 
 
 def _indexed_positions(arr: np.ndarray, indexed: np.ndarray, result: WalkResult):
@@ -377,7 +590,10 @@ def _indexed_positions(arr: np.ndarray, indexed: np.ndarray, result: WalkResult)
         return None
     if np.any(arr[pos] != OP_MESSAGE):
         return None
-    ends = pos + 9 + _gather(arr, pos + 1, 8, "<u8").astype(np.int64)
+    lengths = _gather(arr, pos + 1, 8, "<u8")
+    if np.any(lengths > size) or np.any(lengths < 22):
+        return None
+    ends = pos + 9 + lengths.astype(np.int64)
     if ends[-1] > size or np.any(ends[:-1] > pos[1:]):
         return None
     starts = np.r_[0, ends]
@@ -394,6 +610,25 @@ def _indexed_positions(arr: np.ndarray, indexed: np.ndarray, result: WalkResult)
     return pos
 
 
+def _salvage(arr: np.ndarray, indexed: np.ndarray | None, after: int) -> np.ndarray:
+    """Message positions of a chunk's index beyond a broken record at ``after`` that are
+    whole messages each (a damaged stretch costs only the messages in it)."""
+    if indexed is None:
+        return np.empty(0, dtype=np.int64)
+    size = arr.size
+    pos = np.unique(indexed[(indexed > after) & (indexed + MESSAGE_HEADER_SIZE <= size)])
+    if pos.size == 0:
+        return pos
+    pos = pos[arr[pos] == OP_MESSAGE]
+    lengths = _gather(arr, pos + 1, 8, "<u8") if pos.size else np.empty(0, np.uint64)
+    ok = (lengths >= 22) & (lengths <= size)
+    pos, lengths = pos[ok], lengths[ok].astype(np.int64)
+    ends = pos + 9 + lengths
+    keep = ends <= size
+    keep[:-1] &= ends[:-1] <= pos[1:]
+    return pos[keep]
+
+
 def _inner(data: bytes, result: WalkResult, on_batch,
            indexed: np.ndarray | None = None) -> tuple[int, str]:
     arr = np.frombuffer(data, dtype=np.uint8)
@@ -403,48 +638,178 @@ def _inner(data: bytes, result: WalkResult, on_batch,
             if positions.size:
                 on_batch(make_batch(arr, positions))
             return int(positions.size), ""
-    found, _stop, reason = walk_records(data, 0, len(data), result, in_chunk=True)
+    found, stop, reason = walk_records(data, 0, len(data), result, in_chunk=True)
+    if reason:
+        more = _salvage(arr, indexed, stop)
+        if more.size:
+            found = sorted(set(found) | set(more.tolist()))
     if found:
         on_batch(make_batch(arr, found))
     return len(found), reason
 
 
-def _chunk(mm, body: int, result: WalkResult, dec, on_batch,
-           indexed: np.ndarray | None = None) -> str:
-    """Hand on the messages of the chunk whose body starts at ``body``.
+def _chunk(mm, body: int, end: int, result: WalkResult, dec, on_batch,
+           indexed: np.ndarray | None = None) -> tuple[str, int]:
+    """Hand on the messages of the chunk whose body is ``mm[body:end]``.
 
-    Returns what is wrong with the chunk (empty when it was read whole): a corrupt chunk is
-    damage, and the walk stops at it like at a truncation.
+    Returns what is wrong with the chunk (empty when it was read whole) and how many
+    messages were handed on: a damaged chunk costs its own messages (or those after a
+    broken record in it), the caller goes on with the next.
     """
-    usize, compression, data_start, n = _chunk_head(mm, body)
+    try:
+        usize, crc, compression, data_start, n = _chunk_fields(mm, body, end)
+    except struct.error as err:
+        return f"chunk header malformed ({err})", 0
+    if n > end - data_start:
+        return "compressed data runs past the chunk record", 0
+    if compression not in ("", "zstd", "lz4"):
+        if compression.isascii() and compression.isprintable() and len(compression) <= 16 \
+                and result.chunks == 0 and not result.chunks_damaged:
+            raise LogError(f"unsupported chunk compression {compression!r}; expected zstd, "
+                           "lz4 or none")
+        return "unknown compression (a damaged chunk header)", 0
     try:
         data = dec.full(compression, mm[data_start:data_start + n], usize)
-    except LogError:
-        raise
-    except Exception as err:  # noqa: BLE001 - a corrupt chunk is damage, read up to it
-        return f"chunk cannot be decompressed ({type(err).__name__})"
+    except ChunkDamage as err:
+        return f"chunk {err}", 0
+    if crc and zlib.crc32(data) != crc:
+        return "chunk CRC does not match its records", 0
     result.chunks += 1
-    _count, reason = _inner(data, result, on_batch, indexed)
-    return f"chunk holds a broken record: {reason}" if reason else ""
+    count, reason = _inner(data, result, on_batch, indexed)
+    return (f"chunk holds a broken record: {reason}" if reason else ""), count
 
 
-def _partial_chunk(mm, at: int, size: int, result: WalkResult, dec, on_batch) -> None:
-    """Read what can be read of a chunk cut off by the end of the file."""
+def _partial_chunk(mm, at: int, size: int, result: WalkResult, dec, on_batch,
+                   cut: bool = True) -> int:
+    """Read what can be read of a chunk cut off by ``size`` (the end of the file, or where
+    the next chunk starts when its length is damaged); the number of messages read."""
     try:
-        usize, compression, data_start, n = _chunk_head(mm, at + 9)
-    except (struct.error, IndexError):
-        _truncate(result, at, "chunk header cut off")
-        return
+        usize, _crc, compression, data_start, n = _chunk_fields(mm, at + 9, size)
+    except struct.error:
+        if cut:
+            _truncate(result, at, "chunk header cut off")
+        return 0
     avail = mm[data_start:min(size, data_start + n)]
-    try:
-        data = dec.partial(compression, avail)
-    except LogError:
-        raise
-    except Exception:  # noqa: BLE001 - nothing readable in the cut chunk
-        data = b""
+    data = dec.partial(compression, avail, usize)
     before, _reason = _inner(data, result, on_batch)
     result.chunks += 1
-    _truncate(result, at, f"last chunk cut in the middle; {before} messages recovered from it")
+    if cut:
+        _truncate(result, at, f"last chunk cut in the middle; {before} messages recovered "
+                              "from it")
+    return before
+
+
+class _Resync:
+    """Where the next chunk starts after damage: the summary's chunk index when the file has
+    one, else the next chunk record found by scanning."""
+
+    def __init__(self, mm, size: int) -> None:
+        self.mm = mm
+        self.size = size
+        self._index: list[int] | None = None
+
+    @property
+    def index(self) -> list[int]:
+        if self._index is None:
+            self._index = sorted(summary_chunk_offsets(self.mm, self.size))
+        return self._index
+
+    def _chunk_at(self, pos: int) -> bool:
+        mm, size = self.mm, self.size
+        if pos < len(MAGIC) or pos + 9 + _CHUNK_HEAD.size + 4 > size:
+            return False
+        op, length = _REC.unpack_from(mm, pos)
+        if op != OP_CHUNK or length < _CHUNK_HEAD.size + 12:
+            return False
+        t0, t1, usize, _crc = _CHUNK_HEAD.unpack_from(mm, pos + 9)
+        (k,) = _U32.unpack_from(mm, pos + 9 + 28)
+        if t0 > t1 or k > 8 or usize > MAX_CHUNK_BYTES:
+            return False
+        name = bytes(mm[pos + 41:pos + 41 + k])
+        return name in (b"", b"zstd", b"lz4")
+
+    def next_chunk(self, start: int) -> int | None:
+        """Offset of the first chunk record at or after ``start`` (None: there is none)."""
+        for off in self.index:
+            if off >= start and self._chunk_at(off):
+                return off
+        best: int | None = None
+        for sig in (b"\x04\x00\x00\x00zstd", b"\x03\x00\x00\x00lz4"):
+            at = start + 37
+            while True:
+                hit = self.mm.find(sig, at)
+                if hit < 0 or (best is not None and hit - 37 >= best):
+                    break
+                if self._chunk_at(hit - 37):
+                    best = hit - 37
+                    break
+                at = hit + 1
+        at = start
+        limit = best if best is not None else self.size
+        tries = 0
+        while tries < _MAX_SCAN:  # uncompressed chunks: a chunk opcode with a sane header
+            hit = self.mm.find(b"\x06", at, limit)
+            if hit < 0:
+                break
+            tries += 1
+            if self._chunk_at(hit) and self.mm[hit + 37:hit + 41] == b"\x00\x00\x00\x00" \
+                    and hit + 50 <= self.size and self.mm[hit + 49] in (OP_SCHEMA, OP_CHANNEL,
+                                                                         OP_MESSAGE):
+                return hit
+            at = hit + 1
+        return best
+
+
+def summary_chunk_offsets(mm, size: int) -> list[int]:
+    """Chunk start offsets listed by the summary's chunk index records (empty without one)."""
+    summary, _start, _offsets = _summary_section(mm, size)
+    out = []
+    pos = 0
+    while pos + 9 <= len(summary):
+        op, length = _REC.unpack_from(summary, pos)
+        if length > len(summary) - pos - 9:
+            break
+        if op == OP_CHUNK_INDEX and length >= 32:
+            (off,) = _U64.unpack_from(summary, pos + 9 + 16)
+            out.append(int(off))
+        pos += 9 + length
+    return out
+
+
+def _summary_section(mm, size: int) -> tuple[bytes, int, int]:
+    """(summary section bytes, its start, the summary-offset section's start); empty when the
+    file has no readable footer."""
+    footer_at = size - len(MAGIC) - _FOOTER.size
+    if footer_at < len(MAGIC) or bytes(mm[size - len(MAGIC):size]) != MAGIC:
+        return b"", 0, 0
+    op, length, summary_start, offsets_start, _crc = _FOOTER.unpack_from(mm, footer_at)
+    if op != OP_FOOTER or length != 20 or not len(MAGIC) <= summary_start < footer_at:
+        return b"", 0, 0
+    return bytes(mm[summary_start:footer_at]), summary_start, offsets_start
+
+
+def _compare_summary(mm, size: int, result: WalkResult) -> None:
+    """Compare what the walk read with the summary's statistics and chunk index."""
+    if result.truncated or not result.footer:
+        return
+    try:
+        summary, start, offsets_start = _summary_section(mm, size)
+        stats = _statistics(summary, start, offsets_start) if summary else None
+    except (struct.error, IndexError, ValueError):
+        return
+    listed = len(summary_chunk_offsets(mm, size))
+    seen = len(result.chunk_starts)
+    if listed > seen:
+        result.chunks_missing = listed - seen
+    if stats is not None:
+        result.summary_messages = stats.message_count
+        missing = stats.message_count - result.messages - result.messages_lost
+        if missing > 0:
+            result.messages_missing = missing
+    if result.chunks_missing or result.messages_missing:
+        _note(result, size, f"the summary lists {listed} chunks"
+              + (f" and {stats.message_count} messages" if stats is not None else "")
+              + f"; the file has {seen} chunks and {result.messages} readable messages")
 
 
 # -- summary ---------------------------------------------------------------------------------

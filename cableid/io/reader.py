@@ -56,6 +56,11 @@ _JOINT_ROLES = ("cable_state", "command", "tension")
 _STAMP_GAP_NS = 3600 * 10**9
 """Stamps separated from the bulk of their stream by more than this are damaged samples (a
 stamp changed to 2**62 s), not part of the run's time span."""
+_SYSTEMATIC = 1000
+"""Messages of a stream that cannot be decoded, none can, before the stream fails at once."""
+_DAMAGED_FRACTION = 0.5
+"""A stream whose messages cannot be decoded in more than this fraction fails (with the first
+message's error): a systematic problem, not damage."""
 _DEAD_FRACTION = 0.5
 """A cable's column NaN in more than this fraction of a stream's messages is a dead sensor."""
 
@@ -178,6 +183,21 @@ class _Acc:
         self.encodings: set[str] = set()
         self.types: set[str] = set()
         self.stamps: list[np.ndarray] = []
+        self.undecodable = 0  # messages that could not be decoded (damaged)
+        self.damage_error: CableidError | None = None  # why the first of them could not
+
+    def checkpoint(self) -> dict[str, Any]:
+        """The state to go back to when a batch fails half-way (lists by length)."""
+        return {k: len(v) if isinstance(v, list) else
+                (v.copy() if isinstance(v, (dict, set)) else v) for k, v in vars(self).items()}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        for k, v in state.items():
+            cur = getattr(self, k)
+            if isinstance(cur, list):
+                del cur[v:]
+            else:
+                setattr(self, k, v)
 
     def _stamp(self, stamp: np.ndarray | None, log_time: np.ndarray) -> np.ndarray:
         lt = log_time.astype(np.int64)
@@ -614,12 +634,57 @@ class _Collector:
             acc = self.streams.get(role) if role is not None else None
             if acc is not None:
                 acc.messages += lt.size
-            try:
-                fn(buf, lt, off, sz)
-            except cdr.CdrError as err:
-                self._fail(role, st.topic, LogError(f"topic {st.topic}: {err}"))
-            except CableidError as err:
-                self._fail(role, st.topic, err)
+            if acc is None:  # a surveyed topic: its facts stay partial when it is damaged
+                try:
+                    fn(buf, lt, off, sz)
+                except (CableidError, Exception) as err:  # noqa: BLE001 - damage, see _decode
+                    if isinstance(err, MemoryError):
+                        raise
+                continue
+            failure = self._decode(fn, acc, buf, lt, off, sz)
+            if failure is not None:
+                self._fail(role, st.topic, failure)
+
+    def _decode(self, fn, acc: _Acc, buf, lt, off, sz) -> CableidError | None:
+        """Decode a batch; when it fails, message by message: the messages that still fail
+        are damaged (counted in ``acc.undecodable``), not the end of the stream.
+
+        Returns the error to fail the stream with: the first message's when none of the
+        stream's messages could be decoded after many tries (a systematic problem, such as a
+        wrong type or a cable absent from every message), else None.
+        """
+        mark = acc.checkpoint()
+        try:
+            fn(buf, lt, off, sz)
+            return None
+        except MemoryError:
+            raise
+        except (CableidError, Exception) as err:  # noqa: BLE001 - damage, counted
+            first = err
+        acc.restore(mark)
+        if lt.size == 1:
+            self._damaged(acc, first)
+        else:
+            for k in range(lt.size):
+                mark = acc.checkpoint()
+                try:
+                    fn(buf, lt[k:k + 1], off[k:k + 1], sz[k:k + 1])
+                except MemoryError:
+                    raise
+                except (CableidError, Exception) as err:  # noqa: BLE001 - damage, counted
+                    acc.restore(mark)
+                    self._damaged(acc, err)
+        if acc.role in _OPTIONAL:  # left out after the walk if unusable, never fatal
+            return None
+        if acc.samples == 0 and acc.undecodable >= _SYSTEMATIC and acc.damage_error is not None:
+            return acc.damage_error
+        return None
+
+    @staticmethod
+    def _damaged(acc: _Acc, err: BaseException) -> None:
+        acc.undecodable += 1
+        if acc.damage_error is None:
+            acc.damage_error = _as_log_error(acc.topic, err)
 
     def _fail(self, role: str | None, topic: str, err: CableidError) -> None:
         if role is None:  # a surveyed topic cableid does not use: its facts stay partial
@@ -659,6 +724,24 @@ class _Collector:
                             f"topic {acc.topic}: cable names {', '.join(theirs)} do not match "
                             f"those of {cable.topic} ({', '.join(names)})") from err
         return self.cables
+
+
+def _undecodable(acc: _Acc) -> bool:
+    """The stream's messages could not be decoded: none of them, or most (a systematic
+    problem, not damage)."""
+    return bool(acc.undecodable and acc.damage_error is not None and (
+        acc.samples == 0 or acc.undecodable > _DAMAGED_FRACTION * acc.messages))
+
+
+def _as_log_error(topic: str, err: BaseException) -> CableidError:
+    """``err`` from a decoder as cableid's own error naming the topic."""
+    if isinstance(err, cdr.CdrError):
+        return LogError(f"topic {topic}: {err}")
+    if isinstance(err, CableidError):
+        return err
+    if isinstance(err, RecursionError):
+        return LogError(f"topic {topic}: message nested too deep to be a message of the type")
+    return LogError(f"topic {topic}: message not of the expected type ({type(err).__name__})")
 
 
 def _sniff_pose(msgs: list) -> str:
@@ -877,7 +960,7 @@ def _clean_pose(acc: _PoseAcc, dimension: int, settings: PoseSettings,
         nonfinite=c.nonfinite - (invalid if orientation_required else 0),
         reordered=c.reordered, duplicates=c.duplicates, log_time_stamps=acc.log_time_stamps,
         encodings=tuple(sorted(acc.encodings)), stamp_outliers=c.outliers,
-        types=tuple(sorted(acc.types)), skipped=acc.unmatched,
+        types=tuple(sorted(acc.types)), skipped=acc.unmatched, undecodable=acc.undecodable,
         child_frame=acc.child_frame or "", orientation_invalid=invalid, axis_spread=spread,
     )
     if c.stamp.size == 0:
@@ -928,7 +1011,7 @@ def _clean_cable_state(acc: _JointAcc, cables: tuple[str, ...],
         reordered=c.reordered, duplicates=c.duplicates, log_time_stamps=acc.log_time_stamps,
         encodings=tuple(sorted(acc.encodings)), filled=filled, fields_dropped=dropped,
         stamp_outliers=c.outliers, types=tuple(sorted(acc.types)), skipped=acc.skipped,
-        ignored_joints=tuple(acc.ignored),
+        ignored_joints=tuple(acc.ignored), undecodable=acc.undecodable,
     )
     if c.stamp.size == 0:
         raise MissingStreamError(_no_samples(acc, c, f" ({dead})" if dead else ""))
@@ -973,6 +1056,7 @@ def _clean_optional(acc: _JointAcc, cables: tuple[str, ...], order: tuple[str, .
         reordered=c.reordered, duplicates=c.duplicates, log_time_stamps=acc.log_time_stamps,
         encodings=tuple(sorted(acc.encodings)), stamp_outliers=c.outliers,
         types=tuple(sorted(acc.types)), skipped=acc.skipped, ignored_joints=tuple(acc.ignored),
+        undecodable=acc.undecodable,
     )
     if c.stamp.size == 0:
         return None, _no_samples(acc, c).split(": ", 1)[1]
@@ -1045,6 +1129,12 @@ def _merge_walks(walks: list[tuple[Path, WalkResult]], bag: bool) -> WalkResult:
         out.library = out.library or w.library
         out.metadata.update(w.metadata)
         out.attachments.update(w.attachments)
+        out.messages += w.messages
+        out.chunks_damaged += w.chunks_damaged
+        out.messages_lost += w.messages_lost
+        out.chunks_missing += w.chunks_missing
+        out.messages_missing += w.messages_missing
+        out.damage += [f"{path.name}: {d}" if bag else d for d in w.damage]
         if w.truncated and not out.truncated:
             out.truncated = True
             out.truncated_at = w.truncated_at
@@ -1155,6 +1245,12 @@ def _finish(source: LogSource, tm: TopicMap, col: _Collector,
             raise err
         problems.setdefault(role, err)
 
+    for role in _REQUIRED:  # a stream that could not be decoded: its first message says why
+        acc = col.streams.get(role)
+        if acc is not None and role not in problems and _undecodable(acc):
+            assert acc.damage_error is not None
+            problem(role, acc.damage_error)
+
     # self-calibration (#14): a log without a pose topic, when no topic map names one, is read
     # without a pose stream (the platform poses become unknowns of the fit)
     missing: list[str] = []
@@ -1175,7 +1271,7 @@ def _finish(source: LogSource, tm: TopicMap, col: _Collector,
             problem(role, err)
     pose = col.streams.get("pose")
     if isinstance(pose, _PoseAcc) and "pose" not in problems and pose.samples == 0 \
-            and pose.messages:
+            and pose.messages and not pose.undecodable:
         frames = ", ".join(sorted(pose.child_frames)) or "none"
         problem("pose", LogError(f"topic {pose.topic}: no transform with child_frame_id "
                                  f"{pose.child_frame!r} (child frames on the topic: {frames})"))
@@ -1208,6 +1304,11 @@ def _finish(source: LogSource, tm: TopicMap, col: _Collector,
             continue
         if role in _OPTIONAL and not names:
             continue
+        if _undecodable(acc):
+            dropped[role] = (f"topic {acc.topic} ({role} stream) not used: "
+                             f"{acc.undecodable} of {acc.messages} messages cannot be "
+                             f"decoded ({acc.damage_error})")
+            continue
         try:
             if isinstance(acc, _PoseAcc):
                 streams[role] = _clean_pose(acc, dimension, settings, orientation_required)
@@ -1228,7 +1329,9 @@ def _finish(source: LogSource, tm: TopicMap, col: _Collector,
     report = DamageReport(
         streams={role: s.report for role, s in streams.items()},
         truncated=w.truncated, truncated_at=w.truncated_at, truncated_reason=w.truncated_reason,
-        streams_dropped=dropped,
+        streams_dropped=dropped, chunks_skipped=w.chunks_damaged,
+        messages_lost=w.messages_lost, chunks_missing=w.chunks_missing,
+        messages_missing=w.messages_missing, damage=list(w.damage),
     )
     adopted = isinstance(pose, _PoseAcc) and pose.adopted
     return Scan(source.path, source, tm, w, col.walks, col.stats, streams, tuple(names),

@@ -64,6 +64,9 @@ class StreamReport:
         range of the kept samples, after ``[pose] rotation`` [m]), z included for a planar
         robot (which does not use it): a planar robot that moves along z is seen in another
         frame (the identification's diagnosis says so).
+    undecodable : int
+        Messages dropped because they could not be decoded (damaged bytes, JSON that is not an
+        object of the type, values of the wrong type); the rest of the stream is used.
     """
 
     topic: str
@@ -83,12 +86,14 @@ class StreamReport:
     child_frame: str = ""
     orientation_invalid: int = 0
     axis_spread: tuple[float, ...] = ()
+    undecodable: int = 0
 
     @property
     def damaged(self) -> bool:
         """True when samples were dropped, reordered or filled in."""
         return bool(self.nonfinite or self.reordered or self.duplicates or self.filled
-                    or self.fields_dropped or self.stamp_outliers or self.orientation_invalid)
+                    or self.fields_dropped or self.stamp_outliers or self.orientation_invalid
+                    or self.undecodable)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (TOML/JSON friendly)."""
@@ -106,6 +111,7 @@ class StreamReport:
             "skipped": self.skipped,
             "ignored_joints": list(self.ignored_joints),
             "orientation_invalid": self.orientation_invalid,
+            "undecodable_dropped": self.undecodable,
         }
 
 
@@ -129,6 +135,16 @@ class DamageReport:
         Optional streams (command, tension) that were in the log but could not be used (no
         valid samples, a dead column, another clock), by role: why. They are left out of the
         run.
+    chunks_skipped : int
+        Damaged chunks (failed CRC, compression that does not inflate, a broken record inside)
+        skipped or read in part; the walk went on with the next chunk.
+    messages_lost : int
+        Messages known lost with them (counted by the message indexes after the chunks).
+    chunks_missing, messages_missing : int
+        Chunks and messages the file's summary (chunk index, statistics) lists beyond those
+        found in the file (a deleted chunk).
+    damage : list of str
+        What was found, with byte offsets (the first few).
     """
 
     streams: dict[str, StreamReport] = field(default_factory=dict)
@@ -136,11 +152,17 @@ class DamageReport:
     truncated_at: int | None = None
     truncated_reason: str = ""
     streams_dropped: dict[str, str] = field(default_factory=dict)
+    chunks_skipped: int = 0
+    messages_lost: int = 0
+    chunks_missing: int = 0
+    messages_missing: int = 0
+    damage: list[str] = field(default_factory=list)
 
     @property
     def damaged(self) -> bool:
         """True when anything was repaired or left out, or the file was truncated."""
-        return (self.truncated or bool(self.streams_dropped)
+        return (self.truncated or bool(self.streams_dropped) or bool(self.chunks_skipped)
+                or bool(self.chunks_missing) or bool(self.messages_missing)
                 or any(s.damaged for s in self.streams.values()))
 
     def lines(self) -> list[str]:
@@ -149,10 +171,23 @@ class DamageReport:
         if self.truncated:
             out.append(f"log truncated at byte {self.truncated_at} ({self.truncated_reason}); "
                        "read up to the break")
+        if self.chunks_skipped:
+            lost = (f"; {self.messages_lost} messages lost with them" if self.messages_lost
+                    else "")
+            first = f" (first: {self.damage[0]})" if self.damage else ""
+            out.append(f"{self.chunks_skipped} damaged chunk(s) skipped{lost}; the rest of the "
+                       f"log was read{first}")
+        if self.chunks_missing or self.messages_missing:
+            out.append(f"the log's summary lists {self.chunks_missing} chunk(s) and "
+                       f"{self.messages_missing} message(s) more than the file holds (deleted "
+                       "or unreadable)")
         for role in STREAMS:
             s = self.streams.get(role)
             if s is None:
                 continue
+            if s.undecodable:
+                out.append(f"{s.topic}: dropped {s.undecodable} of {s.messages} messages that "
+                           "could not be decoded (damaged)")
             if s.nonfinite:
                 out.append(f"{s.topic}: dropped {s.nonfinite} of {s.messages} samples with NaN, "
                            "infinite or missing values")
@@ -184,6 +219,8 @@ class DamageReport:
         """Plain dict for the ``[identification]`` table of a calibrated robot file.
 
         Keys: ``truncated`` (bool), ``truncated_at`` (int, only when truncated),
+        ``chunks_skipped``, ``messages_lost``, ``chunks_missing``, ``messages_missing`` (ints,
+        only when not zero), ``damage_found`` (the first notes, only with damage),
         ``truncated_reason`` (only when truncated), ``streams_dropped`` (role: why, only when
         a stream was left out) and one sub-table per stream role with the counts of
         :meth:`StreamReport.to_dict`.
@@ -194,6 +231,12 @@ class DamageReport:
             out["truncated_reason"] = self.truncated_reason
         if self.streams_dropped:
             out["streams_dropped"] = dict(self.streams_dropped)
+        for key in ("chunks_skipped", "messages_lost", "chunks_missing", "messages_missing"):
+            value = int(getattr(self, key))
+            if value:
+                out[key] = value
+        if self.damage:
+            out["damage_found"] = list(self.damage)
         for role in STREAMS:
             if role in self.streams:
                 out[role] = self.streams[role].to_dict()
