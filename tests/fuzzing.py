@@ -96,15 +96,18 @@ def read_raw(path: Path) -> RawLog:
     return RawLog(list(schemas.values()), list(channels.values()), messages)
 
 
-def write_raw(raw: RawLog, path: Path, layout: str = "zstd", chunk_size: int = 8192) -> Path:
-    """Write ``raw`` with the ``mcap`` Writer: ``layout`` zstd / lz4 / none / unchunked."""
-    from mcap.writer import CompressionType, Writer
+def write_raw(raw: RawLog, path: Path, layout: str = "zstd", chunk_size: int = 8192, *,
+              indexed: bool = True) -> Path:
+    """Write ``raw`` with the ``mcap`` Writer: ``layout`` zstd / lz4 / none / unchunked;
+    ``indexed=False`` writes no message or chunk indexes (a reader must scan)."""
+    from mcap.writer import CompressionType, IndexType, Writer
 
     comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
             "none": CompressionType.NONE, "unchunked": CompressionType.NONE}[layout]
     with open(path, "wb") as fh:
         w = Writer(fh, chunk_size=chunk_size, compression=comp,
-                   use_chunking=layout != "unchunked")
+                   use_chunking=layout != "unchunked",
+                   index_types=IndexType.ALL if indexed else IndexType.NONE)
         w.start(profile="", library="cableid-fuzz")
         sid = {s[0]: w.register_schema(s[1], s[2], s[3]) for s in raw.schemas}
         cid = {c[0]: w.register_channel(c[1], c[2], sid.get(c[3], 0)) for c in raw.channels}
@@ -321,10 +324,14 @@ def m_chunk_usize(rng, data: bytes) -> bytes:
 _BOMB: dict[str, bytes] = {}
 
 
+BOMB_MIB = 256
+"""Size of the decompression bombs [MiB] (the brief run in the tests uses less)."""
+
+
 def _bomb(comp: str) -> bytes:
-    """256 MiB of zeros, compressed (zstd about 8 KB, lz4 about 1 MB)."""
+    """BOMB_MIB of zeros, compressed (zstd about 8 KB, lz4 about 1 MB for 256 MiB)."""
     if comp not in _BOMB:
-        size = 256 << 20
+        size = BOMB_MIB << 20
         if comp == "zstd":
             import zstandard
 
@@ -745,6 +752,7 @@ def main(argv: list[str] | None = None) -> int:
     campaign slice in this process and print its summary as JSON (used under a memory cap)."""
     import argparse
 
+    global BOMB_MIB  # noqa: PLW0603 - one setting for the run
     ap = argparse.ArgumentParser()
     ap.add_argument("directory", type=Path)
     ap.add_argument("--seed", type=int, default=0)
@@ -753,7 +761,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout", type=float, default=20.0)
     ap.add_argument("--memory", type=float, default=3.0, help="address-space cap [GiB]")
     ap.add_argument("--small", action="store_true", help="small logs only (no bundled logs)")
+    ap.add_argument("--bomb-mib", type=int, default=BOMB_MIB)
     a = ap.parse_args(argv)
+    BOMB_MIB = a.bomb_mib
     corpus = Corpus.build(a.directory / "corpus", bundled=not a.small)
     _bomb("zstd")
     _bomb("lz4")

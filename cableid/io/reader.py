@@ -895,7 +895,8 @@ def _frame_orientations(quat: np.ndarray, settings: PoseSettings) -> np.ndarray:
 
 def _valid_quaternions(quat: np.ndarray) -> np.ndarray:
     """(N,) bool: rows that are rotations (finite, not zero)."""
-    norm = np.linalg.norm(quat, axis=1)
+    with np.errstate(all="ignore"):  # 1e300 components overflow: not a rotation either
+        norm = np.linalg.norm(quat, axis=1)
     return np.isfinite(norm) & (norm > 1e-9)
 
 
