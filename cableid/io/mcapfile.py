@@ -138,6 +138,8 @@ class WalkResult:
     """Chunks the summary's chunk index lists beyond those in the file (deleted ones)."""
     messages_missing: int = 0
     """Messages the statistics list beyond those read or known lost."""
+    data_end: int | None = None
+    """Offset just after the DataEnd record (where the summary starts)."""
 
 
 def rows_at(buf: np.ndarray, pos: np.ndarray, width: int) -> np.ndarray:
@@ -462,6 +464,7 @@ def _walk_file(mm, size: int, result: WalkResult, on_batch) -> None:
                         _truncate(result, stop, reason)
                     return
                 result.bytes_skipped += nxt - stop
+                index.definitions(result)
                 if cut_chunk:  # a chunk whose length is damaged: read what inflates of it
                     result.chunk_starts.append(stop)
                     got = _partial_chunk(mm, stop, nxt, result, dec, hand, cut=False)
@@ -481,11 +484,14 @@ def _walk_file(mm, size: int, result: WalkResult, on_batch) -> None:
             if op == OP_FOOTER:
                 result.footer = True
                 return
+            if op == OP_DATA_END:
+                result.data_end = nxt
             if op == OP_CHUNK:
                 result.chunk_starts.append(stop)
                 indexed, listed = _message_indexes(mm, nxt, size)
                 broken, got = _chunk(mm, body, nxt, result, dec, hand, indexed)
                 if broken:
+                    index.definitions(result)
                     result.chunks_damaged += 1
                     lost = max(listed - got, 0)
                     result.messages_lost += lost
@@ -707,12 +713,38 @@ class _Resync:
         self.mm = mm
         self.size = size
         self._index: list[int] | None = None
+        self._defined = False
 
     @property
     def index(self) -> list[int]:
         if self._index is None:
             self._index = sorted(summary_chunk_offsets(self.mm, self.size))
         return self._index
+
+    def definitions(self, result: WalkResult) -> None:
+        """Schemas and channels from the summary (writers repeat them there), for those a
+        damaged chunk held: the messages of later chunks stay readable."""
+        if self._defined:
+            return
+        self._defined = True
+        summary, _start, _offsets = _summary_section(self.mm, self.size)
+        pos = 0
+        while pos + 9 <= len(summary):
+            op, length = _REC.unpack_from(summary, pos)
+            if length > len(summary) - pos - 9:
+                break
+            end = pos + 9 + length
+            if op in (OP_SCHEMA, OP_CHANNEL):
+                found = WalkResult()
+                try:
+                    (_schema if op == OP_SCHEMA else _channel)(summary, pos + 9, end, found)
+                except (struct.error, ValueError, IndexError):
+                    pass
+                for sid, sch in found.schemas.items():
+                    result.schemas.setdefault(sid, sch)
+                for cid, ch in found.channels.items():
+                    result.channels.setdefault(cid, ch)
+            pos = end
 
     def _chunk_at(self, pos: int) -> bool:
         mm, size = self.mm, self.size
@@ -760,9 +792,9 @@ class _Resync:
         return best
 
 
-def summary_chunk_offsets(mm, size: int) -> list[int]:
+def summary_chunk_offsets(mm, size: int, hint: int | None = None) -> list[int]:
     """Chunk start offsets listed by the summary's chunk index records (empty without one)."""
-    summary, _start, _offsets = _summary_section(mm, size)
+    summary, _start, _offsets = _summary_section(mm, size, hint)
     out = []
     pos = 0
     while pos + 9 <= len(summary):
@@ -776,14 +808,20 @@ def summary_chunk_offsets(mm, size: int) -> list[int]:
     return out
 
 
-def _summary_section(mm, size: int) -> tuple[bytes, int, int]:
+def _summary_section(mm, size: int, hint: int | None = None) -> tuple[bytes, int, int]:
     """(summary section bytes, its start, the summary-offset section's start); empty when the
-    file has no readable footer."""
+    file has no readable footer. ``hint``: where the walk found the summary to start (after
+    the DataEnd record), used when the footer's offset does not agree (bytes were deleted)."""
     footer_at = size - len(MAGIC) - _FOOTER.size
     if footer_at < len(MAGIC) or bytes(mm[size - len(MAGIC):size]) != MAGIC:
         return b"", 0, 0
     op, length, summary_start, offsets_start, _crc = _FOOTER.unpack_from(mm, footer_at)
-    if op != OP_FOOTER or length != 20 or not len(MAGIC) <= summary_start < footer_at:
+    if op != OP_FOOTER or length != 20 or summary_start == 0:
+        return b"", 0, 0
+    if hint is not None and hint != summary_start and len(MAGIC) <= hint < footer_at:
+        summary_start = hint
+        offsets_start = 0  # its offsets are off too: the section is scanned whole
+    if not len(MAGIC) <= summary_start < footer_at:
         return b"", 0, 0
     return bytes(mm[summary_start:footer_at]), summary_start, offsets_start
 
@@ -793,11 +831,11 @@ def _compare_summary(mm, size: int, result: WalkResult) -> None:
     if result.truncated or not result.footer:
         return
     try:
-        summary, start, offsets_start = _summary_section(mm, size)
+        summary, start, offsets_start = _summary_section(mm, size, result.data_end)
         stats = _statistics(summary, start, offsets_start) if summary else None
     except (struct.error, IndexError, ValueError):
         return
-    listed = len(summary_chunk_offsets(mm, size))
+    listed = len(summary_chunk_offsets(mm, size, result.data_end))
     seen = len(result.chunk_starts)
     if listed > seen:
         result.chunks_missing = listed - seen
