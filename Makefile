@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 # the suite runs on two workers (pytest-xdist): a 2-core machine runs it in about half the time
 TEST_WORKERS ?= 2
 
-.PHONY: venv demo test bench lint clean data
+.PHONY: venv demo test bench fuzz lint clean data
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,9 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
+
+fuzz: $(STAMP)
+	$(BIN)/python benchmarks/fuzz.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check cableid tests benchmarks
