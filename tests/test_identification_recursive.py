@@ -38,12 +38,14 @@ def test_fit_recursive_same_on_compiled_and_numpy_paths(aligned, robot4_module, 
             fits[engine] = fit_recursive(plan_for(method, data, nominal), data, nominal)
     a, b = fits["compiled"], fits["numpy"]
     assert a.layout == b.layout
-    # metres: the squared kinematic model is ill-conditioned (offsets vs anchors), so the two
-    # paths' different arithmetic agrees to ~1e-8 m rather than to rounding
-    np.testing.assert_allclose(a.theta, b.theta, rtol=1e-8, atol=1e-7)
-    np.testing.assert_allclose(a.cov, b.cov, rtol=1e-6, atol=1e-15)
-    # the estimates of the first second (little motion yet, P0 = 1e6) are ill-conditioned
-    np.testing.assert_allclose(a.history.theta[20:], b.history.theta[20:], rtol=1e-6, atol=1e-5)
+    # metres: the first stretches (little motion, P0 = 1e6) are ill-conditioned (offsets vs
+    # anchors) and the later rows are linearised at their estimates, so the two paths'
+    # different arithmetic agrees to ~1e-6 m (a thousandth of the std) rather than to rounding
+    np.testing.assert_allclose(a.theta, b.theta, rtol=1e-7, atol=5e-6)
+    np.testing.assert_allclose(a.cov, b.cov, rtol=1e-4, atol=1e-15)  # includes the GN step
+    # the estimates of the first 5 s (little motion yet, P0 = 1e6, short stretches) are
+    # ill-conditioned: 1e-4 m against stds of mm
+    np.testing.assert_allclose(a.history.theta[50:], b.history.theta[50:], rtol=1e-6, atol=3e-4)
     if model == "lengths" and method != "gradient":  # the gradient law converges slowly
         truth = robot4_module.anchors.ravel()
         assert np.abs(a.theta[: truth.size] - truth).max() < 0.02

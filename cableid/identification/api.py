@@ -370,12 +370,14 @@ def _latency(est: Estimate, data: AlignedData, run: Run, nominal: Robot
         return table, notes
     # unknown and not estimated (a recursive method): the residuals' lag at the estimate
     if data.has_lengths and data.encoder is not None and "offsets" in layout:
-        ok = data.encoder_ok
-        block = KinematicBlock(data.pose[ok], data.encoder[ok], layout, data.smooth.noise,
-                               data.smooth.noise, t=data.t[ok],
-                               motion=(data.smooth.v[ok], data.smooth.a[ok]))
-        block.set_whitening(est.theta)
-        block.refine(est.theta)
+        block = kin  # the recursive executor's block at its estimate, refined there
+        if block is None or block.smooth_motion is None:
+            ok = data.encoder_ok
+            block = KinematicBlock(data.pose[ok], data.encoder[ok], layout, data.smooth.noise,
+                                   data.smooth.noise, t=data.t[ok],
+                                   motion=(data.smooth.v[ok], data.smooth.a[ok]))
+            block.set_whitening(est.theta)
+            block.refine(est.theta)
         lag, lag_std = residual_lag(block, est.theta)
         notes.append(f"pose latency from the kinematic residuals at the {est.estimator} "
                      "estimate (the recursive methods do not estimate it)")

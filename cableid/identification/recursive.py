@@ -2,8 +2,14 @@
 estimators of :mod:`cableid.estimators` run over the whole run.
 
 * ``blocks == ("kinematic",)`` (the run has encoder lengths): ``rls``, ``gradient``,
-  ``kalman`` on the squared kinematic model per cable
-  (:func:`cableid.model.parametric.squared_length_regressor`, unknowns ``[a_i, o_i, c_i]``);
+  ``kalman`` per cable on the kinematic model ``e_i = |p - a_i| - o_i`` linearised at the
+  current estimate (an extended estimator: the rows of each stretch of the run are built at
+  the estimate the stretches before left, the stretches doubling in length from
+  :data:`RELINEARISE_FIRST` samples; unknowns ``[a_i, o_i]``, noise ``u . dp + de``, the same
+  for every sample). The squared model ``|p|^2 - e^2 = [2p, 2e, 1] x`` used before has the
+  noisy camera position in its regressor and in its measurement: their correlation
+  (``4 sigma_p^2 (p - a)``) biased the anchors along the cables by 30-45 mm on the bundled
+  lab log, 10 of its stds (issue 15);
   ``ukf``: :class:`~cableid.estimators.KinematicUKF` on decimated camera samples, two passes
   (the second from the first's estimate);
 * ``blocks == ("force",)`` (tensions only): the normalised force balance
@@ -11,6 +17,20 @@ estimators of :mod:`cableid.estimators` run over the whole run.
   across the d coordinates (the thesis' arrangement), cable lengths from the current anchors.
 
 Camera glitches flagged by the smoother are left out (these estimators have no robust loss).
+
+**Checked at the end**, whatever the estimator: the residual block of the measurement model
+(:class:`~cableid.identification.blocks.KinematicBlock` or
+:class:`~cableid.identification.blocks.ForceBlock`, as the offline fit uses) is evaluated at
+the final estimate for the residual RMS, the samples used and the noise. The estimate's
+covariance grows by the autocorrelation time of the residuals (the estimators take the samples
+as independent). One Gauss-Newton step from the estimate measures how far it is from the
+optimum of its own data, in its stds (for the per-cable estimators on their own noise model,
+:func:`_cable_check`; for the UKF and the force balance on the block, :func:`check_estimate`;
+the per-cable model leaves out that the camera noise is common to all cables, so it is
+several times less precise than the offline fit, and honest about it): beyond
+:data:`NOT_CONVERGED_STDS` (RMS over the parameters) the estimate is reported as not converged
+(``success = false`` and a message), and the step itself is added to the covariance (a known
+distance from the optimum is part of the estimate's error).
 """
 
 from __future__ import annotations
@@ -20,9 +40,11 @@ from typing import Any
 import numpy as np
 
 from cableid.estimators import KinematicUKF, RecursiveEstimator, make_estimator
+from cableid.identification.blocks import Block, ForceBlock, KinematicBlock, score_inflation
 from cableid.identification.data import AlignedData
 from cableid.identification.history import History
 from cableid.identification.layout import Layout
+from cableid.identification.models import autocorrelation_time
 from cableid.identification.plan import FitPlan
 from cableid.identification.result import Estimate
 from cableid.model.kinematics import unit_vectors_and_lengths
@@ -35,6 +57,18 @@ UKF_MAX_STEPS = 1000
 HISTORY_POINTS = 200
 """Rows kept in the estimate history of a recursive run."""
 
+RELINEARISE_FIRST = 64
+"""Samples of the first stretch linearised at the nominal estimate (the stretches double)."""
+
+RELINEARISE_STD = 0.01
+"""[m] The rows of the next stretch are linearised at the current estimate once its largest
+std is below this (a linearisation error of ~ std^2 / length, 0.05 mm at 2 m); until then at
+the start."""
+
+NOT_CONVERGED_STDS = 3.0
+"""A recursive estimate whose Gauss-Newton step to the optimum of its data is longer than this
+many of the data's stds (RMS over the parameters) is reported as not converged."""
+
 
 def _hyperparameters(estimator: str, dt: float, noise_var: float) -> dict[str, Any]:
     """Hyperparameters of the linear estimators as ``identify`` runs them."""
@@ -42,7 +76,8 @@ def _hyperparameters(estimator: str, dt: float, noise_var: float) -> dict[str, A
         return {"forgetting": 1.0, "p0": 1e6}
     if estimator == "gradient":
         return {"gamma": 6.0, "alpha": 1.0, "dt": dt}
-    return {"q": 0.0, "r": max(noise_var, 1e-18), "p0": 1e6, "block": 50}  # kalman
+    # kalman: blocks that divide the stretches (RELINEARISE_FIRST * 2^k)
+    return {"q": 0.0, "r": max(noise_var, 1e-18), "p0": 1e6, "block": 32}
 
 
 def _linear(estimator: str, dt: float, noise_var: float) -> RecursiveEstimator:
@@ -61,18 +96,101 @@ def fit_recursive(plan: FitPlan, data: AlignedData, robot: Robot) -> Estimate:
     Returns
     -------
     Estimate
-        Estimate, covariance (the estimator's own, scaled by its noise estimate; the
-        information is its pseudo-inverse) and the estimate history (thinned to
-        :data:`HISTORY_POINTS` rows).
+        Estimate, covariance (the estimator's own, scaled by its noise estimate, grown by the
+        residuals' autocorrelation time and the distance to the optimum of its data, see
+        :func:`check_estimate`; the information is its pseudo-inverse), the residual block at
+        the estimate (residual RMS, samples, noise of the ``[identification]`` table), the
+        convergence verdict and the estimate history (thinned to :data:`HISTORY_POINTS`
+        rows).
     """
+    block: Block
     if plan.blocks == ("kinematic",):
-        theta, cov, t, hist = (_ukf if plan.estimator == "ukf" else _squared_lengths)(
-            plan, data, robot)
+        block = _kinematic_block(plan.layout, data)
+        if plan.estimator == "ukf":
+            theta, cov, t, hist = _ukf(plan, data, robot)
+            cov, m2 = check_estimate(block, theta, cov)
+        else:
+            theta, cov, t, hist, m2 = _linearised_lengths(plan, data, robot)
+            block.set_whitening(theta)
+            block.refine(theta)
     else:
         theta, cov, t, hist = _force_balance(plan, data, robot)
+        block = _force_block(plan.layout, data, robot)
+        cov, m2 = check_estimate(block, theta, cov)
+    converged, message = verdict(m2, theta.shape[0], plan.estimator)
     return Estimate(theta=theta, cov=cov, info=np.linalg.pinv(cov, hermitian=True),
-                    layout=plan.layout, estimator=plan.estimator,
-                    history=_thin(t, hist, plan.layout))
+                    layout=plan.layout, estimator=plan.estimator, blocks=(block,),
+                    history=_thin(t, hist, plan.layout), converged=converged,
+                    message=message)
+
+
+def verdict(m2: float, n_params: int, estimator: str) -> tuple[bool, str]:
+    """Converged unless the Gauss-Newton step from the estimate is, RMS over the ``n_params``
+    parameters, beyond :data:`NOT_CONVERGED_STDS` stds (``m2``: the step's squared length in
+    the information of the data). Returns the verdict and the message (empty if converged)."""
+    if np.isfinite(m2) and m2 <= NOT_CONVERGED_STDS**2 * n_params:
+        return True, ""
+    far = "" if not np.isfinite(m2) else f"{np.sqrt(m2 / n_params):.3g} stds (RMS) "
+    return False, (f"not converged: the {estimator} estimate is {far or 'far '}from the "
+                   "optimum of its data; use the offline fit (--method auto) or a longer run")
+
+
+def _step(J: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, float]:
+    """Gauss-Newton step ``s`` of whitened rows ``J`` (M, P), residuals ``r`` (M,) and its
+    squared length in their information, ``|J s|^2`` (inf for non-finite rows)."""
+    if not (np.isfinite(J).all() and np.isfinite(r).all()):
+        return np.zeros(J.shape[1]), float("inf")
+    s = np.linalg.lstsq(J, -r, rcond=None)[0]
+    return s, float(np.sum((J @ s) ** 2))
+
+
+def check_estimate(block: Block, theta: np.ndarray, cov: np.ndarray
+                   ) -> tuple[np.ndarray, float]:
+    """The covariance of a recursive estimate made honest against the residual ``block``.
+
+    ``block`` is refined at ``theta`` (noise, outliers, autocorrelation time ``tau``); ``cov``
+    grows by ``tau``, and the Gauss-Newton step ``s`` of the block from ``theta`` is added:
+    ``cov tau + s s^T`` (a known distance from the optimum is part of the error).
+
+    Returns
+    -------
+    cov : ndarray, shape (P, P)
+    m2 : float
+        ``|J s|^2``, the step's squared length in the block's information (for
+        :func:`verdict`).
+    """
+    block.set_whitening(theta)
+    block.refine(theta)
+    step, m2 = _step(block.jacobian(theta), block.residual(theta))
+    return np.asarray(cov) * max(float(block.tau), 1.0) + np.outer(step, step), m2
+
+
+def _cable_check(p: np.ndarray, e: np.ndarray, x: np.ndarray, cov: np.ndarray, nv: float
+                 ) -> tuple[np.ndarray, float]:
+    """:func:`check_estimate` for one cable's estimator: its own noise model (the rows of
+    :func:`linearised_rows` at ``x``, noise variance ``nv``, white); the residuals'
+    autocorrelation time and the batch-means score inflation grow ``cov``."""
+    H, z = linearised_rows(p, e, x)
+    sigma = np.sqrt(nv)
+    J, r = H / sigma, (H @ x - z) / sigma
+    tau = max(autocorrelation_time(r[:, None]), score_inflation(J, r, r.shape[0]), 1.0)
+    step, m2 = _step(J, r)
+    return cov * tau + np.outer(step, step), m2
+
+
+def _kinematic_block(layout: Layout, data: AlignedData) -> KinematicBlock:
+    assert data.encoder is not None  # the plan has lengths
+    ok = data.encoder_ok & ~data.smooth.outlier
+    return KinematicBlock(data.pose[ok], data.encoder[ok], layout, data.smooth.noise,
+                          data.smooth.noise, t=data.t[ok],
+                          motion=(data.smooth.v[ok], data.smooth.a[ok]))
+
+
+def _force_block(layout: Layout, data: AlignedData, robot: Robot) -> ForceBlock:
+    assert data.tension is not None  # the plan has tensions
+    ok = ~data.smooth.outlier & data.force_ok
+    return ForceBlock(data.smooth.p[ok], data.smooth.a[ok], data.tension[ok], robot.mass,
+                      robot.gravity, layout, t=data.t[ok])
 
 
 Fit = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
@@ -100,7 +218,44 @@ def _ukf(plan: FitPlan, data: AlignedData, robot: Robot) -> Fit:
     return ukf.theta_, ukf.cov_, t, ukf.history_
 
 
-def _squared_lengths(plan: FitPlan, data: AlignedData, robot: Robot) -> Fit:
+def _stretches(n: int) -> list[tuple[int, int]]:
+    """Stretches ``[start, stop)`` of ``n`` samples, doubling from :data:`RELINEARISE_FIRST`."""
+    out, start, size = [], 0, RELINEARISE_FIRST
+    while start < n:
+        out.append((start, min(n, start + size)))
+        start, size = start + size, 2 * size
+    return out
+
+
+def linearised_rows(p: np.ndarray, e: np.ndarray, x: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``e = |p - a| - o`` linearised at ``x = [a (d), o]``: ``H x' = z`` with
+    ``H = [-u, -1]``, ``z = e - |p - a| - u . a`` (``u = (p - a) / |p - a|``), for samples
+    ``p`` (N, d), ``e`` (N,). Returns ``H`` (N, d + 1) and ``z`` (N,)."""
+    d = p.shape[1]
+    diff = p - x[:d]
+    length = np.linalg.norm(diff, axis=1)
+    u = diff / np.maximum(length, 1e-12)[:, None]
+    H = np.concatenate([-u, -np.ones((p.shape[0], 1))], axis=1)
+    return H, e - length - u @ x[:d]
+
+
+def _squared_start(estimator: str, dt: float, p: np.ndarray, e: np.ndarray,
+                   x0: np.ndarray, nv: float) -> np.ndarray:
+    """First pass of cable ``i``: ``estimator`` on the squared model ``|p|^2 - e^2 =
+    [2 p, 2 e, 1] [a, o, o^2 - |a|^2]`` (linear in its unknowns, so no linearisation point:
+    it gets from a far nominal file to within its bias, tens of mm). Returns ``[a, o]``."""
+    d = p.shape[1]
+    H, y = squared_length_regressor(e, p)
+    o0 = float(x0[d])
+    lin = _linear(estimator, dt, nv * (2 * float(np.mean(e + o0))) ** 2)
+    lin.reset(np.concatenate([x0, [o0 * o0 - x0[:d] @ x0[:d]]]))
+    lin.fit(H, y, every=max(1, H.shape[0]))
+    return np.asarray(lin.theta_)[: d + 1]
+
+
+def _linearised_lengths(plan: FitPlan, data: AlignedData, robot: Robot
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     t, p, e = _length_samples(data)
     layout, d = plan.layout, robot.dimension
     dt = float(np.median(np.diff(data.t)))
@@ -109,20 +264,28 @@ def _squared_lengths(plan: FitPlan, data: AlignedData, robot: Robot) -> Fit:
     cov = np.zeros((P, P))
     hist = np.zeros((t.shape[0], P))
     anchors, offsets = layout.slice("anchors"), layout.slice("offsets")
+    m2 = 0.0
+    nv = max(data.smooth.noise, 1e-7) ** 2  # u . dp + de: sigma_p^2 (+ the far smaller encoder's)
     for i in range(robot.n_cables):
-        H, y = squared_length_regressor(e[:, i], p)
-        a0, o0 = robot.anchors[i], robot.length_offsets[i]
-        x0 = np.concatenate([a0, [o0, o0 * o0 - a0 @ a0]])
-        # noise of y = |p|^2 - e^2 is about 2 l sigma_p
-        nv = (2 * float(np.mean(e[:, i] + o0)) * data.smooth.noise) ** 2
-        lin = _linear(plan.estimator, dt, nv).reset(x0)
-        lin.fit(H, y)
-        assert lin.history_ is not None
+        x = _squared_start(plan.estimator, dt, p, e[:, i],
+                           np.concatenate([robot.anchors[i], [robot.length_offsets[i]]]), nv)
+        if not np.all(np.isfinite(x)):
+            x = np.concatenate([robot.anchors[i], [robot.length_offsets[i]]])
+        lin = _linear(plan.estimator, dt, nv).reset(x)
         idx = [*range(anchors.start + i * d, anchors.start + (i + 1) * d), offsets.start + i]
-        theta[idx] = lin.theta_[: d + 1]
-        cov[np.ix_(idx, idx)] = np.asarray(lin.cov_)[: d + 1, : d + 1]
-        hist[:, idx] = lin.history_[:, : d + 1]
-    return theta, cov, t, hist
+        for start, stop in _stretches(t.shape[0]):
+            H, z = linearised_rows(p[start:stop], e[start:stop, i], x)
+            lin.fit(H, z)
+            assert lin.history_ is not None
+            hist[start:stop, idx] = lin.history_
+            std = np.asarray(lin.std_)
+            if np.all(np.isfinite(std)) and std.max() < RELINEARISE_STD:
+                x = np.asarray(lin.theta_)  # determined well enough to linearise at
+        theta[idx] = lin.theta_
+        cov[np.ix_(idx, idx)], m2_i = _cable_check(p, e[:, i], np.asarray(lin.theta_),
+                                                   np.asarray(lin.cov_), nv)
+        m2 += m2_i
+    return theta, cov, t, hist, m2
 
 
 def _force_balance(plan: FitPlan, data: AlignedData, robot: Robot) -> Fit:
@@ -150,4 +313,5 @@ def _force_balance(plan: FitPlan, data: AlignedData, robot: Robot) -> Fit:
     return anchors.reshape(-1), cov, t, hist
 
 
-__all__ = ["HISTORY_POINTS", "UKF_MAX_STEPS", "fit_recursive"]
+__all__ = ["HISTORY_POINTS", "NOT_CONVERGED_STDS", "RELINEARISE_FIRST", "UKF_MAX_STEPS",
+           "check_estimate", "fit_recursive", "linearised_rows", "verdict"]
