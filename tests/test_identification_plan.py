@@ -13,6 +13,8 @@ from cableid.errors import IdentificationError, MethodError
 from cableid.identification.layout import GROUPS, Layout, group
 from cableid.identification.plan import (
     METHODS,
+    NOTE_DYNAMICS_LOAD_CELLS,
+    NOTE_DYNAMICS_NO_TABLES,
     NOTE_FRICTION_KEPT,
     Carries,
     FitPlan,
@@ -83,7 +85,11 @@ def test_plan_for_each_method_and_data(method, carries, robot, estimator, blocks
     assert (plan.friction, plan.starts, plan.fusion) == (friction, starts, fusion)
     assert plan.recursive == (estimator in ("rls", "gradient", "kalman", "ukf"))
     assert plan.staged == (not plan.recursive and len(blocks) > 1)
-    assert plan.notes == ((NOTE_FRICTION_KEPT,) if friction == "nominal" else ())
+    notes = (NOTE_FRICTION_KEPT,) if friction == "nominal" else ()
+    if method == "dynamics" and friction != "dynamics":  # says what runs instead
+        notes += (NOTE_DYNAMICS_LOAD_CELLS if friction == "load_cells"
+                  else NOTE_DYNAMICS_NO_TABLES,)
+    assert plan.notes == notes
 
 
 def test_plan_is_immutable():

@@ -22,7 +22,9 @@ method         the run carries             plan
 ``force``      tensions                    force block; anchors only
 ``joint``      lengths and tensions        kinematic + force blocks, always fused
 ``dynamics``   lengths and commands        ``kinematic``, plus friction inside the fit from
-                                           the dynamics when the run has no load cells
+                                           the dynamics when the run has no load cells (with
+                                           load cells, or without friction tables, a note
+                                           says what ran instead)
 ``rls`` ...    lengths, or tensions        a recursive estimator on the squared kinematic
                                            model (lengths) or the force balance (tensions)
 ``ukf``        lengths                     the unscented filter on the kinematic model
@@ -73,6 +75,14 @@ standard deviation by at least this fraction."""
 Friction = Literal["none", "load_cells", "dynamics", "nominal"]
 Fusion = Literal["all", "informative"]
 Start = Literal["nominal", "squared_lengths", "force_balance"]
+
+NOTE_DYNAMICS_LOAD_CELLS = (
+    "method 'dynamics' ran the kinematic fit with friction from the load cells (measured - "
+    "command), as auto does: the run has measured tensions, which determine friction better "
+    "than the dynamics")
+NOTE_DYNAMICS_NO_TABLES = (
+    "method 'dynamics' ran the kinematic fit alone: the robot file has no friction tables to "
+    "fit from the dynamics")
 
 NOTE_FRICTION_KEPT = ("friction kept from the nominal file: the log has no measured tensions "
                       "(--method dynamics estimates it from the dynamics)")
@@ -244,7 +254,18 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
         method=method, estimator=estimator, blocks=blocks, layout=Layout(names, d, groups),
         friction=friction, starts=starts,
         fusion="informative" if method == "auto" and kinematic and force else "all",
-        notes=(NOTE_FRICTION_KEPT,) if friction == "nominal" else ())
+        notes=_notes(method, friction))
+
+
+def _notes(method: str, friction: Friction) -> tuple[str, ...]:
+    """The plan's notes: friction kept from the nominal file, or ``dynamics`` asked for but
+    not what runs (the ``[identification]`` table and the summary say so)."""
+    notes = (NOTE_FRICTION_KEPT,) if friction == "nominal" else ()
+    if method == "dynamics" and friction == "load_cells":
+        notes += (NOTE_DYNAMICS_LOAD_CELLS,)
+    elif method == "dynamics" and friction == "none":
+        notes += (NOTE_DYNAMICS_NO_TABLES,)
+    return notes
 
 
 def plan_for(method: str, data: AlignedData, robot: Robot) -> FitPlan:
@@ -277,6 +298,8 @@ def describe(estimator: str, friction: Friction) -> str:
 __all__ = [
     "FORCE_GAIN",
     "METHODS",
+    "NOTE_DYNAMICS_LOAD_CELLS",
+    "NOTE_DYNAMICS_NO_TABLES",
     "OFFLINE",
     "RECURSIVE",
     "Carries",

@@ -54,6 +54,9 @@ from cableid.model.robot import Robot
 UKF_MAX_STEPS = 1000
 """The UKF runs on at most this many (evenly decimated) camera samples."""
 
+UKF_ENCODER_RATIO = 1 / 20
+"""The UKF's encoder noise, as a fraction of the camera noise."""
+
 HISTORY_POINTS = 200
 """Rows kept in the estimate history of a recursive run."""
 
@@ -105,7 +108,7 @@ def fit_recursive(plan: FitPlan, data: AlignedData, robot: Robot) -> Estimate:
     """
     block: Block
     if plan.blocks == ("kinematic",):
-        block = _kinematic_block(plan.layout, data)
+        block = _kinematic_block(plan.layout, data, UKF_ENCODER_RATIO)
         if plan.estimator == "ukf":
             theta, cov, t, hist = _ukf(plan, data, robot)
             cov, m2 = check_estimate(block, theta, cov)
@@ -148,9 +151,13 @@ def check_estimate(block: Block, theta: np.ndarray, cov: np.ndarray
                    ) -> tuple[np.ndarray, float]:
     """The covariance of a recursive estimate made honest against the residual ``block``.
 
-    ``block`` is refined at ``theta`` (noise, outliers, autocorrelation time ``tau``); ``cov``
-    grows by ``tau``, and the Gauss-Newton step ``s`` of the block from ``theta`` is added:
-    ``cov tau + s s^T`` (a known distance from the optimum is part of the error).
+    The Gauss-Newton step ``s`` of the block from ``theta`` is taken with the noise the block
+    was made with (for the kinematic block the UKF's own noise model: noise estimated at a
+    wrong estimate would make its residuals look like noise); then ``block`` is refined at
+    ``theta`` (noise, outliers, autocorrelation time ``tau``) and ``cov`` grows by ``tau``,
+    the step added: ``cov tau + s s^T`` (a known distance from the optimum is part of the
+    error). The force block has no noise of its own: its noise comes from the residuals at
+    ``theta``.
 
     Returns
     -------
@@ -159,9 +166,9 @@ def check_estimate(block: Block, theta: np.ndarray, cov: np.ndarray
         ``|J s|^2``, the step's squared length in the block's information (for
         :func:`verdict`).
     """
-    block.set_whitening(theta)
-    block.refine(theta)
+    block.set_whitening(theta)  # the noise the block was made with (kinematic: the filter's)
     step, m2 = _step(block.jacobian(theta), block.residual(theta))
+    block.refine(theta)  # noise, outliers and autocorrelation at the estimate
     return np.asarray(cov) * max(float(block.tau), 1.0) + np.outer(step, step), m2
 
 
@@ -178,11 +185,13 @@ def _cable_check(p: np.ndarray, e: np.ndarray, x: np.ndarray, cov: np.ndarray, n
     return cov * tau + np.outer(step, step), m2
 
 
-def _kinematic_block(layout: Layout, data: AlignedData) -> KinematicBlock:
+def _kinematic_block(layout: Layout, data: AlignedData, ratio: float) -> KinematicBlock:
+    """The kinematic block of ``data``: camera noise the smoother's, encoder noise ``ratio``
+    of it (refined at the estimate later)."""
     assert data.encoder is not None  # the plan has lengths
     ok = data.encoder_ok & ~data.smooth.outlier
-    return KinematicBlock(data.pose[ok], data.encoder[ok], layout, data.smooth.noise,
-                          data.smooth.noise, t=data.t[ok],
+    sp = max(float(data.smooth.noise), 1e-7)
+    return KinematicBlock(data.pose[ok], data.encoder[ok], layout, sp, sp * ratio, t=data.t[ok],
                           motion=(data.smooth.v[ok], data.smooth.a[ok]))
 
 
@@ -207,7 +216,8 @@ def _ukf(plan: FitPlan, data: AlignedData, robot: Robot) -> Fit:
     step = max(1, int(np.ceil(t.shape[0] / UKF_MAX_STEPS)))
     t, p, e = t[::step], p[::step], e[::step]
     sp = max(data.smooth.noise, 1e-6)
-    ukf = KinematicUKF(robot.n_cables, robot.dimension, sigma_p=sp, sigma_e=sp / 20, p0=0.25)
+    ukf = KinematicUKF(robot.n_cables, robot.dimension, sigma_p=sp, sigma_e=sp * UKF_ENCODER_RATIO,
+                       p0=0.25)
     ukf.reset(plan.layout.pack(anchors=robot.anchors, offsets=robot.length_offsets))
     ukf.fit(p, e)
     # a second pass from the first pass's estimate: with encoders this precise, the first

@@ -180,6 +180,9 @@ class IdentificationResult:
         if rms:
             lines.append(f"residual RMS: {rms}")
         table = self.robot.identification or {}
+        # a method asked for that ran as another (``--method dynamics`` with load cells)
+        lines += [f"note: {n}" for n in str(table.get("note", "")).split("; ")
+                  if n.startswith("method ")]
         if "pose_latency" in table:
             tau, std = table["pose_latency"], table.get("pose_latency_std", 0.0)
             how = "known" if std == 0 else ("estimated" if np.isfinite(std) else "not estimated")
