@@ -121,7 +121,7 @@ def identify(
     NotIdentifiableError
         Too little motion: the run does not determine the anchors / offsets.
     """
-    from cableid.identification.data import align
+    from cableid.identification.data import align, drop_absurd
     from cableid.identification.friction import friction_from_load_cells
     from cableid.identification.offline import fit_offline
     from cableid.identification.plan import plan_for
@@ -132,6 +132,7 @@ def identify(
     say = progress_printer(progress)
     run, log_name = _read(log_or_run, nominal, topics, progress is True, log_name)
     check_run(run, nominal)
+    run, absurd = drop_absurd(run, nominal)  # damaged values (1e300): left out, reported
     if method == "selfcal" or run.pose_t.size < MIN_POSE_SAMPLES:
         # CONTRACT "Self-calibration": no pose stream -> the poses are unknowns (#14); a few
         # poses (too few for a pose-based fit: home, hand-measured ones) are known poses
@@ -167,7 +168,7 @@ def identify(
     if plan.friction == "load_cells":
         say("fitting friction")
         load_cells = friction_from_load_cells(data, nominal, est.layout.get(est.theta, "anchors"))
-    return _result(plan, est, ident, load_cells, run, data, nominal, log_name)
+    return _result(plan, est, ident, load_cells, run, data, nominal, log_name, absurd)
 
 
 def identify_files(
@@ -226,6 +227,12 @@ def identify_files(
     if result.damage is not None:
         for line in result.damage.lines():
             sys.stderr.write(f"cableid: warning: {line}\n")
+    if result.info.get("absurd_samples"):
+        from cableid.identification.data import absurd_note
+
+        sys.stderr.write(f"cableid: warning: {absurd_note(result.info['absurd_samples'])}\n")
+    if not result.success:  # not converged: also when the summary is not printed
+        sys.stderr.write(f"cableid: warning: {result.message}\n")
     if progress:
         for line in result.summary_lines():
             sys.stdout.write(line + "\n")
@@ -388,7 +395,7 @@ def _latency(est: Estimate, data: AlignedData, run: Run, nominal: Robot
 
 def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
             load_cells: LoadCellFriction | None, run: Run, data: AlignedData, nominal: Robot,
-            log_name: str) -> IdentificationResult:
+            log_name: str, absurd: dict[str, int] | None = None) -> IdentificationResult:
     """The calibrated robot, its ``[identification]`` table and the result."""
     from cableid.identification.layout import group
     from cableid.identification.result import IdentificationResult
@@ -454,7 +461,16 @@ def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
         "camera_glitches_rejected": int(info["camera_glitches"]),
         "cableid_version": __version__,
     }
+    from cableid.identification.data import absurd_note
+
+    info["absurd_samples"] = dict(absurd or {})
+    if absurd:
+        table["absurd_samples_left_out"] = dict(absurd)
+        lat_absurd = [absurd_note(absurd)]
+    else:
+        lat_absurd = []
     lat_table, lat_notes = _latency(est, data, run, nominal)
+    lat_notes = lat_absurd + lat_notes
     table.update(lat_table)
     notes += lat_notes
     if est.converged is not None:

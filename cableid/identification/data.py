@@ -11,13 +11,19 @@ time base itself.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from cableid.errors import IdentificationError
 from cableid.identification.smoothing import SmoothedPose, smooth_pose
 from cableid.io.run import Run
+from cableid.model.robot import Robot
+
+ABSURD_FACTOR = 100.0
+"""A sample further from its stream's median than this many times the larger of the stream's
+spread (interquartile range) and the robot's scale (anchor span [m] for positions, lengths and
+rates, ``tension_max`` [N] for tensions) is absurd: damaged, left out and reported."""
 
 
 def interp_columns(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray,
@@ -189,4 +195,69 @@ def align(run: Run, *, smoother: str = "auto") -> AlignedData:
     )
 
 
-__all__ = ["AlignedData", "align", "interp_columns", "window_mean"]
+def _absurd_rows(values: np.ndarray, scale: float) -> np.ndarray:
+    """Rows (N,) of ``values`` (N, m) holding a value beyond :data:`ABSURD_FACTOR` times the
+    larger of its column's interquartile range and ``scale`` from the column's median."""
+    if values.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    with np.errstate(invalid="ignore", over="ignore"):
+        lo, med, hi = np.nanpercentile(values, [25, 50, 75], axis=0)
+        bound = ABSURD_FACTOR * np.maximum(np.nan_to_num(hi - lo, posinf=0.0), scale)
+        return np.any(~(np.abs(values - med) <= bound), axis=1)
+
+
+def drop_absurd(run: Run, robot: Robot) -> tuple[Run, dict[str, int]]:
+    """``run`` without its samples of absurd value (see :data:`ABSURD_FACTOR`; a 1e300 in a
+    float field, a flipped exponent bit), and how many were left out per stream (``pose``,
+    ``cable`` (lengths or rates), ``tension``, ``command``; only the nonzero ones).
+
+    Bounds relative to the stream itself keep a log in other units (millimetres) whole: the
+    units diagnosis names that, not a rejection of every sample. A sample is a row: a pose
+    with one absurd coordinate, a cable state with one absurd length, is left out whole.
+    """
+    span = float(np.linalg.norm(np.ptp(robot.anchors, axis=0))) or 1.0
+    force = max((c.tension_max for c in robot.cables), default=1.0)
+    dropped: dict[str, int] = {}
+    changes: dict[str, object] = {}
+    bad = _absurd_rows(run.pose, span)
+    if bad.any():
+        dropped["pose"] = int(bad.sum())
+        changes.update(pose_t=run.pose_t[~bad], pose=run.pose[~bad])
+        if run.orientation is not None:
+            changes["orientation"] = run.orientation[~bad]
+    bad = _absurd_rows(run.length, span)
+    if run.velocity is not None:
+        bad |= _absurd_rows(run.velocity, span)
+    own_tension = run.tension is not None and not run.tension_on_cable_times
+    if run.tension is not None and not own_tension:
+        bad |= _absurd_rows(run.tension, force)
+    if bad.any():
+        dropped["cable"] = int(bad.sum())
+        changes.update(cable_t=run.cable_t[~bad], length=run.length[~bad])
+        if run.velocity is not None:
+            changes["velocity"] = run.velocity[~bad]
+        if run.tension is not None and not own_tension:
+            changes.update(tension=run.tension[~bad], tension_t=None)
+    if own_tension and run.tension is not None and run.tension_t is not None:
+        bad = _absurd_rows(run.tension, force)
+        if bad.any():
+            dropped["tension"] = int(bad.sum())
+            changes.update(tension=run.tension[~bad], tension_t=run.tension_t[~bad])
+    if run.command is not None and run.command_t is not None:
+        bad = _absurd_rows(run.command, force)
+        if bad.any():
+            dropped["command"] = int(bad.sum())
+            changes.update(command=run.command[~bad], command_t=run.command_t[~bad])
+    return (replace(run, **changes) if changes else run), dropped  # type: ignore[arg-type]
+
+
+def absurd_note(absurd: dict[str, int]) -> str:
+    """The note on samples of absurd value left out by :func:`drop_absurd` (its counts,
+    ``{"pose": 1, "cable": 2}``)."""
+    counts = ", ".join(f"{n} {k}" for k, n in absurd.items())
+    return (f"samples with absurd values left out as damaged ({counts}): more than "
+            f"{ABSURD_FACTOR:g} times the stream's spread (or the robot's size) from its median")
+
+
+__all__ = ["ABSURD_FACTOR", "AlignedData", "absurd_note", "align", "drop_absurd", "interp_columns",
+           "window_mean"]

@@ -312,7 +312,10 @@ def squared_lengths_start(data: AlignedData, robot: Robot
     offsets = np.empty(robot.n_cables)
     for i in range(robot.n_cables):
         H, y = squared_length_regressor(data.encoder[ok, i], data.smooth.p[ok])
-        s = np.linalg.svd(H / np.linalg.norm(H, axis=0), compute_uv=False)
+        norm = np.linalg.norm(H, axis=0)
+        if not (np.all(np.isfinite(H)) and np.all(norm > 0)):
+            return None  # a coordinate that never moves (or is exactly 0): no closed form
+        s = np.linalg.svd(H / norm, compute_uv=False)
         if s[-1] < 1e-6 * s[0]:
             return None
         x, *_ = np.linalg.lstsq(H, y, rcond=None)

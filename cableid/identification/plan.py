@@ -260,7 +260,7 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
 def _notes(method: str, friction: Friction) -> tuple[str, ...]:
     """The plan's notes: friction kept from the nominal file, or ``dynamics`` asked for but
     not what runs (the ``[identification]`` table and the summary say so)."""
-    notes = (NOTE_FRICTION_KEPT,) if friction == "nominal" else ()
+    notes: tuple[str, ...] = (NOTE_FRICTION_KEPT,) if friction == "nominal" else ()
     if method == "dynamics" and friction == "load_cells":
         notes += (NOTE_DYNAMICS_LOAD_CELLS,)
     elif method == "dynamics" and friction == "none":
