@@ -96,7 +96,7 @@ def friction(seeds: int, velocity_noise: float = 2e-3, duration: float = 60.0) -
             if sigma > 0 and run.velocity is not None:
                 rng = np.random.default_rng(3000 + s)
                 run = replace(run, velocity=run.velocity
-                              + sigma * rng.standard_normal(run.cable_velocity.shape))
+                              + sigma * rng.standard_normal(run.velocity.shape))
             res = identify(run, nominal, history_points=0)
             for c in truth.cable_names:
                 for key in ("static_pos", "static_neg"):

@@ -420,6 +420,8 @@ def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
                      for i, f in enumerate(frictions)]
     elif load_cells is not None:
         fit = load_cells.fit
+        if load_cells.note:
+            notes.append(load_cells.note)
         frictions = [f.with_theta(fit.theta[i], fit.std[i]) if f is not None and fit.fitted[i]
                      else f for i, f in enumerate(frictions)]
         residuals["friction"], residual_t["friction"] = load_cells.residuals, load_cells.t

@@ -92,6 +92,8 @@ class AlignedData:
     latency : float or None
         The run's pose latency when it is known (already taken out of ``t``); None when it is
         to be estimated.
+    cable_length : ndarray, shape (Nc, n), or None
+        Encoder lengths at ``cable_t`` (the rates for friction can come from them).
     """
 
     t: np.ndarray
@@ -109,6 +111,7 @@ class AlignedData:
     cable_command: np.ndarray | None
     cable_command_ok: np.ndarray
     latency: float | None = 0.0
+    cable_length: np.ndarray | None = None
 
     @property
     def estimates_latency(self) -> bool:
@@ -191,7 +194,7 @@ def align(run: Run, *, smoother: str = "auto") -> AlignedData:
         t=t, pose=run.pose, smooth=sm, encoder=encoder, encoder_ok=enc_ok, tension=tension,
         command=command, ldot=ldot, force_ok=force_ok & ~sm.outlier, cable_t=run.cable_t,
         cable_tension=cable_tension, cable_velocity=run.velocity, cable_command=cable_cmd,
-        cable_command_ok=cable_cmd_ok, latency=run.pose_latency,
+        cable_command_ok=cable_cmd_ok, latency=run.pose_latency, cable_length=run.length,
     )
 
 

@@ -3,6 +3,16 @@
 
 (Friction from the dynamics, for runs without load cells, is a parameter group of the offline
 fit instead: the ``dynamics`` block of :mod:`cableid.identification.blocks`.)
+
+**Cable rates** (:func:`cable_rates`): the Stribeck regressor switches with the sign of the rate
+and bends within ``stribeck_velocity_1`` (~10 mm/s) of zero, so noise on the rate (a few mm/s)
+is an error in the regressor that biases the static terms and makes their std far too small
+(issue 15: 45 % off at 30-40 reported std with 2 mm/s of noise). The rates are therefore also
+taken from the encoder lengths by a Savitzky-Golay derivative
+(:func:`~cableid.identification.smoothing.rate_from_positions`, its window the shortest whose
+rate noise is :data:`RATE_NOISE_TARGET` of the deadband, from the sample rate and the encoder
+noise); the log's velocity is used only when it agrees with them to within
+:data:`LOG_RATE_TOLERANCE` times their noise (the log's own rates are then at least as good).
 """
 
 from __future__ import annotations
@@ -13,11 +23,23 @@ import numpy as np
 
 from cableid.identification.data import AlignedData, interp_columns
 from cableid.identification.models import autocorrelation_time, friction_phi
+from cableid.identification.smoothing import (
+    rate_from_positions,
+    rate_window,
+    white_noise_from_differences,
+)
 from cableid.model.kinematics import unit_vectors_and_lengths
 from cableid.model.robot import Robot
 
 MIN_SAMPLES = 20
 """Fewer cable samples with a command than this: no friction fit."""
+
+RATE_NOISE_TARGET = 0.25
+"""Rate noise of the encoder-derived cable rates, as a fraction of the smallest deadband."""
+
+LOG_RATE_TOLERANCE = 2.0
+"""The log's velocity is used when its robust spread about the encoder-derived rates is within
+this many times the latter's own noise."""
 
 
 @dataclass(frozen=True)
@@ -123,11 +145,15 @@ class LoadCellFriction:
         Times of the cable samples used [s].
     residuals : ndarray, shape (Nc, n)
         ``measured - command - phi theta`` [N] (NaN inside the deadband).
+    note : str
+        Where the cable rates came from when not from the log's velocity (for the
+        ``[identification]`` table).
     """
 
     fit: FrictionFit
     t: np.ndarray
     residuals: np.ndarray
+    note: str = ""
 
 
 def cable_rates_at(anchors: np.ndarray, t_src: np.ndarray, v: np.ndarray, p: np.ndarray,
@@ -155,16 +181,59 @@ def friction_from_load_cells(data: AlignedData, robot: Robot,
     if t.shape[0] < MIN_SAMPLES:
         return None
     z = data.cable_tension[ok] - data.cable_command[ok]
-    if data.cable_velocity is not None:
-        ld = data.cable_velocity[ok]
-    else:
-        ld = cable_rates_at(anchors, data.t, data.smooth.v, data.smooth.p, t)
+    ld, rate_ok, note = cable_rates(data, robot, anchors)
+    ld, rate_ok = ld[ok], rate_ok[ok]
     phi, valid = friction_phi(robot, ld)
+    valid &= rate_ok[:, None]
     theta0 = np.stack([c.friction.theta for c in robot.cables])  # type: ignore[union-attr]
     fit = fit_linear_friction(z, phi, valid, theta0)
     resid = np.where(valid, z - np.einsum("kim,im->ki", phi, fit.theta), np.nan)
-    return LoadCellFriction(fit=fit, t=t, residuals=resid)
+    return LoadCellFriction(fit=fit, t=t, residuals=resid, note=note)
 
 
-__all__ = ["MIN_SAMPLES", "FrictionFit", "LoadCellFriction", "cable_rates_at",
+def cable_rates(data: AlignedData, robot: Robot, anchors: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, str]:
+    """Cable rates [m/s] (Nc, n) at ``data.cable_t`` for the friction fit, a mask (Nc,) of
+    usable samples and a note saying where they came from (empty: the log's velocity).
+
+    From the encoder lengths by a Savitzky-Golay derivative unless the log's velocity agrees
+    with them (module docstring); without encoder lengths at the cable stamps, the log's
+    velocity, else the smoothed platform motion through the identified ``anchors`` (n, d).
+    """
+    nc = data.cable_t.shape[0]
+    logged = data.cable_velocity
+    length = data.cable_length
+    if length is None or not np.all(np.isfinite(length)) or nc < 8:
+        if logged is not None:
+            return logged, np.ones(nc, dtype=bool), ""
+        return (cable_rates_at(anchors, data.t, data.smooth.v, data.smooth.p, data.cable_t),
+                np.ones(nc, dtype=bool), "cable rates for friction from the platform motion")
+    deadband = min((c.friction.deadband for c in robot.cables if c.friction is not None),
+                   default=0.002)
+    target = max(RATE_NOISE_TARGET * deadband, 1e-5)
+    noise = white_noise_from_differences(length)
+    rates, ok = rate_from_positions(data.cable_t, length, noise, target)
+    dt = float(np.median(np.diff(data.cable_t)))
+    own = [float(_slope_noise(e, dt, target)) for e in noise]
+    if logged is not None:
+        d = logged[ok] - rates[ok]
+        spread = 1.4826 * np.median(np.abs(d - np.median(d, axis=0)), axis=0)
+        if np.all(spread <= LOG_RATE_TOLERANCE * np.maximum(own, 1e-6)):
+            return logged, np.ones(nc, dtype=bool), ""
+        why = (f"the log's velocity scatters by {float(np.max(spread)) * 1000:.2g} mm/s about "
+               "them")
+    else:
+        why = "the log has no velocity"
+    return rates, ok, (f"cable rates for friction from the encoder lengths (Savitzky-Golay, "
+                       f"rate noise {max(own) * 1000:.2g} mm/s): {why}")
+
+
+def _slope_noise(noise: float, dt: float, target: float) -> float:
+    """Rate noise [m/s] of the Savitzky-Golay window chosen for encoder noise ``noise``."""
+    M = rate_window(noise if np.isfinite(noise) else 0.0, dt, target)
+    return noise / dt * np.sqrt(12.0 / (M * (M * M - 1))) if np.isfinite(noise) else 0.0
+
+
+__all__ = ["LOG_RATE_TOLERANCE", "MIN_SAMPLES", "RATE_NOISE_TARGET", "FrictionFit",
+           "LoadCellFriction", "cable_rates", "cable_rates_at",
            "fit_linear_friction", "friction_from_load_cells"]

@@ -375,14 +375,73 @@ def smooth_pose(
     return SmoothedPose(t=t, p=p, v=v, a=a, outlier=outlier, noise=noise, q=q, method=method)
 
 
+RATE_WINDOW_MAX_S = 0.1
+"""[s] Longest window of :func:`rate_from_positions` (motion curvature beyond it biases)."""
+
+
+def white_noise_from_differences(x: np.ndarray) -> np.ndarray:
+    """Standard deviation (m,) of the white noise on the columns of ``x`` (N, m) sampled fast
+    enough that their third differences are noise: ``var(d^3 x) = 20 sigma^2`` (MAD-robust)."""
+    d3 = np.diff(x, n=3, axis=0)
+    if d3.shape[0] < 8:
+        return np.full(x.shape[1], np.nan)
+    return 1.4826 * np.median(np.abs(d3 - np.median(d3, axis=0)), axis=0) / np.sqrt(20.0)
+
+
+def rate_window(noise: float, dt: float, target: float) -> int:
+    """Odd number of samples ``M`` (3 <= M, M dt <= :data:`RATE_WINDOW_MAX_S`) of the
+    shortest Savitzky-Golay window whose rate noise ``noise / dt * sqrt(12 / (M (M^2 - 1)))``
+    (the least-squares slope of M samples of white noise ``noise``) is at most ``target``."""
+    longest = max(3, int(RATE_WINDOW_MAX_S / dt) | 1)
+    M = 3
+    while M < longest and noise / dt * np.sqrt(12.0 / (M * (M * M - 1))) > target:
+        M += 2
+    return M
+
+
+def rate_from_positions(t: np.ndarray, x: np.ndarray, noise: np.ndarray, target: float
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Rates (N, m) of positions ``x`` (N, m) at times ``t`` (N,) by a Savitzky-Golay
+    derivative (quadratic, centred: no lag), the window per column from :func:`rate_window`
+    for its ``noise`` (m,) and the ``target`` rate noise; and a mask (N,) of samples whose
+    window holds no gap (an interval beyond 1.5 median intervals) and lies inside the run.
+
+    Returns the rates and the mask; the rate noise of column j is
+    ``noise_j / dt * sqrt(12 / (M_j (M_j^2 - 1)))``.
+    """
+    N, m = x.shape
+    rates = np.full((N, m), np.nan)
+    ok = np.zeros(N, dtype=bool)
+    if N < 5:
+        return rates, ok
+    dts = np.diff(t)
+    dt = float(np.median(dts))
+    gap = np.concatenate([[0], np.cumsum(dts > 1.5 * dt)])  # gaps before each sample
+    ok = np.ones(N, dtype=bool)
+    for j in range(m):
+        M = min(rate_window(float(noise[j]) if np.isfinite(noise[j]) else 0.0, dt, target),
+                N - (1 - N % 2))
+        h = M // 2
+        rates[:, j] = scipy.signal.savgol_filter(x[:, j], M, 2, deriv=1, delta=dt,
+                                                 mode="interp")
+        inside = np.zeros(N, dtype=bool)
+        inside[h: N - h] = gap[2 * h:] - gap[: N - 2 * h] == 0
+        ok &= inside
+    return rates, ok
+
+
 __all__ = [
     "EXACT_MAX_SAMPLES",
+    "RATE_WINDOW_MAX_S",
     "SmoothedPose",
     "SteadyStateGains",
     "estimate_jerk_psd",
     "kalman_smooth",
+    "rate_from_positions",
+    "rate_window",
     "smooth_pose",
     "steady_state_gains",
     "steady_state_smooth",
+    "white_noise_from_differences",
     "white_jerk_model",
 ]
