@@ -108,12 +108,12 @@ def fit_recursive(plan: FitPlan, data: AlignedData, robot: Robot) -> Estimate:
     """
     block: Block
     if plan.blocks == ("kinematic",):
-        block = _kinematic_block(plan.layout, data, UKF_ENCODER_RATIO)
         if plan.estimator == "ukf":
-            theta, cov, t, hist = _ukf(plan, data, robot)
+            theta, cov, t, hist, block = _ukf(plan, data, robot)
             cov, m2 = check_estimate(block, theta, cov)
         else:
             theta, cov, t, hist, m2 = _linearised_lengths(plan, data, robot)
+            block = _kinematic_block(plan.layout, data, UKF_ENCODER_RATIO)
             block.set_whitening(theta)
             block.refine(theta)
     else:
@@ -185,12 +185,13 @@ def _cable_check(p: np.ndarray, e: np.ndarray, x: np.ndarray, cov: np.ndarray, n
     return cov * tau + np.outer(step, step), m2
 
 
-def _kinematic_block(layout: Layout, data: AlignedData, ratio: float) -> KinematicBlock:
-    """The kinematic block of ``data``: camera noise the smoother's, encoder noise ``ratio``
-    of it (refined at the estimate later)."""
+def _kinematic_block(layout: Layout, data: AlignedData, ratio: float,
+                     sigma_p: float | None = None) -> KinematicBlock:
+    """The kinematic block of ``data``: camera noise ``sigma_p`` (default the smoother's),
+    encoder noise ``ratio`` of it (refined at the estimate later)."""
     assert data.encoder is not None  # the plan has lengths
     ok = data.encoder_ok & ~data.smooth.outlier
-    sp = max(float(data.smooth.noise), 1e-7)
+    sp = max(float(data.smooth.noise if sigma_p is None else sigma_p), 1e-7)
     return KinematicBlock(data.pose[ok], data.encoder[ok], layout, sp, sp * ratio, t=data.t[ok],
                           motion=(data.smooth.v[ok], data.smooth.a[ok]))
 
@@ -211,7 +212,10 @@ def _length_samples(data: AlignedData) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return data.t[ok], data.pose[ok], data.encoder[ok]
 
 
-def _ukf(plan: FitPlan, data: AlignedData, robot: Robot) -> Fit:
+def _ukf(plan: FitPlan, data: AlignedData, robot: Robot
+         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, KinematicBlock]:
+    """The UKF's two passes; the second with the camera and encoder noise of the kinematic
+    block at the first's estimate. Returns the fit and that block (its noise the filter's)."""
     t, p, e = _length_samples(data)
     step = max(1, int(np.ceil(t.shape[0] / UKF_MAX_STEPS)))
     t, p, e = t[::step], p[::step], e[::step]
@@ -221,11 +225,21 @@ def _ukf(plan: FitPlan, data: AlignedData, robot: Robot) -> Fit:
     ukf.reset(plan.layout.pack(anchors=robot.anchors, offsets=robot.length_offsets))
     ukf.fit(p, e)
     # a second pass from the first pass's estimate: with encoders this precise, the first
-    # updates linearise far from the truth and leave the filter overconfident
-    ukf.reset(ukf.theta_, 0.01)
+    # updates linearise far from the truth and leave the filter overconfident; its noise is
+    # the residuals' at the first estimate (the assumed sp / 20 made the stds 2-3x too large)
+    block = _kinematic_block(plan.layout, data, UKF_ENCODER_RATIO)
+    theta1 = np.asarray(ukf.theta_)
+    block.set_whitening(theta1)
+    block.refine(theta1)
+    sp2, se2 = max(block.sigma_p, 1e-7), max(block.sigma_e, 1e-8)
+    if not (np.isfinite(sp2) and np.isfinite(se2)):
+        sp2, se2 = sp, sp * UKF_ENCODER_RATIO
+    ukf = KinematicUKF(robot.n_cables, robot.dimension, sigma_p=sp2, sigma_e=se2, p0=0.01)
+    ukf.reset(theta1, 0.01)
     ukf.fit(p, e)
     assert ukf.history_ is not None
-    return ukf.theta_, ukf.cov_, t, ukf.history_
+    return ukf.theta_, ukf.cov_, t, ukf.history_, _kinematic_block(plan.layout, data,
+                                                                    se2 / sp2, sp2)
 
 
 def _stretches(n: int) -> list[tuple[int, int]]:
