@@ -150,3 +150,22 @@ def test_rate_from_positions_exact_on_quadratics_and_noise_as_predicted():
     _, okg = rate_from_positions(tg, x, np.array([2e-5]), 5e-4)
     assert not okg[1000 - M // 2: 1000 + M // 2].any()
     assert okg[M // 2: 1000 - M // 2].all() and not okg[: M // 2].any()  # edges too
+
+
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+@pytest.mark.parametrize("block", [16, 50])
+def test_block_kalman_noise_estimate_equals_the_per_sample_one(engine, block):
+    from cableid.estimators import KalmanRW, use_engine
+
+    rng = np.random.default_rng(0)
+    H = rng.standard_normal((32, 3))
+    z = H @ np.array([1.0, 2.0, 3.0]) + 0.01 * rng.standard_normal(32)
+    with use_engine(engine):
+        ref = KalmanRW(r=1e-4).reset(np.zeros(3)).fit(H, z)
+        blk = KalmanRW(r=1e-4, block=block).reset(np.zeros(3)).fit(H, z)
+    # constant parameters (q = 0): the same posterior, and the same residual variance (the
+    # least-squares one); the old block statistic gave 4e-10 for one block of 32 samples
+    np.testing.assert_allclose(blk.noise_var_, ref.noise_var_, rtol=1e-6)
+    np.testing.assert_allclose(blk.std_, ref.std_, rtol=1e-6)
+    r = z - H @ np.linalg.lstsq(H, z, rcond=None)[0]
+    assert float(blk.noise_var_) == pytest.approx(float(r @ r) / (32 - 3), rel=1e-3)

@@ -196,17 +196,19 @@ def kalman_loop(
     the block's samples are taken one by one without process noise — the exact posterior for
     parameters constant over the block, i.e. the information-form fold of the numpy path — and
     every sample of the block gets the block-end estimate in ``hist``. The noise statistics
-    use each sample's innovation under the block's prior (``theta``, ``P + q block I``), as the
-    numpy path does; with ``block = 1`` they are those of :meth:`KalmanRW.update
+    sum the normalised innovations of the samples taken one by one (within a block without
+    process noise): the chain rule of the block's innovation ``e^T (H P H^T + r I)^-1 e`` under
+    its prior, as the numpy path computes it. (Until issue 15 each sample's innovation under
+    the block prior was weighted by its own variance alone, which ignores that the block's
+    innovations share the prior's error: a first block under a diffuse prior then added ~0
+    while its samples were counted, 4e-10 instead of 9e-5 for one block of 32.) With
+    ``block = 1`` they are those of :meth:`KalmanRW.update
     <cableid.estimators.kalman.KalmanRW.update>`.
     """
     N, p = Phi.shape
     m = Z.shape[1]
     Pphi = np.zeros(p)
     Pn = np.empty(p)
-    Pm = np.empty((p, p))
-    a = np.empty(p)
-    th0 = np.empty((m, p))
     row = 0
     nxt = every - 1
     hi = 0
@@ -219,30 +221,16 @@ def kalman_loop(
             for i in range(p):
                 P[i, i] += qb
                 Pphi[i] += qb * Phi[n, i]
-            if block > 1:
-                for i in range(p):
-                    for j in range(p):
-                        Pm[i, j] = P[i, j]
-                    for j in range(m):
-                        th0[j, i] = thT[j, i]
         s = r  # (not _row_dot: numba then compiles this loop 1.5x slower at p = 3)
         for i in range(p):
             s += Phi[n, i] * Pphi[i]
         inv_s = 1.0 / s
-        if block > 1:
-            _mat_t_vec(Pm, Phi, n, a)
-            s0 = _row_dot(Phi, n, a, r)
-            w0 = r / s0
-            for j in range(m):
-                e0 = _error(Phi, Z, n, th0, j)
-                sse[j] += e0 * e0 * w0
         w = r / s
         for j in range(m):
             e = _error(Phi, Z, n, thT, j)
             for i in range(p):
                 thT[j, i] += (Pphi[i] * inv_s) * e
-            if block == 1:
-                sse[j] += e * e * w
+            sse[j] += e * e * w
         _downdate(P, Pphi, Pn, inv_s, 1.0, Phi, min(n + 1, N - 1))
         if n == hi - 1:
             while nxt <= n:

@@ -201,11 +201,14 @@ def kalman_blocks_fit(theta: Array, P: Array, Phi: Array, Z: Array, q: float, r:
         Pm = P + q * (hi - lo) * eye
         Pm = 0.5 * (Pm + Pm.T)
         err = zb - ph @ theta
-        # innovation variance of each sample under the block prior, for the noise estimate
-        s = np.einsum("np,pq,nq->n", ph, Pm, ph) + r
-        sse += np.sum(np.square(err) * (r / s)[:, None], axis=0)
         W0 = np.linalg.solve(np.linalg.cholesky(Pm), eye)  # W0^T W0 = Pm^-1
         Q, R = np.linalg.qr(np.vstack([W0, ph / sr]))
+        # the block's innovation under its prior, r e^T (H Pm H^T + r I)^-1 e per column (its
+        # samples' innovations share the prior's error, so not each by its own variance): the
+        # minimised cost of the stacked system [W0; phi / sqrt(r)] d = [0; e / sqrt(r)]
+        b = np.vstack([np.zeros((p, err.shape[1])), err / sr])
+        res = b - Q @ (Q.T @ b)
+        sse += r * np.sum(res * res, axis=0)
         Rinv = np.linalg.solve(R, eye)
         theta = theta + Rinv @ (Q[p:].T @ (err / sr))
         P = Rinv @ Rinv.T
