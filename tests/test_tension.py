@@ -230,7 +230,7 @@ def test_per_cable_bounds_infinite_tmax_and_frame():
     r = distribute(A, np.array([0.0, 50.0]), lo, np.inf, method="qp")
     assert r.feasible and np.all(r.tension >= lo - 1e-12)
     np.testing.assert_allclose(A @ r.tension, [0.0, 50.0], atol=1e-9)
-    frame = distribute(A[None], np.array([[0.0, 50.0]]), lo, np.inf, "qp").to_frame(
+    frame = distribute(A[None], np.array([[0.0, 50.0]]), lo, np.inf, "qp").to_pandas(
         ["a", "b", "c", "d"])
     assert list(frame.columns) == ["tension_a", "tension_b", "tension_c", "tension_d",
                                    "feasible", "residual"]

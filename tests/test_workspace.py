@@ -76,7 +76,7 @@ def test_lower_upper_bounds_shift_the_workspace(robot3):
     assert ws.n_corner_combinations == 64
     assert np.all(act[rob] & low[rob] & up[rob])
     assert 0.8 * act.sum() < rob.sum() < act.sum()
-    frame = ws.to_frame()
+    frame = ws.to_pandas()
     assert list(frame.columns) == ["x", "y", "actual", "lower", "upper", "robust"]
     assert len(frame) == xs.size * ys.size
 
@@ -90,7 +90,7 @@ def test_grid_measure_contains_and_frame(robot3):
     assert 250 < g.measure < 433
     assert g.contains(np.array([[0.0, 0.0], [16.0, 13.0], [100.0, 0.0]])).tolist() == [
         True, False, False]
-    frame = g.to_frame()
+    frame = g.to_pandas()
     assert isinstance(frame, pd.DataFrame) and frame["feasible"].sum() == g.mask.sum()
 
 

@@ -62,10 +62,20 @@ def workspace(
     no_robust: bool = typer.Option(
         False, "--no-robust", help="Skip the robust (worst case over the anchor boxes) region."
     ),
+    orientation_range: float = typer.Option(
+        0.0, "--orientation-range",
+        help="Rigid platforms: hold every position at all orientations within +- this many "
+        "degrees about the start orientation (rotation-vector box; planar: yaw). 0: constant "
+        "orientation.",
+    ),
+    slices: int = typer.Option(
+        3, "--slices", help="Spatial robots: horizontal slices (z) drawn in the plot."
+    ),
 ) -> None:
     """Compute the wrench-feasible workspace (thesis eq. 2.31, Figs. 4.7 and 4.12)."""
     typer.echo(workspace_command(robot, plot=plot, margin=margin, resolution=resolution, csv=csv,
-                                 robust=not no_robust, alpha=alpha))
+                                 robust=not no_robust, alpha=alpha,
+                                 orientation_range=orientation_range, slices=slices))
 
 
 def workspace_command(
@@ -77,8 +87,15 @@ def workspace_command(
     *,
     robust: bool = True,
     alpha: float | None = None,
+    orientation_range: float = 0.0,
+    slices: int = 3,
 ) -> str:
     """``cableid workspace``: compute the workspaces of a robot file; return a summary text.
+
+    Rigid platforms are checked with the full wrench (moment rows) at every orientation
+    within ``orientation_range`` [degrees] of the start orientation
+    (:func:`cableid.model.workspace.orientation_samples`); ``slices`` horizontal cuts of a
+    spatial robot's regions are drawn in the plot.
 
     The grid spans the anchors' bounding box at ``resolution`` [m]
     (:func:`cableid.model.workspace.anchor_box_axes`), the regions are
@@ -91,27 +108,45 @@ def workspace_command(
     InputFileNotFoundError, RobotFileError
         For a missing or invalid robot file.
     WorkspaceError
-        For a non-positive resolution, a negative margin or too fine a grid.
+        For a non-positive resolution, a negative margin, too fine a grid, an orientation
+        range for a point mass or outside [0, 180] degrees, or fewer than one slice.
     """
     import numpy as np
 
     from cableid.errors import WorkspaceError
     from cableid.io.files import atomic_output
     from cableid.io.robotfile import load_robot
-    from cableid.model.workspace import anchor_box_axes, static_wrench, workspace_regions
+    from cableid.model.workspace import (
+        anchor_box_axes,
+        orientation_samples,
+        static_wrench,
+        workspace_regions,
+    )
 
     robot = load_robot(robot_path)
     if not math.isfinite(margin) or margin < 0:
         raise WorkspaceError(f"margin must be a non-negative number of metres, got {margin}")
+    if not math.isfinite(orientation_range) or not 0 <= orientation_range <= 180:
+        raise WorkspaceError(
+            f"--orientation-range must be between 0 and 180 degrees, got {orientation_range}")
+    if isinstance(slices, bool) or not isinstance(slices, int) or slices < 1:
+        raise WorkspaceError(f"--slices must be a positive integer, got {slices!r}")
+    rng_rad = math.radians(orientation_range)
+    orientation_samples(robot, rng_rad)  # a range for a point mass is refused up front
     axes = anchor_box_axes(robot, resolution)
-    ws = workspace_regions(robot, *axes, margin=margin, robust=robust, alpha=alpha)
+    ws = workspace_regions(robot, *axes, margin=margin, robust=robust, alpha=alpha,
+                           orientation_range=rng_rad)
     unit = "m^2" if robot.dimension == 2 else "m^3"
     box = float(np.prod([ax.size * resolution for ax in axes]))
     w = static_wrench(robot)
+    kind = "" if not robot.is_rigid else (
+        " (rigid platform, force and moment"
+        + (f", all orientations within +-{orientation_range:g} deg of the start)"
+           if orientation_range > 0 else ", start orientation)"))
     lines = [
-        f"{robot.name}: wrench-feasible workspace, static wrench "
-        f"{[round(float(x), 6) + 0.0 for x in w]} N, tensions "
-        f"[{robot.tension_min.min():g}, {robot.tension_max.max():g}] N",
+        f"{robot.name}: wrench-feasible workspace{kind}, static wrench "
+        f"{[round(float(x), 6) + 0.0 for x in w]} {'N' if not robot.is_rigid else 'N, N m'}, "
+        f"tensions [{robot.tension_min.min():g}, {robot.tension_max.max():g}] N",
         f"  grid {' x '.join(str(ax.size) for ax in axes)} points at {resolution:g} m over the "
         f"anchor box ({box:.4g} {unit} of cells)",
     ]
@@ -130,7 +165,7 @@ def workspace_command(
             f"  {describe.get(label, '')}"
         )
     if csv is not None:
-        frame = ws.to_frame()
+        frame = ws.to_pandas()
         for label in ws.regions:
             frame[label] = frame[label].astype(int)
         with atomic_output(csv) as tmp:
@@ -139,7 +174,7 @@ def workspace_command(
     if plot is not None:
         from cableid.plotting.workspace import plot_workspace
 
-        plot_workspace(ws, plot)
+        plot_workspace(ws, plot, slices=slices if robot.dimension == 3 else 1)
         lines.append(f"  plot: {plot}")
     return "\n".join(lines)
 

@@ -30,6 +30,14 @@ What is here, all vectorised over a run of ``N`` poses:
 
 Sign convention (``CONTRACT.md``): statics ``A @ tension + mass * gravity + f_ext = 0``, so the
 wrench the cables must produce at rest is ``wrench = -mass * gravity - f_ext``.
+
+**Rigid platforms.** Everything above takes any ``(m, n)`` matrix with ``n >= m``: for a rigid
+platform ``A`` is the wrench matrix ``W`` (columns ``[u_i; r_i x u_i]``, shape (3, n) planar,
+(6, n) spatial, :attr:`cableid.model.cable_model.CableGeometry.wrench_matrix`) and ``wrench``
+the full wrench (force [N], then moment [N m] about the platform origin, world frame); the
+nullspace then has ``n - dof`` dimensions and the closed forms fix at most ``n - dof`` cables.
+:func:`robot_tensions` builds ``W`` and the static wrench from a robot and its poses. The
+thesis' closed forms (eq. 3.5, 3.9) are point-mass only.
 """
 
 from __future__ import annotations
@@ -42,7 +50,9 @@ import numpy as np
 import pandas as pd
 
 from cableid.errors import TensionInputError
+from cableid.model.cable_model import cable_geometry
 from cableid.model.kinematics import cable_vectors
+from cableid.model.robot import Robot
 
 Method = Literal["closed_form", "improved", "qp", "min_norm"]
 _METHODS = ("closed_form", "improved", "qp", "min_norm")
@@ -218,7 +228,7 @@ class TensionResult:
         """True when every pose is feasible."""
         return bool(np.all(self.feasible))
 
-    def to_frame(self, cable_names: tuple[str, ...] | list[str] | None = None) -> pd.DataFrame:
+    def to_pandas(self, cable_names: tuple[str, ...] | list[str] | None = None) -> pd.DataFrame:
         """One row per pose: a tension column per cable [N], ``feasible`` and ``residual``."""
         t = np.atleast_2d(self.tension)
         names = list(cable_names) if cable_names else [f"c{i + 1}" for i in range(t.shape[1])]
@@ -238,11 +248,20 @@ def _prepare(
     d, n = A.shape[-2:]
     if n < d:
         raise TensionInputError(
-            f"A must have at least as many cables as dimensions, got shape {A.shape}")
+            f"A must have at least as many cables (columns) as wrench components (rows: "
+            f"d for a point mass, 3 or 6 with the moment rows of a rigid platform), got shape "
+            f"{A.shape}")
     w = np.asarray(wrench, dtype=float)
     if w.shape[-1:] != (d,):
         raise TensionInputError(
-            f"wrench must have shape (d,) or (N, d) with d = {d}, got {w.shape}")
+            f"wrench must have shape ({d},) or (N, {d}), one entry per row of A (force, then "
+            f"moment for a rigid platform), got {w.shape}")
+    if w.ndim > 2:
+        raise TensionInputError(f"wrench must have shape ({d},) or (N, {d}), got {w.shape}")
+    if A.ndim == 3 and w.ndim == 2 and w.shape[0] not in (1, A.shape[0]):
+        raise TensionInputError(
+            f"A has {A.shape[0]} poses but wrench has {w.shape[0]}; give one wrench or one "
+            "per pose")
     single = single and w.ndim == 1
     A3 = A if A.ndim == 3 else A[None]
     w2 = np.atleast_2d(w)
@@ -434,7 +453,11 @@ def _solve_small(
             (a * (x1 * k - x2 * f) + x0 * co1 + c * (x2 * dd - x1 * g)) / det,
             (a * (x2 * e - x1 * h) + bb * (x1 * g - x2 * dd) + x0 * co2) / det,
         ]
-    return None
+    # larger systems (the 6 x 6 of a spatial rigid platform): LU, refused when ill-conditioned
+    Hm = np.array(H)
+    if not np.all(np.isfinite(Hm)) or np.linalg.cond(Hm) > 1.0 / rcond:
+        return None
+    return np.linalg.solve(Hm, np.array(b)).tolist()
 
 
 def _as_list(value: float | np.ndarray, n: int) -> list[float] | None:
@@ -460,7 +483,7 @@ def _single_pose(A, wrench, tmin, tmax, method, rtol, zero_ref=False, max_iter=5
     if A.ndim != 2 or w.shape != (A.shape[0],):
         return None
     d, n = A.shape
-    if n < d or d > 3:
+    if n < d or d > 6:
         return None
     rows: list[list[float]] = A.tolist()
     wl: list[float] = w.tolist()
@@ -602,9 +625,11 @@ def distribute(
     Parameters
     ----------
     A : ndarray, shape (d, n) or (N, d, n)
-        Structure matrix (unit vectors as columns).
+        Structure matrix (unit vectors as columns), or a rigid platform's wrench matrix
+        (``d`` = dof rows: force, then moment).
     wrench : ndarray, shape (d,) or (N, d)
-        Force the cables must apply [N]; at rest ``-mass * gravity`` (minus external forces).
+        Wrench the cables must apply [N] (rigid: then [N m]); at rest ``-mass * gravity``
+        (minus external forces; zero moment for gravity at the centre of mass).
     tmin, tmax : float or ndarray, shape (n,) or (N, n)
         Tension bounds [N]; ``tmax`` may be ``inf``.
     method : {"closed_form", "improved", "qp", "min_norm"}
@@ -699,10 +724,55 @@ def feasible(
     return distribute(A, wrench, tmin, tmax, method="qp").feasible
 
 
+def robot_tensions(
+    robot: Robot,
+    position: np.ndarray,
+    rotation: np.ndarray | None = None,
+    wrench: np.ndarray | None = None,
+    method: Method = "qp",
+    **kwargs: object,
+) -> TensionResult:
+    """Tensions within the robot's bounds that hold it at poses, through the one cable model.
+
+    Parameters
+    ----------
+    robot : Robot
+        Point mass or rigid platform (pulleys included).
+    position : ndarray, shape (d,) or (N, d)
+        Platform positions [m].
+    rotation : ndarray, shape (d, d) or (N, d, d), optional
+        Rigid platforms: orientations (default level). Ignored for a point mass.
+    wrench : ndarray, shape (dof,) or (N, dof), optional
+        The wrench the cables must apply (force [N], then moment [N m]); default the static
+        one, ``-mass * gravity`` with zero moment.
+    method : str
+        As :func:`distribute`; further keywords go to it.
+
+    Returns
+    -------
+    TensionResult
+        Poses whose cables are invalid (inside a pulley, zero length) are infeasible.
+    """
+    geo = cable_geometry(robot, position, rotation)
+    W = geo.wrench_matrix
+    if wrench is None:
+        w = np.zeros(robot.dof)
+        w[: robot.dimension] = -robot.mass * np.asarray(robot.gravity, dtype=float)
+    else:
+        w = np.asarray(wrench, dtype=float)
+    res = distribute(W, w, robot.tension_min, robot.tension_max, method, **kwargs)  # type: ignore[arg-type]
+    valid = np.all(geo.valid, axis=-1)
+    if np.all(valid):
+        return res
+    return TensionResult(res.tension, res.feasible & valid, res.residual, res.method,
+                         res.iterations)
+
+
 __all__ = [
     "TensionResult",
     "distribute",
     "feasible",
+    "robot_tensions",
     "homogeneous_3cable",
     "homogeneous_4cable",
     "nullspace",

@@ -12,6 +12,17 @@ vector within the cable bounds holds the platform at rest there::
 (``CONTRACT.md`` sign convention, ``f_ext`` an optional external force). The test is exact: it
 is the feasibility of the bounded QP of :func:`cableid.model.tension.distribute` (``method="qp"``).
 
+**Rigid platforms** (``robot.is_rigid``): ``A`` is the wrench matrix ``W(p, R)`` of the one cable
+model (:func:`cableid.model.cable_model.cable_geometry`: attachments ``p + R b_i``, pulleys),
+shape (dof, n), and ``w`` the full wrench (force and moment, :func:`static_wrench`; gravity acts
+at the platform origin, the centre of mass, so its moment is zero). A position is in the
+workspace *with an orientation range* ``r`` [rad] when the platform is held there at every
+orientation of :func:`orientation_samples`: the base orientation (the robot's ``[start]``
+orientation) turned by rotation vectors with components in ``[-r, r]`` (planar: yaw in
+``[-r, r]``). ``r = 0`` is the constant-orientation workspace. The samples are the box's centre,
+its axis ends and corners (spatial, 15; planar, 5 yaws): a necessary condition for the whole
+box, exact for the sampled set.
+
 Interpretation of eq. 2.31 for the thesis' robots (zero gravity, no external force): the wrench
 is zero, so the tensions are purely internal, ``tension = N h`` in the nullspace of ``A``.
 Eq. 2.31 asks for such a homogeneous solution that is non-negative and lies in
@@ -43,8 +54,10 @@ import numpy as np
 import pandas as pd
 
 from cableid.errors import WorkspaceError
+from cableid.model.cable_model import cable_geometry
 from cableid.model.kinematics import cable_lengths, structure_matrix
 from cableid.model.robot import Robot
+from cableid.model.rotation import orientation_matrix, so3_exp, yaw_to_matrix
 from cableid.model.tension import distribute
 
 MAX_CORNER_COMBINATIONS = 256
@@ -65,12 +78,15 @@ class WorkspaceGrid:
         Grid coordinates [m] along x, y (and z), each shape (n_k,).
     mask : ndarray of bool, shape (n_x, n_y) or (n_x, n_y, n_z)
         True where a tension within the bounds holds the platform (``indexing="ij"``).
-    wrench : ndarray, shape (d,)
-        Force the cables must apply [N].
+    wrench : ndarray, shape (d,) or (dof,)
+        Force [N] (rigid platforms: force and moment [N, N m]) the cables must apply.
     anchors : ndarray, shape (n, d)
         Anchors [m] the grid was computed for.
     label : str
         Name of the region ("actual", "lower", "upper", "robust", ...).
+    orientation_range : float
+        Rigid platforms: the orientation range [rad] every position was checked over (0:
+        constant orientation; point masses: 0).
     """
 
     axes: tuple[np.ndarray, ...]
@@ -78,6 +94,7 @@ class WorkspaceGrid:
     wrench: np.ndarray
     anchors: np.ndarray
     label: str = "actual"
+    orientation_range: float = 0.0
 
     @property
     def dimension(self) -> int:
@@ -117,7 +134,7 @@ class WorkspaceGrid:
                 ok = ok & inside
         return ok & self.mask[tuple(idx)]
 
-    def to_frame(self) -> pd.DataFrame:
+    def to_pandas(self) -> pd.DataFrame:
         """One row per grid point: ``x``, ``y`` (``z``) [m] and ``feasible``."""
         pts = self.points()
         frame = pd.DataFrame(pts, columns=list("xyz"[: self.dimension]))
@@ -138,7 +155,12 @@ class WorkspaceSet:
     margin: float = 0.0
     n_corner_combinations: int = 0
 
-    def to_frame(self) -> pd.DataFrame:
+    @property
+    def orientation_range(self) -> float:
+        """Orientation range [rad] of the regions (rigid platforms; 0 otherwise)."""
+        return next(iter(self.regions.values())).orientation_range if self.regions else 0.0
+
+    def to_pandas(self) -> pd.DataFrame:
         """One row per grid point: coordinates and a bool column per region."""
         first = next(iter(self.regions.values()))
         frame = pd.DataFrame(first.points(), columns=list("xyz"[: first.dimension]))
@@ -173,16 +195,75 @@ def _check_axes(robot: Robot, xs, ys, zs) -> tuple[np.ndarray, ...]:
 
 
 def static_wrench(robot: Robot, f_ext: np.ndarray | None = None) -> np.ndarray:
-    """Force [N] the cables must apply to hold the platform at rest, ``-m g - f_ext``, (d,)."""
-    w = -robot.mass * np.asarray(robot.gravity, dtype=float)
+    """Wrench the cables must apply to hold the platform at rest, ``-m g - f_ext``.
+
+    Point mass: the force [N], shape (d,). Rigid platform: the full wrench (dof,), force
+    ``-m g - f`` [N] and moment ``-M`` [N m] (gravity acts at the platform origin, the centre
+    of mass: no moment). ``f_ext`` is an external force (d,) or, for a rigid platform, an
+    external wrench (dof,) (force and moment about the platform origin, world frame).
+    """
+    d, dof = robot.dimension, robot.dof
+    w = np.zeros(dof)
+    w[:d] = -robot.mass * np.asarray(robot.gravity, dtype=float)
     if f_ext is not None:
         f = np.asarray(f_ext, dtype=float)
-        if f.shape != (robot.dimension,):
+        sizes = {d, dof}
+        if f.ndim != 1 or f.size not in sizes:
+            want = f"{d}" if dof == d else f"{d} (force) or {dof} (force and moment)"
             raise WorkspaceError(
-                f"external wrench must have {robot.dimension} components, got shape {f.shape}"
+                f"external wrench must have {want} components, got shape {f.shape}"
             )
-        w = w - f
+        w[: f.size] -= f
     return w
+
+
+def orientation_samples(robot: Robot, orientation_range: float = 0.0,
+                        orientation: np.ndarray | None = None) -> np.ndarray | None:
+    """Orientations (K, d, d) a rigid platform's position is checked at; None for a point mass.
+
+    Parameters
+    ----------
+    robot : Robot
+    orientation_range : float
+        Half-width [rad] of the box of rotation vectors (planar: yaws) about the base
+        orientation; 0 gives the base orientation only.
+    orientation : ndarray, optional
+        Base orientation: quaternion ``[x, y, z, w]`` (spatial) or yaw [rad] (planar); default
+        the robot's ``start_orientation``.
+
+    Returns
+    -------
+    ndarray, shape (K, d, d) or None
+        ``exp(theta) R_0`` for the box's centre, axis ends and corners (spatial: K = 15 for
+        ``orientation_range > 0``; planar: yaws ``0, +-r/2, +-r``, K = 5).
+
+    Raises
+    ------
+    WorkspaceError
+        For a negative or non-finite range, or a range for a point mass.
+    """
+    r = float(orientation_range)
+    if not math.isfinite(r) or r < 0 or r > math.pi:
+        raise WorkspaceError(
+            "orientation range must be between 0 and pi rad (180 degrees), got "
+            f"{orientation_range}")
+    if not robot.is_rigid:
+        if r > 0:
+            raise WorkspaceError(
+                f"robot {robot.name!r} is a point mass: an orientation range needs a rigid "
+                "platform (platform = \"rigid\")")
+        return None
+    base = robot.start_orientation if orientation is None else np.asarray(orientation, float)
+    R0 = orientation_matrix(base, robot.dimension)
+    if robot.dimension == 2:
+        yaws = np.array([0.0]) if r == 0 else np.array([0.0, -r, r, -0.5 * r, 0.5 * r])
+        return np.einsum("kij,jl->kil", yaw_to_matrix(yaws), R0)
+    if r == 0:
+        return R0[None]
+    eye = np.eye(3)
+    vecs = [np.zeros(3), *(s * r * eye[k] for k in range(3) for s in (-1.0, 1.0)),
+            *(r * np.array(c) for c in itertools.product((-1.0, 1.0), repeat=3))]
+    return np.einsum("kij,jl->kil", so3_exp(np.array(vecs)), R0)
 
 
 def _effective_bounds(robot: Robot, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -195,27 +276,58 @@ def _effective_bounds(robot: Robot, w: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 def feasible_points(
     robot: Robot, points: np.ndarray, wrench: np.ndarray | None = None,
-    anchors: np.ndarray | None = None, *, chunk: int = 200_000,
+    anchors: np.ndarray | None = None, *, orientation_range: float = 0.0,
+    orientation: np.ndarray | None = None, chunk: int = 200_000,
 ) -> np.ndarray:
     """Whether each position (M, d) [m] is in the static wrench-feasible workspace, (M,) bool.
 
-    ``wrench`` is an optional external force [N] on the platform (d,); ``anchors`` (n, d)
-    replaces the robot's anchors. Positions within 1 um of an anchor are infeasible.
+    ``wrench`` is an optional external force [N] (d,) (rigid platforms: or wrench (dof,)) on
+    the platform; ``anchors`` (n, d) replaces the robot's anchors. Positions within 1 um of an
+    anchor are infeasible. A rigid platform is checked at every orientation of
+    :func:`orientation_samples` (``orientation_range`` [rad] about ``orientation``, default the
+    robot's start orientation) through its wrench matrix (moment rows included); a position
+    whose cables are invalid there (inside a pulley, on its axis) is infeasible.
     """
     a = robot.anchors if anchors is None else np.asarray(anchors, dtype=float)
     pts = np.atleast_2d(np.asarray(points, dtype=float))
+    if pts.ndim != 2 or pts.shape[1] != robot.dimension:
+        raise WorkspaceError(
+            f"positions must have shape (M, {robot.dimension}), got {np.shape(points)}")
     w = static_wrench(robot, wrench)
     lo, hi = _effective_bounds(robot, w)
+    rotations = orientation_samples(robot, orientation_range, orientation)
+    generic = robot.is_rigid or robot.has_pulleys
+    model = robot if anchors is None else robot.with_anchors(a)
     out = np.zeros(pts.shape[0], dtype=bool)
-    for start in range(0, pts.shape[0], chunk):
-        p = pts[start:start + chunk]
-        ok = np.min(cable_lengths(a, p), axis=-1) > 1e-6
-        if np.any(ok):
-            A = structure_matrix(a, p[ok])
-            res = distribute(A, np.broadcast_to(w, (A.shape[0], w.size)), lo, hi, method="qp")
-            sub = np.zeros(p.shape[0], dtype=bool)
-            sub[ok] = res.feasible
-            out[start:start + chunk] = sub
+    step = chunk if rotations is None else max(1, chunk // len(rotations))
+    for start in range(0, pts.shape[0], step):
+        p = pts[start:start + step]
+        if not generic:
+            ok = np.min(cable_lengths(a, p), axis=-1) > 1e-6
+            if np.any(ok):
+                A = structure_matrix(a, p[ok])
+                res = distribute(A, np.broadcast_to(w, (A.shape[0], w.size)), lo, hi,
+                                 method="qp")
+                sub = np.zeros(p.shape[0], dtype=bool)
+                sub[ok] = res.feasible
+                out[start:start + step] = sub
+            continue
+        alive = np.ones(p.shape[0], dtype=bool)
+        for R in ([None] if rotations is None else rotations):
+            idx = np.flatnonzero(alive)
+            if idx.size == 0:
+                break
+            geo = cable_geometry(model, p[idx], None if R is None else np.broadcast_to(
+                R, (idx.size, *R.shape)))
+            valid = np.all(geo.valid & (geo.lengths > 1e-6), axis=-1)
+            keep = np.zeros(idx.size, dtype=bool)
+            if np.any(valid):
+                A = geo.wrench_matrix[valid]
+                res = distribute(A, np.broadcast_to(w, (A.shape[0], w.size)), lo, hi,
+                                 method="qp")
+                keep[valid] = res.feasible
+            alive[idx] = keep
+        out[start:start + step] = alive
     return out
 
 
@@ -228,6 +340,8 @@ def wrench_feasible_grid(
     *,
     anchors: np.ndarray | None = None,
     label: str = "actual",
+    orientation_range: float = 0.0,
+    orientation: np.ndarray | None = None,
 ) -> WorkspaceGrid:
     """Static wrench-feasible workspace of ``robot`` on a grid (thesis eq. 2.31).
 
@@ -238,12 +352,16 @@ def wrench_feasible_grid(
         Increasing grid coordinates [m].
     zs : ndarray, shape (n_z,), optional
         Required for a spatial robot.
-    wrench : ndarray, shape (d,), optional
-        External force [N] on the platform, besides gravity.
+    wrench : ndarray, shape (d,) or (dof,), optional
+        External force [N] (rigid: or wrench) on the platform, besides gravity.
     anchors : ndarray, shape (n, d), optional
         Anchors to use instead of the robot's (uncertainty studies).
     label : str
         Name stored in the result.
+    orientation_range : float
+        Rigid platforms: held at every orientation of :func:`orientation_samples` [rad].
+    orientation : ndarray, optional
+        Rigid platforms: the base orientation (default the robot's start orientation).
 
     Returns
     -------
@@ -252,10 +370,12 @@ def wrench_feasible_grid(
     """
     axes = _check_axes(robot, xs, ys, zs)
     a = robot.anchors if anchors is None else np.asarray(anchors, dtype=float)
-    mask = feasible_points(robot, _grid_points(axes), wrench, a)
+    mask = feasible_points(robot, _grid_points(axes), wrench, a,
+                           orientation_range=orientation_range, orientation=orientation)
     return WorkspaceGrid(
         axes=axes, mask=mask.reshape([ax.size for ax in axes]),
         wrench=static_wrench(robot, wrench), anchors=a, label=label,
+        orientation_range=float(orientation_range),
     )
 
 
@@ -279,6 +399,10 @@ def homogeneous_grid(
     """
     from cableid.model.tension import homogeneous_3cable, homogeneous_4cable
 
+    if robot.is_rigid:
+        raise WorkspaceError(
+            "the homogeneous-solution region (thesis eq. 3.5/3.9) is defined for point-mass "
+            f"robots; {robot.name!r} has a rigid platform")
     if robot.dimension != 2 or robot.n_cables not in (3, 4):
         raise WorkspaceError(
             "the homogeneous-solution region is defined for planar 3- and 4-cable robots only, "
@@ -328,6 +452,7 @@ def workspace_regions(
     wrench: np.ndarray | None = None,
     robust: bool = True,
     alpha: float | None = None,
+    orientation_range: float = 0.0,
 ) -> WorkspaceSet:
     """Workspaces for the actual anchors and the anchor uncertainty bounds (Figs. 4.7, 4.12).
 
@@ -336,16 +461,21 @@ def workspace_regions(
     every corner combination of the anchors' ``+-margin`` boxes; a subset of ``"actual"``).
     With ``alpha`` (planar 3-/4-cable robots) also ``"homogeneous"``: where the thesis'
     internal tensions with that constant lie in the bounds (:func:`homogeneous_grid`).
+    A rigid platform's positions are checked over ``orientation_range`` [rad]
+    (:func:`feasible_points`).
     """
     if not math.isfinite(margin) or margin < 0:
         raise WorkspaceError(f"margin must be a non-negative number of metres, got {margin}")
-    regions = {"actual": wrench_feasible_grid(robot, xs, ys, zs, wrench)}
+    rng = float(orientation_range)
+    regions = {"actual": wrench_feasible_grid(robot, xs, ys, zs, wrench,
+                                              orientation_range=rng)}
     a = robot.anchors
     n_comb = 0
     if margin > 0:
         for label, sign in (("lower", -1.0), ("upper", 1.0)):
             regions[label] = wrench_feasible_grid(
-                robot, xs, ys, zs, wrench, anchors=a + sign * margin, label=label
+                robot, xs, ys, zs, wrench, anchors=a + sign * margin, label=label,
+                orientation_range=rng
             )
         if robust:
             actual = regions["actual"]
@@ -357,10 +487,12 @@ def workspace_regions(
                 if not np.any(alive):
                     break
                 idx = np.nonzero(alive)[0]
-                alive[idx] = feasible_points(robot, pts[idx], wrench, a + shift)
+                alive[idx] = feasible_points(robot, pts[idx], wrench, a + shift,
+                                             orientation_range=rng)
             regions["robust"] = WorkspaceGrid(
                 axes=actual.axes, mask=alive.reshape(actual.mask.shape),
                 wrench=actual.wrench, anchors=a, label="robust",
+                orientation_range=float(orientation_range),
             )
     if alpha is not None:
         if zs is not None:
@@ -406,6 +538,7 @@ __all__ = [
     "corner_combinations",
     "feasible_points",
     "homogeneous_grid",
+    "orientation_samples",
     "static_wrench",
     "workspace_regions",
     "wrench_feasible_grid",

@@ -8,11 +8,13 @@ validation paths).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from cableid.errors import WorkspaceError
 from cableid.model.workspace import WorkspaceGrid, WorkspaceSet
 from cableid.plotting import COLOURS, figure, save
 
@@ -37,7 +39,8 @@ def plot_workspace(
     *,
     anchors: Mapping[str, np.ndarray] | None = None,
     paths: Mapping[str, np.ndarray] | None = None,
-    z: float | None = None,
+    z: float | Sequence[float] | None = None,
+    slices: int = 1,
     title: str | None = None,
 ) -> Path:
     """Write a PNG of the workspace(s), anchors and paths (x-y plane, metres).
@@ -49,8 +52,8 @@ def plot_workspace(
     Parameters
     ----------
     workspaces : WorkspaceSet or WorkspaceGrid or None
-        The regions to draw; for a spatial robot the slice at height ``z`` [m] (default: the
-        grid's middle). ``None`` draws anchors and paths only.
+        The regions to draw; for a spatial robot horizontal slices (see ``z``, ``slices``).
+        ``None`` draws anchors and paths only.
     path : path
         PNG to write (atomically).
     anchors : mapping of label to ndarray, shape (n, d), optional
@@ -59,27 +62,71 @@ def plot_workspace(
     paths : mapping of label to ndarray, shape (N, d), optional
         Platform positions [m]; spatial ones are projected on x-y; drawn at most
         :data:`MAX_PATH_POINTS` samples each.
+    z : float or sequence of float, optional
+        Heights [m] of the slices of a spatial grid (the nearest grid levels); default
+        ``slices`` levels spread over the grid (one: its middle).
+    slices : int
+        Number of slices drawn side by side when ``z`` is not given (spatial grids only).
     title : str, optional
+
+    Raises
+    ------
+    WorkspaceError
+        For fewer than one slice.
     """
+    if isinstance(slices, bool) or not isinstance(slices, int) or slices < 1:
+        raise WorkspaceError(f"slices must be a positive integer, got {slices!r}")
     regions: dict[str, WorkspaceGrid] = {}
     name = ""
     if isinstance(workspaces, WorkspaceGrid):
         regions = {workspaces.label: workspaces}
     elif isinstance(workspaces, WorkspaceSet):
         regions, name = dict(workspaces.regions), workspaces.robot.name
+    first = next(iter(regions.values()), None)
+    levels: list[int | None] = [None]
+    if first is not None and first.dimension == 3:
+        zs = first.axes[2]
+        if z is None:
+            heights = ([0.5 * (zs[0] + zs[-1])] if slices == 1 else
+                       list(np.linspace(zs[0], zs[-1], slices + 2)[1:-1]))
+        else:
+            heights = [float(h) for h in np.atleast_1d(np.asarray(z, dtype=float))]
+        levels = list(dict.fromkeys(int(np.argmin(np.abs(zs - h))) for h in heights))
     numbered = None
-    if anchors is None and regions:
-        numbered = next(iter(regions.values())).anchors
-    plt, fig, axes = figure(size=(6.4, 7.2))
-    ax = axes[0, 0]
-    k = None
+    if anchors is None and first is not None:
+        numbered = first.anchors
+    ncols = len(levels)
+    plt, fig, axes = figure(1, ncols, size=(6.4, 7.2) if ncols == 1 else (4.2 * ncols, 5.2))
+    if title is None:
+        title = f"{name} wrench-feasible workspace" if name else "wrench-feasible workspace"
+        if first is not None and first.orientation_range > 0:
+            title += f", all orientations within +-{np.degrees(first.orientation_range):.3g} deg"
+    for col, k in enumerate(levels):
+        _draw(axes[0, col], regions, k, numbered, anchors, paths, legend=col == 0)
+        z_text = "" if k is None or first is None else f"z = {first.axes[2][k]:.3g} m"
+        if ncols == 1:
+            axes[0, col].set_title(f"{title} ({z_text})" if z_text else title)
+        else:
+            axes[0, col].set_title(z_text)
+    if ncols > 1:
+        fig.suptitle(title)
+    fig.legend(loc="outside lower center", ncols=2 if ncols == 1 else 4, fontsize=8,
+               frameon=False)
+    return save(plt, fig, path)
+
+
+def _draw(ax: Any, regions: Mapping[str, WorkspaceGrid], k: int | None,
+          numbered: np.ndarray | None, anchors: Mapping[str, np.ndarray] | None,
+          paths: Mapping[str, np.ndarray] | None, *, legend: bool) -> None:
+    """One x-y panel: the regions (slice ``k`` of a spatial grid), anchors and paths."""
     box: list[np.ndarray] = []
+
+    def entry(label: str) -> str | None:
+        return label if legend else None
+
     for n, (label, grid) in enumerate(regions.items()):
         xs, ys = grid.axes[0], grid.axes[1]
         box += [np.array([xs[0], ys[0]]), np.array([xs[-1], ys[-1]])]
-        if grid.dimension == 3 and k is None:
-            zs = grid.axes[2]
-            k = int(np.argmin(np.abs(zs - (0.5 * (zs[0] + zs[-1]) if z is None else z))))
         m = (grid.mask if k is None else grid.mask[:, :, k]).T.astype(float)
         linestyle, color = REGION_STYLES.get(label, ("solid", "0.5"))
         if n == 0:
@@ -89,9 +136,9 @@ def plot_workspace(
                        colors=color)
         unit = "m^2" if grid.dimension == 2 else "m^3"
         ax.plot([], [], color=color, linestyle=linestyle,  # the legend entry
-                label=f"{label} ({grid.measure:.3g} {unit})")
+                label=entry(f"{label} ({grid.measure:.3g} {unit})"))
     if numbered is not None:
-        ax.plot(numbered[:, 0], numbered[:, 1], "k^", ms=7, label="anchors")
+        ax.plot(numbered[:, 0], numbered[:, 1], "k^", ms=7, label=entry("anchors"))
         for i, (x, y) in enumerate(numbered[:, :2]):
             ax.annotate(f"a{i + 1}", (x, y), textcoords="offset points", xytext=(4, 4))
         box.append(numbered[:, :2])
@@ -101,7 +148,7 @@ def plot_workspace(
         ax.scatter(a[:, 0], a[:, 1], marker=_ANCHOR_MARKERS.get(label, "s"), s=60,
                    facecolors="none" if hollow else None,
                    c=None if hollow else COLOURS.get(label),
-                   edgecolors="black" if hollow else None, label=f"anchors {label}")
+                   edgecolors="black" if hollow else None, label=entry(f"anchors {label}"))
         box.append(a[:, :2])
     if anchors:
         outline = np.asarray(anchors.get("truth", next(iter(anchors.values()))), dtype=float)
@@ -110,7 +157,8 @@ def plot_workspace(
     for label, p in (paths or {}).items():
         p = np.asarray(p, dtype=float)
         p = p[:: max(1, -(-len(p) // MAX_PATH_POINTS))]
-        ax.plot(p[:, 0], p[:, 1], lw=0.8, label=label, color=COLOURS.get(label.split()[-1]))
+        ax.plot(p[:, 0], p[:, 1], lw=0.8, label=entry(label),
+                color=COLOURS.get(label.split()[-1]))
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -121,13 +169,6 @@ def plot_workspace(
         pad = 0.05 * max(float(np.max(hi - lo)), 1e-3)
         ax.set_xlim(lo[0] - pad, hi[0] + pad)
         ax.set_ylim(lo[1] - pad, hi[1] + pad)
-    if title is None:
-        title = f"{name} wrench-feasible workspace" if name else "wrench-feasible workspace"
-        if k is not None:
-            title += f" (z = {next(iter(regions.values())).axes[2][k]:.3g} m)"
-    ax.set_title(title)
-    fig.legend(loc="outside lower center", ncols=2, fontsize=8, frameon=False)
-    return save(plt, fig, path)
 
 
 __all__ = ["MAX_PATH_POINTS", "REGION_STYLES", "plot_workspace"]
