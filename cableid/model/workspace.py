@@ -293,6 +293,12 @@ def feasible_points(
     if pts.ndim != 2 or pts.shape[1] != robot.dimension:
         raise WorkspaceError(
             f"positions must have shape (M, {robot.dimension}), got {np.shape(points)}")
+    if robot.is_rigid and robot.n_cables < robot.dof:
+        raise WorkspaceError(
+            f"robot {robot.name!r} has {robot.n_cables} cables for {robot.dof} degrees of "
+            "freedom (a suspended, under-constrained platform): it is held at rest only on a "
+            "lower-dimensional set of poses, not over a grid; use robot.as_point_mass() for "
+            "the positions its cables can hold")
     w = static_wrench(robot, wrench)
     lo, hi = _effective_bounds(robot, w)
     rotations = orientation_samples(robot, orientation_range, orientation)

@@ -70,6 +70,9 @@ class Gains:
         ``"thesis"`` (eq. 3.5 / 3.9, planar 3- and 4-cable robots only), ``"closed_form"``
         (projection of the middle of the bounds onto the nullspace, any robot) or ``"auto"``
         (thesis where it applies, closed form elsewhere).
+    kr, kw, kri : float
+        Rigid platforms: orientation PID gains [N m/rad], [N m s/rad], [N m/(rad s)] on the
+        SO(3) error ``log(R R_d^T)`` (world frame); 0 by default (see :func:`default_gains`).
     """
 
     kp: float = 5.0
@@ -83,9 +86,13 @@ class Gains:
     alpha1: float = 0.006
     alpha2: float = 0.006
     tau0: str = "auto"
+    kr: float = 0.0
+    kw: float = 0.0
+    kri: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("kp", "kv", "ki", "lam", "k1", "eps", "kb", "alpha", "alpha1", "alpha2"):
+        for name in ("kp", "kv", "ki", "lam", "k1", "eps", "kb", "alpha", "alpha1", "alpha2",
+                     "kr", "kw", "kri"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ControllerError(f"gain {name} must be a finite number, got {v!r}")
@@ -98,6 +105,52 @@ class Gains:
     def replace(self, **changes: float | str) -> Gains:
         """A copy with some gains changed."""
         return replace(self, **changes)  # type: ignore[arg-type]
+
+
+DEFAULT_BANDWIDTH = 2.0
+"""Closed-loop natural frequency [rad/s] of :func:`default_gains`."""
+DEFAULT_DAMPING = 1.0
+"""Closed-loop damping ratio of :func:`default_gains` (critically damped)."""
+
+
+def default_gains(mass: float, inertia: np.ndarray | None = None, *,
+                  bandwidth: float = DEFAULT_BANDWIDTH, damping: float = DEFAULT_DAMPING,
+                  base: Gains | None = None) -> Gains:
+    """PID gains that place the exact-model closed loop at ``bandwidth`` and ``damping``.
+
+    With the model's gravity compensated, the PD part of ``F = -Kp e - Kv e_dot`` on a mass
+    ``m`` gives ``e'' + (Kv/m) e' + (Kp/m) e = 0``: ``Kp = m w^2``, ``Kv = 2 zeta m w``; the
+    integral gain ``Ki = Kp w / 10`` puts its zero a decade below (it removes the steady
+    error of a wrong model without changing the transient). The orientation gains are the same
+    with the largest principal moment of inertia ``I``: ``Kr = I w^2``, ``Kw = 2 zeta I w``,
+    ``Kri = Kr w / 10``. The backstepping gain is ``K = w`` (its double pole); the sliding-mode
+    constants keep their thesis values (they are accelerations, independent of the mass).
+
+    Parameters
+    ----------
+    mass : float
+        Model mass [kg].
+    inertia : ndarray, shape (3, 3) or (1, 1), optional
+        Model inertia [kg m^2] (rigid platforms).
+    bandwidth : float
+        Natural frequency ``w`` [rad/s].
+    damping : float
+        Damping ratio ``zeta``.
+    base : Gains, optional
+        Gains whose other fields (internal tensions) are kept.
+    """
+    for name, v in (("mass", mass), ("bandwidth", bandwidth), ("damping", damping)):
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            raise ControllerError(f"{name} must be a positive number, got {v!r}")
+    w, z = float(bandwidth), float(damping)
+    kp = mass * w * w
+    changes: dict[str, float | str] = {
+        "kp": kp, "kv": 2.0 * z * mass * w, "ki": kp * w / 10.0, "kb": w}
+    if inertia is not None:
+        inertia_max = float(np.max(np.linalg.eigvalsh(np.atleast_2d(inertia))))
+        kr = inertia_max * w * w
+        changes.update({"kr": kr, "kw": 2.0 * z * inertia_max * w, "kri": kr * w / 10.0})
+    return (Gains() if base is None else base).replace(**changes)
 
 
 def check_controller(name: str) -> str:
@@ -229,6 +282,7 @@ __all__ = [
     "check_controller",
     "command_tensions",
     "control_wrench",
+    "default_gains",
     "internal_tensions",
     "tau0_method",
     "thesis_ba_gain",

@@ -30,6 +30,7 @@ from cableid.io.run import Run
 from cableid.model.friction import Capstan, CoulombViscous, Dahl, FrictionModel, LuGre
 from cableid.model.robot import Cable, Robot, StribeckFriction
 from cableid.simulation import _kernel as K
+from cableid.simulation import _rigid_kernel as RK
 from cableid.simulation.controllers import (
     ADAPTIVE,
     Gains,
@@ -39,7 +40,13 @@ from cableid.simulation.controllers import (
 )
 from cableid.simulation.metrics import summary_metrics
 from cableid.simulation.sensors import T0_NS, SensorNoise, sample_streams
-from cableid.simulation.trajectories import SetPoint, Trajectory, TrajectoryFn, as_trajectory
+from cableid.simulation.trajectories import (
+    SetPoint,
+    Trajectory,
+    TrajectoryFn,
+    as_trajectory,
+    default_target,
+)
 
 ESTIMATORS = ("rls", "gradient", "kalman", "none")
 """Online anchor estimators of the ``simulate`` command line."""
@@ -249,6 +256,14 @@ class SimulationResult:
     seed : int
     info : dict
         Wall time, compensation, internal-tension scaling, seed, trajectory.
+    orientation : ndarray, shape (N, 4), or None
+        Rigid platforms: orientation quaternions ``[x, y, z, w]`` (platform -> world; planar:
+        a rotation about z).
+    omega : ndarray, shape (N, 3), or None
+        Rigid platforms: world-frame angular velocity [rad/s] (planar: z only).
+    orientation_error : ndarray, shape (N, 3), or None
+        Rigid platforms: ``log(R R_d^T)`` [rad], the rotation vector from the desired to the
+        actual orientation (world frame).
     """
 
     t: np.ndarray
@@ -274,6 +289,14 @@ class SimulationResult:
     sensors: SensorNoise
     seed: int = 0
     info: dict[str, Any] = field(default_factory=dict)
+    orientation: np.ndarray | None = None
+    omega: np.ndarray | None = None
+    orientation_error: np.ndarray | None = None
+
+    @property
+    def is_rigid(self) -> bool:
+        """True for a rigid-platform run (``orientation`` is then set)."""
+        return self.orientation is not None
 
     @property
     def error(self) -> np.ndarray:
@@ -314,6 +337,11 @@ class SimulationResult:
             "friction_compensation": bool(self.info.get("compensation", False)),
             "wall_time_s": float(self.info.get("wall_time_s", float("nan"))),
         })
+        if self.orientation_error is not None and self.orientation is not None:
+            ang = np.degrees(np.linalg.norm(self.orientation_error, axis=-1))
+            late = self.t >= self.t[-1] - 5.0 - 1e-9
+            out["max_orientation_error_last_5s_deg"] = float(np.max(ang[late]))
+            out["final_orientation"] = [float(x) for x in self.orientation[-1]]
         return out
 
     def to_pandas(self) -> pd.DataFrame:
@@ -339,6 +367,11 @@ class SimulationResult:
                 data[f"{name}.{c}"] = arr[:, i]
             for j, ax in enumerate(axes):
                 data[f"anchor.{c}.{ax}"] = self.anchors[:, i, j]
+        if self.orientation is not None and self.omega is not None:
+            for j, c in enumerate("xyzw"):
+                data[f"orientation.q{c}"] = self.orientation[:, j]
+            for j, ax in enumerate("xyz"):
+                data[f"angular_velocity.{ax}"] = self.omega[:, j]
         data["slack"] = self.slack
         data["saturated"] = self.saturated
         return pd.DataFrame(data, index=pd.Index(self.t, name="t"))
@@ -355,12 +388,33 @@ class SimulationResult:
         """
         sens = self.sensors if sensors is None else sensors
         rng = np.random.default_rng(self.seed + 1 if seed is None else seed)
-        s = sample_streams(self.t, self.p, self.length, self.length_rate, self.tension,
+        length = self.length
+        if self.is_rigid and (self.plant.has_elastic_cables or self.plant.has_spools):
+            # the encoder reads unstretched cable (through its spool): the one cable model
+            from cableid.model.cable_model import length_to_encoder
+
+            length = length_to_encoder(self.plant, self.length, self.tension) \
+                + self.plant.length_offsets
+        s = sample_streams(self.t, self.p, length, self.length_rate, self.tension,
                            self.command, self.plant.length_offsets, sens, rng)
+        orientation = None
+        if self.orientation is not None:
+            orientation = _interpolate_quaternions(
+                self.t, self.orientation, s["pose_t"] - sens.pose_latency)
         return Run(t0_ns=T0_NS, cable_names=self.plant.cable_names,
                    dimension=self.plant.dimension, pose_t=s["pose_t"], pose=s["pose"],
                    cable_t=s["cable_t"], length=s["length"], velocity=s["velocity"],
-                   tension=s["tension"], command_t=s["command_t"], command=s["command"])
+                   tension=s["tension"], command_t=s["command_t"], command=s["command"],
+                   orientation=orientation)
+
+
+def _interpolate_quaternions(t: np.ndarray, q: np.ndarray, ts: np.ndarray) -> np.ndarray:
+    """Unit quaternions (K, 4) at times ``ts`` (held at the ends) from a continuous run (N, 4)
+    on ``t``: normalised linear interpolation (the run's steps are small)."""
+    tq = np.clip(ts, t[0], t[-1])
+    out = np.stack([np.interp(tq, t, q[:, j]) for j in range(4)], axis=-1)
+    out /= np.linalg.norm(out, axis=-1, keepdims=True)
+    return np.where(out[:, 3:4] < 0, -out, out)
 
 
 @dataclass(frozen=True)
@@ -487,6 +541,175 @@ def _setup(plant: Robot, robot: Robot, controller: str, estimator: str, *, targe
     return _Setup(X0, args, lay, nsteps, float(dt), gains, robot, info)
 
 
+def _padded(a: np.ndarray, width: int = 3) -> np.ndarray:
+    """(n, d) -> (n, 3) with zeros (a planar robot lives in the plane z = 0)."""
+    a = np.asarray(a, dtype=float)
+    out = np.zeros((a.shape[0], width))
+    out[:, : a.shape[1]] = a
+    return out
+
+
+def _body_inertia(robot: Robot) -> np.ndarray:
+    """(3, 3) body inertia; a planar platform's ``I_zz`` with unit roll/pitch inertia."""
+    if robot.dimension == 3:
+        return np.array(robot.inertia_matrix, dtype=float)
+    return np.diag([1.0, 1.0, float(robot.inertia_matrix[0, 0])])
+
+
+def _quaternion(orientation: Any, robot: Robot, what: str) -> np.ndarray:
+    """A unit quaternion (4,) from a quaternion (spatial) or a yaw [rad] (planar)."""
+    from cableid.model.rotation import yaw_to_quat
+
+    arr = np.asarray(orientation, dtype=float)
+    if robot.dimension == 2:
+        if arr.size != 1 or not np.all(np.isfinite(arr)):
+            raise SimulationInputError(f"{what} of a planar rigid platform is one yaw [rad], "
+                                       f"got {orientation!r}")
+        return yaw_to_quat(arr.ravel()[:1])[0]
+    if arr.shape != (4,) or not np.all(np.isfinite(arr)) or np.linalg.norm(arr) < 1e-9:
+        raise SimulationInputError(f"{what} must be a quaternion [x, y, z, w], got "
+                                   f"{orientation!r}")
+    q = arr / np.linalg.norm(arr)
+    return -q if q[3] < 0 else q
+
+
+@dataclass(frozen=True)
+class _RigidSetup:
+    """The rigid kernel's arguments (plant's cable order) and what the result needs."""
+
+    X0: np.ndarray
+    args: tuple[Any, ...]
+    layout: RK.RigidLayout
+    nsteps: int
+    dt: float
+    gains: Gains
+    robot: Robot
+    info: dict[str, Any]
+
+
+def _setup_rigid(plant: Robot, robot: Robot, controller: str, *, target: Any = None,
+                 duration: float = 40.0, dt: float = 1e-3, friction: Any = None,
+                 compensation: bool = False, trajectory: Any = None,
+                 sensors: SensorNoise | None = None, seed: int = 0, gains: Gains | None = None,
+                 start: Any = None, capstan: Any = None, integrator: str = "rk4",
+                 start_orientation: Any = None, target_orientation: Any = None) -> _RigidSetup:
+    """Check a rigid-platform set-up and lay it out for :mod:`._rigid_kernel`."""
+    if not robot.is_rigid:
+        raise SimulationInputError(
+            f"the plant {plant.name!r} has a rigid platform but the model {robot.name!r} is a "
+            "point mass; give the controller a rigid model (platform = \"rigid\", its "
+            "attachments and inertia)")
+    if controller != "pid":
+        raise SimulationInputError(
+            f"controller {controller!r} is not available for rigid platforms: the thesis' "
+            "adaptive laws (pda, smsata, ba) estimate the anchors from the point-mass force "
+            "balance, which does not hold with moment arms; use controller 'pid'")
+    if integrator != "rk4":
+        raise SimulationInputError(
+            f"integrator {integrator!r} is not available for rigid platforms; use 'rk4'")
+    if compensation:
+        raise SimulationInputError(
+            "friction compensation is not available for rigid platforms (the plant's friction "
+            "is simulated; the controller does not compensate it)")
+    if isinstance(duration, bool) or not isinstance(duration, int | float) \
+            or not math.isfinite(duration) or duration <= 0:
+        raise SimulationInputError(
+            f"duration must be a positive number of seconds, got {duration!r}")
+    if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) \
+            or dt <= 0 or dt > duration:
+        raise SimulationInputError(f"dt must be positive and at most the duration, got {dt!r}")
+    from cableid.simulation.controllers import default_gains
+
+    sensors = SensorNoise.clean() if sensors is None else sensors
+    robot = match_cables(plant, robot)
+    n, d = plant.n_cables, plant.dimension
+    if gains is None:
+        gains = default_gains(robot.mass, robot.inertia_matrix)
+    if start is None and trajectory is None:
+        start = plant.start_position
+    if target is None and trajectory is None:
+        target = default_target(plant, np.asarray(start, dtype=float))
+    reference, p_start = _reference(trajectory, target, start, plant, duration, seed)
+    tkind, tprm, twp = reference.kernel_params(d)
+    q0 = _quaternion(plant.start_orientation if start_orientation is None else
+                     start_orientation, plant, "start orientation")
+    qd = q0 if target_orientation is None else _quaternion(target_orientation, plant,
+                                                           "target orientation")
+    nsteps = int(round(duration / dt))
+    rng = np.random.default_rng(seed)
+    if sensors.feedback_position > 0 or sensors.feedback_velocity > 0:
+        noise_p = np.zeros((nsteps + 1, 3))
+        noise_v = np.zeros((nsteps + 1, 3))
+        noise_p[:, :d] = sensors.feedback_position * rng.standard_normal((nsteps + 1, d))
+        noise_v[:, :d] = sensors.feedback_velocity * rng.standard_normal((nsteps + 1, d))
+    else:
+        noise_p, noise_v = np.zeros((1, 3)), np.zeros((1, 3))
+    Ib = _body_inertia(plant)
+    geo = np.zeros(RK.N_RGEO)
+    geo[RK.RG_MASS] = plant.mass
+    geo[RK.RG_G:RK.RG_G + d] = plant.gravity
+    geo[RK.RG_I:RK.RG_I + 9] = Ib.ravel()
+    geo[RK.RG_IINV:RK.RG_IINV + 9] = np.linalg.inv(Ib).ravel()
+    ctl = np.zeros(RK.N_RCTL)
+    ctl[[RK.RC_KP, RK.RC_KV, RK.RC_KI, RK.RC_KR, RK.RC_KW, RK.RC_KRI, RK.RC_MASS]] = [
+        gains.kp, gains.kv, gains.ki, gains.kr, gains.kw, gains.kri, robot.mass]
+    ctl[RK.RC_G:RK.RC_G + d] = robot.gravity
+    ctl[RK.RC_I:RK.RC_I + 9] = _body_inertia(robot).ravel()
+    ctl[RK.RC_QD:RK.RC_QD + 4] = qd
+    ctl[RK.RC_PLANAR] = float(d == 2)
+    rows = np.arange(6, dtype=np.int64) if d == 3 else np.array([0, 1, 5], dtype=np.int64)
+    fcode, fprm = _plant_friction(plant, friction)
+    cap = _capstan(n, capstan)
+
+    def pulleys(r: Robot) -> tuple[np.ndarray, np.ndarray]:
+        radii = np.array(r.pulley_radii, dtype=float)
+        axes = np.where(radii[:, None] > 0, _padded(np.nan_to_num(r.pulley_axes)), 0.0)
+        return axes, radii
+
+    p_axis, p_rad = pulleys(plant)
+    m_axis, m_rad = pulleys(robot)
+    lay = RK.RigidLayout.of(n, d)
+    X0 = np.zeros(lay.size)
+    X0[lay.p] = p_start
+    X0[lay.q] = q0
+    tmin = np.array(robot.tension_min, dtype=float)
+    tmax = np.where(np.isfinite(robot.tension_max), robot.tension_max, 1e301)
+    args = (n, d, _padded(plant.anchors), _padded(plant.attachments), p_axis, p_rad, geo,
+            _padded(robot.anchors), _padded(robot.attachments), m_axis, m_rad, ctl, tmin,
+            tmax, rows, fcode, fprm, cap, int(tkind), np.asarray(tprm, dtype=float),
+            np.asarray(twp, dtype=float), noise_p, noise_v)
+    info = {"tau0": "improved_closed_form", "compensation": False, "seed": seed,
+            "trajectory": type(reference).__name__, "target_orientation": qd.tolist()}
+    return _RigidSetup(X0, args, lay, nsteps, float(dt), gains, robot, info)
+
+
+def _simulate_rigid(plant: Robot, robot: Robot, ctrl: str, est: str, sens: SensorNoise,
+                    progress: bool, **kwargs: Any) -> SimulationResult:
+    s = _setup_rigid(plant, robot, ctrl, sensors=sens, **kwargs)
+    call = (s.X0, s.nsteps, s.dt, *s.args)
+    if progress:
+        _notice_compile(RK.run_rigid_rk4, call)
+    t0 = time.perf_counter()
+    Xs, As = RK.run_rigid_rk4(*call)
+    wall = time.perf_counter() - t0
+    lay = s.layout
+    T = np.arange(s.nsteps + 1) * s.dt
+    N, n, d = T.size, lay.n, lay.d
+    q = Xs[:, lay.q]
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return SimulationResult(
+        t=T, p=Xs[:, lay.p], v=Xs[:, lay.v], a=As[:, lay.acceleration], p_des=As[:, lay.p_des],
+        command=As[:, lay.command], tension=As[:, lay.tension], friction=As[:, lay.friction],
+        length=As[:, lay.length], length_rate=As[:, lay.length_rate],
+        anchors=np.broadcast_to(s.robot.anchors, (N, n, d)),
+        friction_theta=np.zeros((N, n, 5)),
+        slack=As[:, lay.slack].astype(np.int64), saturated=As[:, lay.saturated].astype(np.int64),
+        plant=plant, robot=s.robot, controller=ctrl, estimator=est, integrator="rk4",
+        gains=s.gains, sensors=sens, seed=int(kwargs.get("seed", 0)),
+        info=dict(s.info, wall_time_s=wall), orientation=np.where(q[:, 3:4] < 0, -q, q),
+        omega=Xs[:, lay.omega], orientation_error=As[:, lay.orientation_error])
+
+
 def _notice_compile(dispatcher: Any, args: tuple[Any, ...]) -> None:
     """Write :data:`COMPILE_NOTICE` on stderr when calling ``dispatcher(*args)`` will compile."""
     if K.needs_compiling(dispatcher, args):
@@ -528,7 +751,8 @@ def simulate(plant: Robot | str | os.PathLike[str], robot: Robot | str | os.Path
              start: Sequence[float] | np.ndarray | None = None,
              capstan: Capstan | Sequence[Capstan | None] | None = None,
              integrator: str = "rk4", rtol: float = 1e-6,
-             progress: bool = False) -> SimulationResult:
+             progress: bool = False, start_orientation: Any = None,
+             target_orientation: Any = None) -> SimulationResult:
     """Simulate the closed loop: ``plant`` is integrated, ``robot`` is what the controller knows.
 
     Writes nothing and prints nothing (unless ``progress``).
@@ -579,6 +803,16 @@ def simulate(plant: Robot | str | os.PathLike[str], robot: Robot | str | os.Path
     progress : bool
         Say on stderr when the closed loop is about to be compiled (first use only, about a
         minute; numba caches it).
+    start_orientation, target_orientation : quaternion [x, y, z, w] or yaw [rad], optional
+        Rigid platforms: the initial orientation (default the plant's ``[start]``) and the
+        orientation the controller holds (default the initial one).
+
+    Rigid platforms (``plant.is_rigid``; the model must be rigid too) run the Newton-Euler
+    plant of :mod:`cableid.simulation._rigid_kernel` under PID on position and orientation
+    (SO(3) error); gains default to :func:`~cableid.simulation.controllers.default_gains` of
+    the model's mass and inertia, the start to the plant's ``[start]`` pose and the target to
+    :func:`~cableid.simulation.trajectories.default_target`. The adaptive controllers, friction
+    compensation and Dormand-Prince are refused for them (a clear error).
 
     Returns
     -------
@@ -598,6 +832,16 @@ def simulate(plant: Robot | str | os.PathLike[str], robot: Robot | str | os.Path
     ctrl = check_controller(controller)
     est = check_estimator(estimator, ctrl)
     sens = SensorNoise.clean() if sensors is None else sensors
+    if plant.is_rigid:
+        return _simulate_rigid(
+            plant, robot, ctrl, "none", sens, progress, target=target, duration=duration,
+            dt=dt, friction=friction, compensation=compensation, trajectory=trajectory,
+            seed=seed, gains=gains, start=start, capstan=capstan, integrator=integrator,
+            start_orientation=start_orientation, target_orientation=target_orientation)
+    if robot.is_rigid:
+        raise SimulationInputError(
+            f"the model {robot.name!r} has a rigid platform but the plant {plant.name!r} is a "
+            "point mass; simulate a rigid plant, or use the model's as_point_mass()")
     s = _setup(plant, robot, ctrl, est, target=target, duration=duration, dt=dt,
                friction=friction, compensation=compensation,
                friction_estimation=friction_estimation, trajectory=trajectory, sensors=sens,

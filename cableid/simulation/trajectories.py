@@ -403,6 +403,51 @@ def workspace_radius(robot: Robot) -> float:
     return 0.2 * float(np.min(np.linalg.norm(robot.anchors - c, axis=1)))
 
 
+def default_target(robot: Robot, start: np.ndarray | None = None,
+                   distance: float | None = None) -> np.ndarray:
+    """A set point inside the robot's static wrench-feasible workspace, away from the start.
+
+    ``distance`` [m] defaults to a tenth of the anchors' smallest bounding-box extent (0.3 m
+    on the 4 x 3 x 3 m spatial robot, 0.2 m on a 3 x 2 m frame). The candidates are
+    ``start + distance * u`` along the diagonals, then the axes (``u`` unit vectors); the first
+    that is wrench-feasible (rigid platforms: at the start orientation; an under-constrained
+    one, fewer cables than degrees of freedom: its point-mass model) is returned; if none
+    is, the same at half, then a quarter of the distance; finally the start itself.
+
+    Parameters
+    ----------
+    robot : Robot
+        The plant (the truth).
+    start : ndarray, shape (d,), optional
+        Start position [m] (default the robot's ``start_position``).
+    distance : float, optional
+        Distance [m] from the start.
+
+    Returns
+    -------
+    ndarray, shape (d,)
+    """
+    import itertools
+
+    from cableid.model.workspace import feasible_points
+
+    d = robot.dimension
+    p0 = robot.start_position if start is None else np.asarray(start, dtype=float)
+    a = robot.anchors
+    if distance is None:
+        distance = 0.1 * float(np.min(a.max(axis=0) - a.min(axis=0)))
+    diag = np.array(list(itertools.product((1.0, -1.0), repeat=d))) / math.sqrt(d)
+    axes = np.concatenate([np.eye(d), -np.eye(d)])
+    dirs = np.concatenate([diag, axes])
+    check = robot.as_point_mass() if robot.is_rigid and robot.n_cables < robot.dof else robot
+    for scale in (1.0, 0.5, 0.25):
+        cand = p0 + scale * distance * dirs
+        ok = feasible_points(check, cand)
+        if np.any(ok):
+            return cand[int(np.argmax(ok))]
+    return np.array(p0, dtype=float)
+
+
 _RATIOS = np.array([1.0, 1.618034, 2.414214, 0.707107, 1.324718, 3.141593, 0.866025, 2.236068,
                     1.189207])
 
@@ -499,6 +544,7 @@ __all__ = [
     "Trajectory",
     "TrajectoryFn",
     "as_trajectory",
+    "default_target",
     "named_trajectory",
     "workspace_centre",
     "workspace_radius",
