@@ -13,10 +13,22 @@ def simulate(
     robot: Path = typer.Option(..., "--robot", help="Robot file the controller believes."),
     controller: str = typer.Option(..., "--controller", help="pid, pda, smsata or ba."),
     estimator: str = typer.Option(
-        "rls", "--estimator", help="Online anchor estimator: rls, gradient, kalman or none."
+        "rls", "--estimator",
+        help="Online anchor estimator of the adaptive controllers (pda, smsata, ba): rls, "
+        "gradient, kalman or none. pid does not adapt: it always runs with none.",
     ),
     target: Optional[str] = typer.Option(  # noqa: UP045
-        None, "--target", help="Set point X,Y[,Z] [m]; default (6, -10) as in thesis ch. 4."
+        None, "--target",
+        help="Set point X,Y[,Z] [m]; an error if the plant cannot be held there. Default: "
+        "(6, -10) of thesis ch. 4 for the thesis' robots, else a point inside the plant's "
+        "wrench-feasible workspace a tenth of its size from the start.",
+    ),
+    gains: Optional[Path] = typer.Option(  # noqa: UP045
+        None, "--gains",
+        help="TOML file of controller gains: kp, kv, ki, kr, kw, kri (rigid orientation), lam, "
+        "k1, eps, kb, alpha, alpha1, alpha2, tau0, or bandwidth [rad/s] and damping to rescale "
+        "the defaults (thesis Table 4.1 for the thesis' robots, else from the model's mass and "
+        "inertia). See docs/simulation.md.",
     ),
     duration: float = typer.Option(40.0, "--duration", help="Simulated time [s]."),
     output: Optional[Path] = typer.Option(None, "--output", help="Write the run as MCAP."),  # noqa: UP045
@@ -43,6 +55,7 @@ def simulate(
         plot=plot,
         echo=not quiet,
         progress=True,
+        gains_file=gains,
     )
 
 

@@ -107,7 +107,7 @@ class Gains:
         return replace(self, **changes)  # type: ignore[arg-type]
 
 
-DEFAULT_BANDWIDTH = 2.0
+DEFAULT_BANDWIDTH = 6.0
 """Closed-loop natural frequency [rad/s] of :func:`default_gains`."""
 DEFAULT_DAMPING = 1.0
 """Closed-loop damping ratio of :func:`default_gains` (critically damped)."""
@@ -151,6 +151,44 @@ def default_gains(mass: float, inertia: np.ndarray | None = None, *,
         kr = inertia_max * w * w
         changes.update({"kr": kr, "kw": 2.0 * z * inertia_max * w, "kri": kr * w / 10.0})
     return (Gains() if base is None else base).replace(**changes)
+
+
+GAINS_FILE_KEYS = ("kp", "kv", "ki", "lam", "k1", "eps", "kb", "alpha", "alpha1", "alpha2",
+                   "tau0", "kr", "kw", "kri", "bandwidth", "damping")
+"""Keys of a gains file (``cableid simulate --gains``): :class:`Gains`' fields, plus
+``bandwidth`` [rad/s] and ``damping`` that re-derive the defaults (:func:`default_gains`)
+before the explicit gains are applied."""
+
+
+def gains_from_mapping(values: dict[str, object], defaults: Gains, mass: float,
+                       inertia: np.ndarray | None = None) -> Gains:
+    """Gains from a gains file's table: ``defaults`` with the given keys replaced.
+
+    ``bandwidth`` / ``damping`` first rebuild the PID gains from the model's ``mass`` and
+    ``inertia`` (:func:`default_gains`), then every other key replaces its gain.
+
+    Raises
+    ------
+    ControllerError
+        For an unknown key (naming the known ones) or an invalid value.
+    """
+    unknown = sorted(set(values) - set(GAINS_FILE_KEYS))
+    if unknown:
+        raise ControllerError(f"unknown gains key(s) {', '.join(unknown)}; expected some of "
+                              f"{', '.join(GAINS_FILE_KEYS)}")
+    gains = defaults
+    if "bandwidth" in values or "damping" in values:
+        bw = values.get("bandwidth", DEFAULT_BANDWIDTH)
+        dmp = values.get("damping", DEFAULT_DAMPING)
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in (bw, dmp)):
+            raise ControllerError(f"bandwidth and damping must be numbers, got {bw!r}, {dmp!r}")
+        gains = default_gains(mass, inertia, bandwidth=float(bw),  # type: ignore[arg-type]
+                              damping=float(dmp), base=defaults)  # type: ignore[arg-type]
+    rest = {k: v for k, v in values.items() if k not in ("bandwidth", "damping")}
+    try:
+        return gains.replace(**rest)  # type: ignore[arg-type]
+    except TypeError as err:  # pragma: no cover - keys are checked above
+        raise ControllerError(str(err)) from None
 
 
 def check_controller(name: str) -> str:
@@ -277,12 +315,16 @@ def command_tensions(anchors: np.ndarray, p: np.ndarray, wrench: np.ndarray, gai
 __all__ = [
     "ADAPTIVE",
     "CONTROLLERS",
+    "DEFAULT_BANDWIDTH",
+    "DEFAULT_DAMPING",
+    "GAINS_FILE_KEYS",
     "ControllerError",
     "Gains",
     "check_controller",
     "command_tensions",
     "control_wrench",
     "default_gains",
+    "gains_from_mapping",
     "internal_tensions",
     "tau0_method",
     "thesis_ba_gain",

@@ -710,6 +710,21 @@ def _simulate_rigid(plant: Robot, robot: Robot, ctrl: str, est: str, sens: Senso
         omega=Xs[:, lay.omega], orientation_error=As[:, lay.orientation_error])
 
 
+def thesis_setup(plant: Robot) -> bool:
+    """Whether the thesis' ch. 4 set-up applies to ``plant``: a planar point mass without
+    gravity whose workspace holds the thesis' target (6, -10) (its 3- and 4-cable robots).
+
+    Then the defaults are the thesis' (Table 4.1 gains, target (6, -10)); otherwise they fit
+    the robot (:func:`~cableid.simulation.controllers.default_gains`,
+    :func:`~cableid.simulation.trajectories.default_target`).
+    """
+    if plant.is_rigid or plant.dimension != 2 or np.any(np.asarray(plant.gravity) != 0):
+        return False
+    from cableid.model.workspace import feasible_points
+
+    return bool(feasible_points(plant, np.array([THESIS_TARGET]))[0])
+
+
 def _notice_compile(dispatcher: Any, args: tuple[Any, ...]) -> None:
     """Write :data:`COMPILE_NOTICE` on stderr when calling ``dispatcher(*args)`` will compile."""
     if K.needs_compiling(dispatcher, args):
@@ -767,8 +782,11 @@ def simulate(plant: Robot | str | os.PathLike[str], robot: Robot | str | os.Path
     estimator : {"rls", "gradient", "kalman", "none"}
         Online anchor estimator of the adaptive controllers (ignored for ``pid``).
     target : sequence of d floats, optional
-        Set point [m]; default :data:`THESIS_TARGET` (6, -10) (thesis ch. 4), (6, -10, 0) in
-        3-D. Ignored when ``trajectory`` is given.
+        Set point [m]; default :data:`THESIS_TARGET` (6, -10) (thesis ch. 4) when
+        :func:`thesis_setup` holds, else
+        :func:`~cableid.simulation.trajectories.default_target` (inside the plant's
+        wrench-feasible workspace, a tenth of its smallest extent from the start). Ignored
+        when ``trajectory`` is given.
     duration, dt : float
         Simulated time and step (RK4 step; output grid for Dormand-Prince) [s].
     friction : friction model, list of models (one per cable), "none" or None
@@ -788,11 +806,14 @@ def simulate(plant: Robot | str | os.PathLike[str], robot: Robot | str | os.Path
     seed : int
         Seed of every random draw.
     gains : Gains, optional
-        Thesis Table 4.1 gains by default.
+        Thesis Table 4.1 gains when :func:`thesis_setup` holds, else
+        :func:`~cableid.simulation.controllers.default_gains` of the model's mass (and
+        inertia): a critically damped loop at 6 rad/s (about 1 Hz).
     adaptation : Adaptation, optional
         Estimator hyper-parameters.
     start : sequence of d floats, optional
-        Initial position [m] (default origin, or the trajectory's start).
+        Initial position [m] (default the plant's ``[start]``, the origin without one, or the
+        trajectory's start).
     capstan : Capstan or list, optional
         Pulley friction (thesis eq. 5.6).
     integrator : {"rk4", "dopri"}
@@ -842,6 +863,17 @@ def simulate(plant: Robot | str | os.PathLike[str], robot: Robot | str | os.Path
         raise SimulationInputError(
             f"the model {robot.name!r} has a rigid platform but the plant {plant.name!r} is a "
             "point mass; simulate a rigid plant, or use the model's as_point_mass()")
+    if start is None and trajectory is None and plant.start is not None:
+        start = plant.start_position
+    if gains is None or (target is None and trajectory is None):
+        thesis = thesis_setup(plant)
+        if gains is None and not thesis:
+            from cableid.simulation.controllers import default_gains
+
+            gains = default_gains(robot.mass)
+        if target is None and trajectory is None and not thesis:
+            target = default_target(plant, None if start is None else
+                                    np.asarray(start, dtype=float))
     s = _setup(plant, robot, ctrl, est, target=target, duration=duration, dt=dt,
                friction=friction, compensation=compensation,
                friction_estimation=friction_estimation, trajectory=trajectory, sensors=sens,
@@ -889,5 +921,6 @@ __all__ = [
     "check_estimator",
     "match_cables",
     "simulate",
+    "thesis_setup",
     "warm_up",
 ]

@@ -71,7 +71,8 @@ def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
                    duration: float = 40.0, output: str | Path | None = None,
                    summary: str | Path | None = None, encoding: str = "ros2",
                    plot: str | Path | None = None, echo: bool = True,
-                   progress: bool = False, **kwargs: Any) -> dict[str, Any]:
+                   progress: bool = False, gains_file: str | Path | None = None,
+                   **kwargs: Any) -> dict[str, Any]:
     """Run :func:`~cableid.simulation.simulate` on robot files and write the outputs.
 
     Parameters
@@ -96,6 +97,10 @@ def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
         Print the main figures on stdout.
     progress : bool
         Say on stderr when the simulator is about to be compiled (first use).
+    gains_file : path, optional
+        TOML file of gains (keys :data:`~cableid.simulation.controllers.GAINS_FILE_KEYS`,
+        top level or in a ``[gains]`` table) replacing the defaults (thesis' or the robot's,
+        see :func:`~cableid.simulation.simulate`).
     **kwargs
         Passed on to :func:`~cableid.simulation.simulate`.
 
@@ -117,14 +122,25 @@ def simulate_files(plant: str | Path, robot: str | Path, *, controller: str,
     tgt = parse_target(target, plant_robot.dimension)
     feasible = True
     if tgt is not None:
-        from cableid.model.workspace import feasible_points
+        from cableid.simulation.trajectories import default_target, held_at_rest
 
-        feasible = bool(feasible_points(plant_robot, np.array(tgt))[0])
+        feasible = bool(held_at_rest(plant_robot, np.array(tgt))[0])
         if not feasible:
-            sys.stderr.write(
-                f"warning: target {', '.join(f'{x:g}' for x in tgt)} is outside the plant's "
-                "static wrench-feasible workspace (tensions within the cable bounds): the "
-                "platform cannot be held there\n")
+            hint = default_target(plant_robot)
+            raise SimulationInputError(
+                f"target {', '.join(f'{x:g}' for x in tgt)} is outside the plant's static "
+                "wrench-feasible workspace (no tensions within the cable bounds hold the "
+                f"platform there); pick a target inside it, e.g. "
+                f"{','.join(f'{x:.3g}' for x in hint)}")
+    if gains_file is not None:
+        from cableid.io.gainsfile import read_gains_file
+        from cableid.simulation.controllers import Gains, default_gains, gains_from_mapping
+        from cableid.simulation.core import thesis_setup
+
+        inertia = model_robot.inertia_matrix if model_robot.is_rigid else None
+        base = Gains() if thesis_setup(plant_robot) else default_gains(model_robot.mass, inertia)
+        kwargs["gains"] = gains_from_mapping(read_gains_file(gains_file), base,
+                                             model_robot.mass, inertia)
     result = simulate(plant_robot, model_robot, controller=ctrl, estimator=est, target=tgt,
                       duration=float(duration), progress=progress, **kwargs)
     if result.diverged:

@@ -429,8 +429,6 @@ def default_target(robot: Robot, start: np.ndarray | None = None,
     """
     import itertools
 
-    from cableid.model.workspace import feasible_points
-
     d = robot.dimension
     p0 = robot.start_position if start is None else np.asarray(start, dtype=float)
     a = robot.anchors
@@ -439,13 +437,23 @@ def default_target(robot: Robot, start: np.ndarray | None = None,
     diag = np.array(list(itertools.product((1.0, -1.0), repeat=d))) / math.sqrt(d)
     axes = np.concatenate([np.eye(d), -np.eye(d)])
     dirs = np.concatenate([diag, axes])
-    check = robot.as_point_mass() if robot.is_rigid and robot.n_cables < robot.dof else robot
     for scale in (1.0, 0.5, 0.25):
         cand = p0 + scale * distance * dirs
-        ok = feasible_points(check, cand)
+        ok = held_at_rest(robot, cand)
         if np.any(ok):
             return cand[int(np.argmax(ok))]
     return np.array(p0, dtype=float)
+
+
+def held_at_rest(robot: Robot, points: np.ndarray) -> np.ndarray:
+    """Whether the robot's cables hold the platform at rest at positions (M, d), (M,) bool:
+    :func:`cableid.model.workspace.feasible_points` (rigid platforms at the start orientation;
+    an under-constrained one, fewer cables than degrees of freedom, through its point-mass
+    model)."""
+    from cableid.model.workspace import feasible_points
+
+    check = robot.as_point_mass() if robot.is_rigid and robot.n_cables < robot.dof else robot
+    return feasible_points(check, np.atleast_2d(np.asarray(points, dtype=float)))
 
 
 _RATIOS = np.array([1.0, 1.618034, 2.414214, 0.707107, 1.324718, 3.141593, 0.866025, 2.236068,
@@ -545,6 +553,7 @@ __all__ = [
     "TrajectoryFn",
     "as_trajectory",
     "default_target",
+    "held_at_rest",
     "named_trajectory",
     "workspace_centre",
     "workspace_radius",
