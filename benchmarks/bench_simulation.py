@@ -1,8 +1,10 @@
 """Simulator figures: thesis Tables 4.2 / 4.4, ch. 5 friction compensation, speed.
 
-Run: ``python benchmarks/bench_simulation.py [--quick] [--speed | --validation]`` (``make
-bench`` runs it; ``--quick``: 100 Monte Carlo runs instead of 1000, ``--speed``: only the speed
-table, ``--validation``: only the calibration-validation figures). Prints
+Run: ``python benchmarks/bench_simulation.py [--quick] [--speed | --validation | --rigid |
+--lab | --compile]`` (``make bench`` runs it; ``--quick``: 100 Monte Carlo runs instead of 1000,
+``--speed``: only the speed table, ``--validation``: only the calibration-validation figures,
+``--rigid``: the rigid-platform figures, ``--lab``: the lab robot's validation with its
+confidence, ``--compile``: cold compile times in fresh processes). Prints
 Markdown tables; the measured figures are copied into ``docs/simulation.md``. CPU times are
 this process's (all threads); on a shared machine they are steadier than wall times.
 """
@@ -167,15 +169,126 @@ def validation() -> None:
               f"{s['calibrated.final_error']:.3f} | {s['improvement.final_error']:.1f} |")
 
 
+ROBOTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "data", "robots")
+
+
+def rigid() -> None:
+    from cableid.io.robotfile import load_robot
+    from cableid.model.cable_model import cable_geometry
+    from cableid.model.rotation import quat_to_matrix
+
+    print("\n### Rigid platforms (exact model, PID with the default gains, RK4 1 ms)\n")
+    print("| robot | 40-s run wall s (best of 3) | target distance m | error after 10 s m | "
+          "max e last 5 s m | orientation error last 5 s deg | logged lengths vs "
+          "abs(a - p - R b) - offset, max mm |")
+    print("|---|---|---|---|---|---|---|")
+    for name in ("spatial8_rigid_actual", "planar4_rigid_actual"):
+        r8 = load_robot(os.path.join(ROBOTS, f"{name}.toml"))
+        simulate(r8, r8, duration=0.01)  # compile or load the cache
+        wall, _ = _best(lambda r8=r8: simulate(r8, r8, duration=40.0))
+        res = simulate(r8, r8, duration=40.0)
+        s = res.summary
+        dist = float(np.linalg.norm(res.p_des[-1] - res.p[0]))
+        e10 = float(np.linalg.norm(res.error[res.t.searchsorted(10.0)]))
+        run = res.to_run()
+        L = np.stack([np.interp(run.pose_t, run.cable_t, run.length[:, i])
+                      for i in range(run.n_cables)], axis=1)
+        R = quat_to_matrix(run.orientation)
+        if r8.dimension == 2:
+            R = R[:, :2, :2]
+        model = cable_geometry(r8, run.pose, R).lengths - r8.length_offsets
+        dev = 1e3 * float(np.max(np.abs(L - model)))
+        print(f"| {r8.name} | {wall:.3f} | {dist:.3f} | {e10:.4f} | "
+              f"{s['max_error_last_5s']:.5f} | {s['max_orientation_error_last_5s_deg']:.4f} | "
+              f"{dev:.3f} |")
+
+
+def lab() -> None:
+    from dataclasses import replace
+
+    import cableid as ci
+    from cableid.io.robotfile import load_robot
+    from cableid.simulation.synthetic import synthetic_run
+
+    truth = load_robot(os.path.join(ROBOTS, "lab4_vertical_actual.toml"))
+    nom0 = load_robot(os.path.join(ROBOTS, "lab4_vertical_nominal.toml"))
+    # the issue's lab robot: 3.5 kg in a 3 x 2 m frame (lab4's 4 x 3 m anchors scaled)
+    truth = replace(truth.with_anchors(truth.anchors * np.array([0.75, 2.0 / 3.0])), mass=3.5)
+    print("\n### Lab robot: validation of a calibration with its confidence\n")
+    print("vertical 4-cable point mass, 3.5 kg, 3 x 2 m, stribeck winch friction; nominal "
+          "anchors 3-5 cm off (random directions), offsets 0, friction tables 60 % of the "
+          "truth; calibrated by `ci.identify` on a 60-s synthetic excitation log; validation "
+          "`ci.validate(truth, nominal, calibrated)` with its defaults (PD without estimator, "
+          "default gains, stop-and-go trajectory, friction compensation with each model's "
+          "tables, 64 calibrated models drawn from anchor_std).\n")
+    print("| seed | nominal anchor error cm | calibrated anchor error mm | "
+          "max e last 5 s nominal m | calibrated m | calibrated p95 m | nominal / calibrated "
+          "| nominal / p95 | samples better than nominal |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for seed in (3, 4, 5):
+        rng = np.random.default_rng(seed)
+        ang = rng.uniform(0.0, 2.0 * np.pi, truth.n_cables)
+        mag = rng.uniform(0.03, 0.05, truth.n_cables)
+        nom = replace(nom0.with_anchors(truth.anchors + np.stack(
+            [mag * np.cos(ang), mag * np.sin(ang)], axis=1)), mass=3.5)
+        cal = ci.identify(synthetic_run(truth, duration=60.0, seed=seed), nom).robot
+        v = ci.validate(truth, nom, cal)
+        a, b = v.nominal.summary, v.calibrated.summary
+        c = v.confidence
+        k = "max_error_last_5s"
+        print(f"| {seed} | {100 * mag.min():.1f}-{100 * mag.max():.1f} | "
+              f"{1e3 * np.linalg.norm(cal.anchors - truth.anchors, axis=1).max():.2f} | "
+              f"{a[k]:.4f} | {b[k]:.4f} | {c[k + '.p95']:.4f} | {a[k] / b[k]:.1f} | "
+              f"{c[k + '.nominal_over_p95']:.1f} | {100 * c[k + '.better_fraction']:.0f} % |")
+    print(f"\n{v.statement()}")
+
+
+def compile_times() -> None:
+    import subprocess
+    import tempfile
+
+    cases = {
+        "point mass, RK4 (warm_up)": "from cableid.simulation import warm_up; warm_up()",
+        "rigid platform, RK4": (
+            "from cableid.simulation import simulate; "
+            f"r = {os.path.join(ROBOTS, 'spatial8_rigid_actual.toml')!r}; "
+            "simulate(r, r, duration=0.01)"),
+    }
+    print(f"\n### Cold compile (empty NUMBA_CACHE_DIR, fresh process; load "
+          f"{os.getloadavg()[0]:.1f}, {os.cpu_count()} cores)\n")
+    print("| kernel | wall s | then loading the cache s |")
+    print("|---|---|---|")
+    for label, code in cases.items():
+        with tempfile.TemporaryDirectory() as cache:
+            env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+            times = []
+            for _ in range(2):
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-c", code], env=env, check=True)
+                times.append(time.perf_counter() - t0)
+        print(f"| {label} | {times[0]:.1f} | {times[1]:.1f} |")
+
+
 def main() -> int:
     quick = "--quick" in sys.argv
     if "--validation" in sys.argv:
         validation()
         return 0
+    if "--rigid" in sys.argv:
+        rigid()
+        return 0
+    if "--lab" in sys.argv:
+        lab()
+        return 0
+    if "--compile" in sys.argv:
+        compile_times()
+        return 0
     if "--speed" not in sys.argv:
         tables()
         friction()
         validation()
+        rigid()
+        lab()
     speed(quick)
     return 0
 

@@ -163,12 +163,34 @@ def test_closed_loop_log_has_the_sensors_glitches_and_jitter():
 def test_progress_announces_a_compile_only_when_one_is_coming(monkeypatch, capsys):
     monkeypatch.setattr(K, "needs_compiling", lambda dispatcher, args: True)
     simulate(ACTUAL, ACTUAL, duration=0.01, progress=True)
-    assert capsys.readouterr().err == C.COMPILE_NOTICE
+    err = capsys.readouterr().err.splitlines(keepends=True)
+    # the notice with the point-mass kernel's measured estimate, then the time it took
+    assert err[0] == C.COMPILE_NOTICE.format(estimate=C.COMPILE_SECONDS["rk4"])
+    assert len(err) == 2 and err[1].startswith("cableid: compiled in ")
+    monkeypatch.setattr(C, "PROGRESS_EVERY", 0.01)  # the ticker runs while compiling
+    rigid = REPO / "data" / "robots" / "planar4_rigid_actual.toml"
+    monkeypatch.setattr(C.RK, "run_rigid_rk4", _slow(C.RK.run_rigid_rk4, 0.05))
+    simulate(rigid, rigid, duration=0.01, progress=True)
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].rstrip() == C.COMPILE_NOTICE.format(
+        estimate=C.COMPILE_SECONDS["rigid"]).rstrip()
+    assert any(ln.startswith("cableid: compiling... ") for ln in err[1:-1])
+    assert err[-1].startswith("cableid: compiled in ")
     simulate(ACTUAL, ACTUAL, duration=0.01)  # the face says nothing unless asked
     assert capsys.readouterr().err == ""
     monkeypatch.setattr(K, "needs_compiling", lambda dispatcher, args: False)
     simulate(ACTUAL, ACTUAL, duration=0.01, progress=True)
     assert capsys.readouterr().err == ""
+
+
+def _slow(f, seconds):
+    def wrapped(*args):
+        import time
+
+        time.sleep(seconds)
+        return f(*args)
+
+    return wrapped
 
 
 def test_needs_compiling_reads_numbas_cache(tmp_path):

@@ -198,15 +198,20 @@ _ERROR_KEYS = ("l2_error", "max_error_first_5s", "max_error_last_5s", "final_anc
 
 def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "none",
                   duration: float = 20.0, target: list[float] | None = None,
-                  plot: bool = True, **options: Any) -> None:
+                  plot: bool = True, samples: int = 16, trajectory: str | None = "stopgo",
+                  **options: Any) -> None:
     """Closed-loop validation: the truth plant with the nominal and the calibrated model.
 
     Runs :func:`cableid.simulation.validate` and records its results as metrics.
 
     The controller (PID by default, which cannot adapt, so a model error shows as an offset)
     believes first the nominal robot, then the calibrated one; both runs use the same plant,
-    set point, duration and seed (the run's). Summary metrics are recorded as ``nominal.*``,
-    ``calibrated.*`` and ``ratio.*`` (calibrated / nominal).
+    reference (the stop-and-go trajectory through the plant's workspace, or ``target``),
+    duration and seed (the run's). Summary metrics are recorded as ``nominal.*``,
+    ``calibrated.*`` and ``ratio.*`` (calibrated / nominal); with ``samples`` calibrated models
+    drawn from the calibrated anchors' ``anchor_std``, the spread as ``confidence.*``
+    (``max_error_last_5s.p95``, ``.better_fraction``, ``.nominal_over_p95``, the same for
+    ``l2_error``; see :class:`cableid.simulation.validate.ValidationResult`).
 
     Parameters
     ----------
@@ -215,7 +220,12 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
     duration : float
         Simulated time [s].
     target : list of float, optional
-        Set point [m] (default: the simulator's, thesis (6, -10) for planar robots).
+        Set point [m] instead of the trajectory.
+    samples : int
+        Calibrated models drawn from the anchors' uncertainty (0: no spread).
+    trajectory : str, optional
+        Named reference (``stopgo``, ``multisine``, ``excitation``) sized to the plant; None
+        with no ``target``: the simulator's default set point.
     **options
         Further keyword arguments of :func:`cableid.simulation.simulate` (``dt``,
         ``compensation``, ``friction_estimation``, ``start``, ``seed`` ...); a ``gains`` table
@@ -240,8 +250,12 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
     if target is not None:
         kwargs["target"] = np.asarray(target, dtype=float)
     kwargs.setdefault("seed", ctx.task.seed)
+    if truth.is_rigid and controller in ("pda", "smsata", "ba"):
+        raise PipelineError(f"step 'validate': controller {controller!r} is not available for "
+                            "rigid platforms; use 'pid'")
     val = validate(truth, ctx.robot(), ctx.data["calibrated"], controller=controller,
-                   estimator=estimator, duration=duration, **kwargs)
+                   estimator=estimator, duration=duration, samples=samples,
+                   trajectory=None if target is not None else trajectory, **kwargs)
     summaries: dict[str, dict[str, Any]] = {}
     traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     paths: dict[str, np.ndarray] = {}
@@ -261,8 +275,13 @@ def validate_step(ctx: RunContext, controller: str = "pid", estimator: str = "no
     tmin, tmax = float(np.min(truth.tension_min)), float(np.max(truth.tension_max))
     ctx.metrics["calibrated.tension_violation"] = max(
         0.0, tmin - float(cal["tension_min"]), float(cal["tension_max"]) - tmax)
+    for k, v in val.confidence.items():
+        ctx.metrics[f"confidence.{k}"] = float(v)
     ctx.info["validation"] = {"controller": controller, "estimator": estimator,
-                              "duration_s": duration, "summaries": summaries}
+                              "duration_s": duration, "summaries": summaries,
+                              **{k: v for k, v in val.info.items() if k != "duration_s"}}
+    if val.confidence:
+        ctx.info["validation"]["statement"] = val.statement()
     ctx.data["validation_paths"] = paths
     if plot and ctx.plots:
         ctx.add_artifact("validation", plots.validation_plot(

@@ -13,11 +13,13 @@ while the platform moves.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -55,8 +57,18 @@ THESIS_TARGET = (6.0, -10.0)
 """Default set point of planar robots (thesis ch. 4) [m]; 3-D robots default to (6, -10, 0)."""
 DEFAULT_FRICTION_CONSTANTS = (0.01, 0.05, 0.002)
 """``(vs1, vs2, psi)`` [m/s] used for compensation when the model has no friction table."""
-COMPILE_NOTICE = "cableid: compiling the simulator (once, about a minute)...\n"
-"""What ``progress=True`` writes on stderr before numba compiles the closed loop."""
+COMPILE_SECONDS = {"rk4": 55.0, "dopri": 40.0, "rigid": 20.0}
+"""Measured cold compile times [s] of the kernels on an idle 2-core machine (an empty
+``NUMBA_CACHE_DIR``; ``benchmarks/bench_simulation.py --compile``, docs/simulation.md "Speed"):
+the point-mass RK4 loop, the Dormand-Prince loop, the rigid-platform loop. Compiling is
+single-threaded CPU work: on a busy machine the wall time grows with the load."""
+COMPILE_NOTICE = ("cableid: compiling the simulator (first use only; numba caches it), "
+                  "about {estimate:.0f} s on an idle machine...\n")
+"""What ``progress=True`` writes on stderr before numba compiles a closed loop (formatted with
+the kernel's :data:`COMPILE_SECONDS`); then a line every :data:`PROGRESS_EVERY` seconds and one
+when it is done."""
+PROGRESS_EVERY = 15.0
+"""Seconds between the progress lines of a compile."""
 
 
 @dataclass(frozen=True)
@@ -72,7 +84,10 @@ class Adaptation:
     normalise : float
         ``alpha`` of the normalising signal ``m_s^2 = 1 + alpha phi^T phi``.
     p_max : float
-        Bound on ``trace P``: forgetting stops above it (no covariance wind-up at rest).
+        Bound on ``trace P``: forgetting stops above it (no unbounded covariance wind-up at
+        rest). 1e5: high enough that the estimator keeps adapting as the thesis' (which has
+        no bound); the former 300 froze it within seconds and left 10-40x the thesis' final
+        errors (docs/simulation.md, "The thesis gap").
     gamma : float
         Gradient adaptation gain (thesis 6).
     q, r : float
@@ -87,7 +102,7 @@ class Adaptation:
     beta: float = 1.0
     p0: float = 100.0
     normalise: float = 1.0
-    p_max: float = 300.0
+    p_max: float = 1e5
     gamma: float = 6.0
     q: float = 1e-4
     r: float = 1.0
@@ -687,11 +702,10 @@ def _simulate_rigid(plant: Robot, robot: Robot, ctrl: str, est: str, sens: Senso
                     progress: bool, **kwargs: Any) -> SimulationResult:
     s = _setup_rigid(plant, robot, ctrl, sensors=sens, **kwargs)
     call = (s.X0, s.nsteps, s.dt, *s.args)
-    if progress:
-        _notice_compile(RK.run_rigid_rk4, call)
-    t0 = time.perf_counter()
-    Xs, As = RK.run_rigid_rk4(*call)
-    wall = time.perf_counter() - t0
+    with _compile_progress(RK.run_rigid_rk4, call, "rigid", progress):
+        t0 = time.perf_counter()
+        Xs, As = RK.run_rigid_rk4(*call)
+        wall = time.perf_counter() - t0
     lay = s.layout
     T = np.arange(s.nsteps + 1) * s.dt
     N, n, d = T.size, lay.n, lay.d
@@ -710,6 +724,29 @@ def _simulate_rigid(plant: Robot, robot: Robot, ctrl: str, est: str, sens: Senso
         omega=Xs[:, lay.omega], orientation_error=As[:, lay.orientation_error])
 
 
+def resolve_defaults(plant: Robot, robot: Robot, gains: Gains | None, target: Any,
+                     trajectory: Any, start: Any) -> tuple[Gains | None, Any, Any]:
+    """The point-mass defaults of :func:`simulate`: ``(gains, target, start)``.
+
+    Start: the plant's ``[start]`` when it has one. Thesis set-up (:func:`thesis_setup`):
+    gains and target left to the thesis' (None). Otherwise the gains of
+    :func:`~cableid.simulation.controllers.default_gains` (the model's mass) and the target of
+    :func:`~cableid.simulation.trajectories.default_target` (without a trajectory).
+    """
+    if start is None and trajectory is None and plant.start is not None:
+        start = plant.start_position
+    if gains is None or (target is None and trajectory is None):
+        thesis = thesis_setup(plant)
+        if gains is None and not thesis:
+            from cableid.simulation.controllers import default_gains
+
+            gains = default_gains(robot.mass)
+        if target is None and trajectory is None and not thesis:
+            target = default_target(plant, None if start is None else
+                                    np.asarray(start, dtype=float))
+    return gains, target, start
+
+
 def thesis_setup(plant: Robot) -> bool:
     """Whether the thesis' ch. 4 set-up applies to ``plant``: a planar point mass without
     gravity whose workspace holds the thesis' target (6, -10) (its 3- and 4-cable robots).
@@ -725,10 +762,35 @@ def thesis_setup(plant: Robot) -> bool:
     return bool(feasible_points(plant, np.array([THESIS_TARGET]))[0])
 
 
-def _notice_compile(dispatcher: Any, args: tuple[Any, ...]) -> None:
-    """Write :data:`COMPILE_NOTICE` on stderr when calling ``dispatcher(*args)`` will compile."""
-    if K.needs_compiling(dispatcher, args):
-        sys.stderr.write(COMPILE_NOTICE)
+@contextlib.contextmanager
+def _compile_progress(dispatcher: Any, args: tuple[Any, ...], kernel: str,
+                      progress: bool) -> Iterator[None]:
+    """Around the first call of a kernel: when ``progress`` and numba will compile it, write
+    :data:`COMPILE_NOTICE` with the kernel's measured estimate, a line with the elapsed time
+    every :data:`PROGRESS_EVERY` s, and the time taken at the end (stderr)."""
+    if not progress or not K.needs_compiling(dispatcher, args):
+        yield
+        return
+    estimate = COMPILE_SECONDS[kernel]
+    sys.stderr.write(COMPILE_NOTICE.format(estimate=estimate))
+    sys.stderr.flush()
+    done = threading.Event()
+    t0 = time.perf_counter()
+
+    def tick() -> None:
+        while not done.wait(PROGRESS_EVERY):
+            sys.stderr.write(f"cableid: compiling... {time.perf_counter() - t0:.0f} s of "
+                             f"about {estimate:.0f} s\n")
+            sys.stderr.flush()
+
+    ticker = threading.Thread(target=tick, daemon=True)
+    ticker.start()
+    try:
+        yield
+    finally:
+        done.set()
+        ticker.join()
+        sys.stderr.write(f"cableid: compiled in {time.perf_counter() - t0:.0f} s\n")
         sys.stderr.flush()
 
 
@@ -737,16 +799,14 @@ def _integrate(s: _Setup, integrator: str, rtol: float, progress: bool
     T = np.arange(s.nsteps + 1) * s.dt
     if integrator == "rk4":
         call = (s.X0, s.nsteps, s.dt, *s.args)
-        if progress:
-            _notice_compile(K.run_rk4, call)
-        Xs, As = K.run_rk4(*call)
+        with _compile_progress(K.run_rk4, call, "rk4", progress):
+            Xs, As = K.run_rk4(*call)
         return T, Xs, As
     # scipy's RK45 algorithm (solve_ivp(method="RK45", t_eval=T, rtol, atol=rtol/100)),
     # compiled around the kernel instead of calling it from Python per evaluation
     call = (s.X0, T, rtol, rtol * 1e-2, s.dt, *s.args)
-    if progress:
-        _notice_compile(K.run_dopri, call)
-    Xs, status = K.run_dopri(*call)
+    with _compile_progress(K.run_dopri, call, "dopri", progress):
+        Xs, status = K.run_dopri(*call)
     if status != 0:
         raise SimulationError("Dormand-Prince integration failed: required step size is less "
                               "than spacing between numbers")
@@ -863,17 +923,7 @@ def simulate(plant: Robot | str | os.PathLike[str], robot: Robot | str | os.Path
         raise SimulationInputError(
             f"the model {robot.name!r} has a rigid platform but the plant {plant.name!r} is a "
             "point mass; simulate a rigid plant, or use the model's as_point_mass()")
-    if start is None and trajectory is None and plant.start is not None:
-        start = plant.start_position
-    if gains is None or (target is None and trajectory is None):
-        thesis = thesis_setup(plant)
-        if gains is None and not thesis:
-            from cableid.simulation.controllers import default_gains
-
-            gains = default_gains(robot.mass)
-        if target is None and trajectory is None and not thesis:
-            target = default_target(plant, None if start is None else
-                                    np.asarray(start, dtype=float))
+    gains, target, start = resolve_defaults(plant, robot, gains, target, trajectory, start)
     s = _setup(plant, robot, ctrl, est, target=target, duration=duration, dt=dt,
                friction=friction, compensation=compensation,
                friction_estimation=friction_estimation, trajectory=trajectory, sensors=sens,
@@ -912,6 +962,8 @@ def warm_up(*, integrator: str = "rk4", progress: bool = False) -> None:
 
 __all__ = [
     "COMPILE_NOTICE",
+    "COMPILE_SECONDS",
+    "PROGRESS_EVERY",
     "ESTIMATORS",
     "INTEGRATORS",
     "THESIS_TARGET",
@@ -920,6 +972,7 @@ __all__ = [
     "as_robot",
     "check_estimator",
     "match_cables",
+    "resolve_defaults",
     "simulate",
     "thesis_setup",
     "warm_up",

@@ -26,7 +26,15 @@ from cableid.errors import SimulationInputError
 from cableid.model.robot import Robot
 from cableid.simulation import _kernel as K
 from cableid.simulation.controllers import Gains, check_controller
-from cableid.simulation.core import Adaptation, _setup, as_robot, check_estimator
+from cableid.simulation.core import (
+    Adaptation,
+    _setup,
+    as_robot,
+    check_estimator,
+    match_cables,
+    resolve_defaults,
+    simulate,
+)
 
 _LAUNCH = threading.Lock()  # one parallel kernel at a time (see the module docstring)
 
@@ -131,6 +139,91 @@ def monte_carlo(plant: Robot | str, *, controller: str = "pda", estimator: str |
         threading_layer=layer))
 
 
+_MODEL_OPTIONS = _OPTIONS | {"duration", "dt", "target", "seed", "gains", "adaptation",
+                             "friction_estimation"}
+
+
+def model_samples(plant: Robot | str, model: Robot | str, anchors: np.ndarray, *,
+                  controller: str = "pda", estimator: str | None = "none",
+                  threads: int | None = None, **kwargs: Any) -> MonteCarloResult:
+    """Closed loops of one plant under models that differ only in their anchors.
+
+    The spread of a calibration: ``anchors`` (R, n, d) are samples of the calibrated anchors
+    (for example from their standard deviations); run ``r`` is
+    :func:`~cableid.simulation.simulate` with ``model.with_anchors(anchors[r])`` (same
+    defaults: gains, target, start). Point-mass runs execute in the compiled parallel loop
+    (:func:`monte_carlo`'s); rigid platforms run one after the other.
+
+    Parameters
+    ----------
+    plant, model : Robot or path
+    anchors : ndarray, shape (R, n, d)
+        The model's anchors of every run [m] (cables in the model's order).
+    controller, estimator : str
+    threads : int, optional
+    **kwargs
+        As :func:`~cableid.simulation.simulate` (duration, dt, target, seed, gains,
+        trajectory, friction, compensation, ...).
+
+    Returns
+    -------
+    MonteCarloResult
+        ``anchor_errors`` are ``anchors - model.anchors``.
+    """
+    unknown = set(kwargs) - _MODEL_OPTIONS
+    if unknown:
+        raise SimulationInputError(
+            f"unexpected arguments: {', '.join(sorted(unknown))}; expected some of "
+            f"{', '.join(sorted(_MODEL_OPTIONS))}")
+    plant = as_robot(plant, "plant")
+    model = as_robot(model, "model")
+    A = np.asarray(anchors, dtype=float)
+    if A.ndim != 3 or A.shape[1:] != model.anchors.shape or A.shape[0] < 1:
+        raise SimulationInputError(
+            f"anchors must have shape (R, {model.n_cables}, {model.dimension}), got {A.shape}")
+    ctrl = check_controller(controller)
+    est = check_estimator(estimator, ctrl)
+    errs = A - model.anchors[None]
+    if plant.is_rigid:
+        t0 = time.perf_counter()
+        rows = []
+        for a in A:
+            s = simulate(plant, model.with_anchors(a), controller=ctrl, estimator=est,
+                         **kwargs).summary
+            rows.append([s[k] for k in METRIC_COLUMNS])
+        return MonteCarloResult(np.array(rows, dtype=float), errs, ctrl, est,
+                                time.perf_counter() - t0, {"n_runs": len(A), "threads": 1})
+    matched = match_cables(plant, model)
+    A = A[:, [model.cable_index(c) for c in plant.cable_names]]
+    model = matched
+    kw = dict(kwargs)
+    gains, target, start = resolve_defaults(plant, model, kw.pop("gains", None),
+                                            kw.pop("target", None), kw.get("trajectory"),
+                                            kw.pop("start", None))
+    s = _setup(plant, model, ctrl, est, gains=gains, target=target, start=start,
+               integrator="rk4", **kw)
+    lay = s.layout
+    R = A.shape[0]
+    X0s = np.tile(s.X0, (R, 1))
+    X0s[:, lay.anchors] = A.reshape(R, -1)
+    args = list(s.args)
+    args[2] = np.broadcast_to(plant.anchors, (R, lay.n, lay.d)).copy()
+    with _LAUNCH:
+        before, layer = _threads(threads)
+        running = _threads(None)[0]
+        try:
+            t0 = time.perf_counter()
+            metrics = K.run_many(X0s, s.nsteps, s.dt, *args)
+            wall = time.perf_counter() - t0
+        finally:
+            if threads is not None:
+                _threads(before)
+        if layer is None:
+            layer = _threading_layer()
+    return MonteCarloResult(metrics, errs, ctrl, est, wall, dict(
+        s.info, n_runs=R, threads=running, threading_layer=layer))
+
+
 def _threads(n: int | None) -> tuple[int, str | None]:
     """Set numba's thread count for this thread (None: leave it); returns the previous one."""
     try:
@@ -152,4 +245,4 @@ def _threading_layer() -> str:
         return "none"
 
 
-__all__ = ["METRIC_COLUMNS", "MonteCarloResult", "monte_carlo"]
+__all__ = ["METRIC_COLUMNS", "MonteCarloResult", "model_samples", "monte_carlo"]
