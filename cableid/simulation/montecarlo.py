@@ -151,8 +151,10 @@ def model_samples(plant: Robot | str, model: Robot | str, anchors: np.ndarray, *
     The spread of a calibration: ``anchors`` (R, n, d) are samples of the calibrated anchors
     (for example from their standard deviations); run ``r`` is
     :func:`~cableid.simulation.simulate` with ``model.with_anchors(anchors[r])`` (same
-    defaults: gains, target, start). Point-mass runs execute in the compiled parallel loop
-    (:func:`monte_carlo`'s); rigid platforms run one after the other.
+    defaults: gains, target, start), except that the internal-tension scale (``alpha``, see
+    :func:`~cableid.simulation.simulate`'s ``info["alpha_scale"]``) is the model's for every
+    sample. Point-mass runs execute in the compiled parallel loop (:func:`monte_carlo`'s);
+    rigid platforms run one after the other.
 
     Parameters
     ----------
@@ -188,9 +190,9 @@ def model_samples(plant: Robot | str, model: Robot | str, anchors: np.ndarray, *
         t0 = time.perf_counter()
         rows = []
         for a in A:
-            s = simulate(plant, model.with_anchors(a), controller=ctrl, estimator=est,
-                         **kwargs).summary
-            rows.append([s[k] for k in METRIC_COLUMNS])
+            summ = simulate(plant, model.with_anchors(a), controller=ctrl, estimator=est,
+                            **kwargs).summary
+            rows.append([summ[k] for k in METRIC_COLUMNS])
         return MonteCarloResult(np.array(rows, dtype=float), errs, ctrl, est,
                                 time.perf_counter() - t0, {"n_runs": len(A), "threads": 1})
     matched = match_cables(plant, model)

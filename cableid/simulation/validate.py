@@ -198,7 +198,7 @@ def validate(plant: Robot | str | os.PathLike[str], nominal: Robot | str | os.Pa
     truth = as_robot(plant, "plant")
     nom = as_robot(nominal, "nominal")
     cal = as_robot(calibrated, "calibrated")
-    kw = dict(kwargs, duration=duration)
+    kw: dict[str, Any] = dict(kwargs, duration=duration)
     if controller is None:
         controller = "pid" if truth.is_rigid else "pda"
         if truth.is_rigid and "gains" not in kw:
