@@ -156,3 +156,30 @@ def test_default_target_is_feasible_and_away(spatial, planar):
         tgt = default_target(robot)
         assert feasible_points(robot, tgt[None])[0]
         assert np.linalg.norm(tgt - robot.start_position) > 0.1
+
+
+def test_kernel_controller_is_the_reference_maths(spatial):
+    """The commanded tensions realise rigid_control_wrench through the model's W (no clipping
+    here), with the model's wrong anchors."""
+    from cableid.simulation.controllers import rigid_control_wrench
+
+    nominal = load_robot(ROBOTS / "spatial8_rigid_nominal.toml")
+    g = default_gains(nominal.mass, nominal.inertia_matrix).replace(ki=0.0, kri=0.0)
+    qd = np.array([0.0, 0.05, 0.0, 1.0])
+    r = simulate(spatial, nominal, controller="pid", duration=3.0, gains=g,
+                 target_orientation=qd / np.linalg.norm(qd))
+    assert r.summary["saturated_samples"] == 0
+    k = slice(0, 3000, 37)
+    R = quat_to_matrix(r.orientation[k])
+    Iw = R @ nominal.inertia_matrix @ np.swapaxes(R, 1, 2)
+    want = rigid_control_wrench(r.error[k], r.v[k], np.zeros((R.shape[0], 3)),
+                                r.orientation_error[k], r.omega[k], np.zeros((R.shape[0], 3)),
+                                g, nominal.mass, Iw, nominal.gravity)
+    W = cable_geometry(nominal, r.p[k], R).wrench_matrix
+    got = np.einsum("kmn,kn->km", W, r.command[k])
+    np.testing.assert_allclose(got, want, atol=1e-8 * np.abs(want).max())
+    # the orientation error is log(R R_d^T)
+    from cableid.model.rotation import orientation_error
+
+    np.testing.assert_allclose(orientation_error(quat_to_matrix(qd / np.linalg.norm(qd)), R),
+                               r.orientation_error[k], atol=1e-12)

@@ -242,6 +242,44 @@ def control_wrench(controller: str, e: np.ndarray, e_dot: np.ndarray, e_int: np.
     return ff + mass * (-gains.kb**2 * e - 2.0 * gains.kb * e_dot)
 
 
+def rigid_control_wrench(e: np.ndarray, e_dot: np.ndarray, e_int: np.ndarray,
+                         e_rot: np.ndarray, omega: np.ndarray, rot_int: np.ndarray,
+                         gains: Gains, mass: float, inertia_world: np.ndarray,
+                         gravity: np.ndarray | None = None,
+                         a_des: np.ndarray | None = None) -> np.ndarray:
+    """Wrench ``[F; tau]`` (..., 6) of the rigid-platform PID, vectorised over samples.
+
+    ``F = m (a_d - g) - Kp e - Kv e_dot - Ki int e`` and
+    ``tau = -Kr e_R - Kw omega - Kri int e_R + omega x (I_w omega)`` (the gyroscopic term of the
+    model's world-frame inertia ``I_w = R I_b R^T``), with the SO(3) error
+    ``e_R = log(R R_d^T)`` (:func:`cableid.model.rotation.orientation_error` of ``(R_d, R)``).
+    The compiled kernel (:mod:`cableid.simulation._rigid_kernel`) runs the same law; a test
+    checks that both agree. Planar platforms use the rows ``F_x, F_y, tau_z``.
+
+    Parameters
+    ----------
+    e, e_dot, e_int : ndarray, shape (..., 3)
+        Position error ``p - p_d`` [m], its rate [m/s] and integral [m s].
+    e_rot, omega, rot_int : ndarray, shape (..., 3)
+        Orientation error [rad], world-frame angular velocity [rad/s], integral of ``e_R``.
+    gains : Gains
+    mass : float
+        Model mass [kg].
+    inertia_world : ndarray, shape (..., 3, 3)
+        Model inertia in the world frame [kg m^2].
+    gravity, a_des : ndarray, shape (3,) or (..., 3), optional
+    """
+    e = np.asarray(e, dtype=float)
+    g = np.zeros(3) if gravity is None else np.asarray(gravity, dtype=float)
+    ff = mass * ((0.0 if a_des is None else np.asarray(a_des, dtype=float)) - g)
+    F = ff - gains.kp * e - gains.kv * np.asarray(e_dot) - gains.ki * np.asarray(e_int)
+    w = np.asarray(omega, dtype=float)
+    Iw = np.einsum("...ij,...j->...i", np.asarray(inertia_world, dtype=float), w)
+    tau = (-gains.kr * np.asarray(e_rot) - gains.kw * w - gains.kri * np.asarray(rot_int)
+           + np.cross(w, Iw))
+    return np.concatenate([F, tau], axis=-1)
+
+
 def _columns(anchors: np.ndarray, p: np.ndarray, lengths: np.ndarray | None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(b = a^ - p, model lengths |b|, columns b / l)``; ``l`` = measured lengths if given."""
@@ -326,6 +364,7 @@ __all__ = [
     "default_gains",
     "gains_from_mapping",
     "internal_tensions",
+    "rigid_control_wrench",
     "tau0_method",
     "thesis_ba_gain",
 ]
