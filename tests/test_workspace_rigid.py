@@ -163,3 +163,25 @@ def test_rigid_grid_regions_plot_and_cli(spatial, planar, tmp_path):
         workspace_command(ROBOTS / "lab4_vertical_actual.toml", orientation_range=5.0)
     with pytest.raises(WorkspaceError, match="180"):
         workspace_command(ROBOTS / "planar4_rigid_actual.toml", orientation_range=200.0)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_SPATIAL = load_robot(ROBOTS / "spatial8_rigid_actual.toml")
+_coord = st.floats(-0.3, 0.3, allow_nan=False)
+_angle = st.floats(-0.25, 0.25, allow_nan=False)
+
+
+@settings(max_examples=40, deadline=None)
+@given(p=st.tuples(_coord, _coord, _coord), rv=st.tuples(_angle, _angle, _angle),
+       f=st.tuples(*(st.floats(-20.0, 20.0, allow_nan=False),) * 6))
+def test_property_rigid_tensions_realise_the_wrench(p, rv, f):
+    """Inside the workspace the QP's tensions give W @ t = w exactly, within the bounds."""
+    W = cable_geometry(_SPATIAL, np.array(p), so3_exp(np.array(rv))).wrench_matrix
+    w = static_wrench(_SPATIAL) + 0.1 * np.array(f)
+    res = distribute(W, w, _SPATIAL.tension_min, _SPATIAL.tension_max, "qp")
+    t = res.tension
+    assert np.all(t >= _SPATIAL.tension_min - 1e-9) and np.all(t <= _SPATIAL.tension_max + 1e-9)
+    if res.feasible:
+        np.testing.assert_allclose(W @ t, w, atol=1e-6 * (1.0 + np.abs(w).max()))
