@@ -166,3 +166,10 @@ class InputTooLargeError(CableidError, ValueError):
 
 
 __all__ += ["InputTooLargeError"]
+
+
+class ChunkDamageError(LogError):
+    """A chunk of an MCAP file cannot be inflated within its limits: the walker catches it,
+    counts the chunk as damaged and goes on with the next one (it never reaches the user)."""
+
+__all__ += ["ChunkDamageError"]
