@@ -158,3 +158,18 @@ __all__ = [
     "TopicMapError",
     "WorkspaceError",
 ]
+
+
+class InputTooLargeError(CableidError, ValueError):
+    """An input file is larger than what it can hold (a robot file of megabytes, a device that
+    gives endless bytes); the message gives the size and the limit."""
+
+
+__all__ += ["InputTooLargeError"]
+
+
+class ChunkDamageError(LogError):
+    """A chunk of an MCAP file cannot be inflated within its limits: the walker catches it,
+    counts the chunk as damaged and goes on with the next one (it never reaches the user)."""
+
+__all__ += ["ChunkDamageError"]

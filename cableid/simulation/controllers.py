@@ -70,6 +70,9 @@ class Gains:
         ``"thesis"`` (eq. 3.5 / 3.9, planar 3- and 4-cable robots only), ``"closed_form"``
         (projection of the middle of the bounds onto the nullspace, any robot) or ``"auto"``
         (thesis where it applies, closed form elsewhere).
+    kr, kw, kri : float
+        Rigid platforms: orientation PID gains [N m/rad], [N m s/rad], [N m/(rad s)] on the
+        SO(3) error ``log(R R_d^T)`` (world frame); 0 by default (see :func:`default_gains`).
     """
 
     kp: float = 5.0
@@ -83,9 +86,13 @@ class Gains:
     alpha1: float = 0.006
     alpha2: float = 0.006
     tau0: str = "auto"
+    kr: float = 0.0
+    kw: float = 0.0
+    kri: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("kp", "kv", "ki", "lam", "k1", "eps", "kb", "alpha", "alpha1", "alpha2"):
+        for name in ("kp", "kv", "ki", "lam", "k1", "eps", "kb", "alpha", "alpha1", "alpha2",
+                     "kr", "kw", "kri"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ControllerError(f"gain {name} must be a finite number, got {v!r}")
@@ -98,6 +105,90 @@ class Gains:
     def replace(self, **changes: float | str) -> Gains:
         """A copy with some gains changed."""
         return replace(self, **changes)  # type: ignore[arg-type]
+
+
+DEFAULT_BANDWIDTH = 6.0
+"""Closed-loop natural frequency [rad/s] of :func:`default_gains`."""
+DEFAULT_DAMPING = 1.0
+"""Closed-loop damping ratio of :func:`default_gains` (critically damped)."""
+
+
+def default_gains(mass: float, inertia: np.ndarray | None = None, *,
+                  bandwidth: float = DEFAULT_BANDWIDTH, damping: float = DEFAULT_DAMPING,
+                  base: Gains | None = None) -> Gains:
+    """PID gains that place the exact-model closed loop at ``bandwidth`` and ``damping``.
+
+    With the model's gravity compensated, the PD part of ``F = -Kp e - Kv e_dot`` on a mass
+    ``m`` gives ``e'' + (Kv/m) e' + (Kp/m) e = 0``: ``Kp = m w^2``, ``Kv = 2 zeta m w``; the
+    integral gain ``Ki = Kp w / 10`` puts its zero a decade below (it removes the steady
+    error of a wrong model without changing the transient). The orientation gains are the same
+    with the largest principal moment of inertia ``I``: ``Kr = I w^2``, ``Kw = 2 zeta I w``,
+    ``Kri = Kr w / 10``. The backstepping gain is ``K = w`` (its double pole); the sliding-mode
+    constants keep their thesis values (they are accelerations, independent of the mass).
+
+    Parameters
+    ----------
+    mass : float
+        Model mass [kg].
+    inertia : ndarray, shape (3, 3) or (1, 1), optional
+        Model inertia [kg m^2] (rigid platforms).
+    bandwidth : float
+        Natural frequency ``w`` [rad/s].
+    damping : float
+        Damping ratio ``zeta``.
+    base : Gains, optional
+        Gains whose other fields (internal tensions) are kept.
+    """
+    for name, v in (("mass", mass), ("bandwidth", bandwidth), ("damping", damping)):
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            raise ControllerError(f"{name} must be a positive number, got {v!r}")
+    w, z = float(bandwidth), float(damping)
+    kp = mass * w * w
+    changes: dict[str, float | str] = {
+        "kp": kp, "kv": 2.0 * z * mass * w, "ki": kp * w / 10.0, "kb": w}
+    if inertia is not None:
+        inertia_max = float(np.max(np.linalg.eigvalsh(np.atleast_2d(inertia))))
+        kr = inertia_max * w * w
+        changes.update({"kr": kr, "kw": 2.0 * z * inertia_max * w, "kri": kr * w / 10.0})
+    return (Gains() if base is None else base).replace(**changes)
+
+
+GAINS_FILE_KEYS = ("kp", "kv", "ki", "lam", "k1", "eps", "kb", "alpha", "alpha1", "alpha2",
+                   "tau0", "kr", "kw", "kri", "bandwidth", "damping")
+"""Keys of a gains file (``cableid simulate --gains``): :class:`Gains`' fields, plus
+``bandwidth`` [rad/s] and ``damping`` that re-derive the defaults (:func:`default_gains`)
+before the explicit gains are applied."""
+
+
+def gains_from_mapping(values: dict[str, object], defaults: Gains, mass: float,
+                       inertia: np.ndarray | None = None) -> Gains:
+    """Gains from a gains file's table: ``defaults`` with the given keys replaced.
+
+    ``bandwidth`` / ``damping`` first rebuild the PID gains from the model's ``mass`` and
+    ``inertia`` (:func:`default_gains`), then every other key replaces its gain.
+
+    Raises
+    ------
+    ControllerError
+        For an unknown key (naming the known ones) or an invalid value.
+    """
+    unknown = sorted(set(values) - set(GAINS_FILE_KEYS))
+    if unknown:
+        raise ControllerError(f"unknown gains key(s) {', '.join(unknown)}; expected some of "
+                              f"{', '.join(GAINS_FILE_KEYS)}")
+    gains = defaults
+    if "bandwidth" in values or "damping" in values:
+        bw = values.get("bandwidth", DEFAULT_BANDWIDTH)
+        dmp = values.get("damping", DEFAULT_DAMPING)
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in (bw, dmp)):
+            raise ControllerError(f"bandwidth and damping must be numbers, got {bw!r}, {dmp!r}")
+        gains = default_gains(mass, inertia, bandwidth=float(bw),  # type: ignore[arg-type]
+                              damping=float(dmp), base=defaults)  # type: ignore[arg-type]
+    rest = {k: v for k, v in values.items() if k not in ("bandwidth", "damping")}
+    try:
+        return gains.replace(**rest)  # type: ignore[arg-type]
+    except TypeError as err:  # pragma: no cover - keys are checked above
+        raise ControllerError(str(err)) from None
 
 
 def check_controller(name: str) -> str:
@@ -149,6 +240,44 @@ def control_wrench(controller: str, e: np.ndarray, e_dot: np.ndarray, e_int: np.
         s = e_dot + gains.lam * e
         return ff + mass * (-gains.lam * e_dot - gains.k1 * np.clip(s / gains.eps, -1.0, 1.0))
     return ff + mass * (-gains.kb**2 * e - 2.0 * gains.kb * e_dot)
+
+
+def rigid_control_wrench(e: np.ndarray, e_dot: np.ndarray, e_int: np.ndarray,
+                         e_rot: np.ndarray, omega: np.ndarray, rot_int: np.ndarray,
+                         gains: Gains, mass: float, inertia_world: np.ndarray,
+                         gravity: np.ndarray | None = None,
+                         a_des: np.ndarray | None = None) -> np.ndarray:
+    """Wrench ``[F; tau]`` (..., 6) of the rigid-platform PID, vectorised over samples.
+
+    ``F = m (a_d - g) - Kp e - Kv e_dot - Ki int e`` and
+    ``tau = -Kr e_R - Kw omega - Kri int e_R + omega x (I_w omega)`` (the gyroscopic term of the
+    model's world-frame inertia ``I_w = R I_b R^T``), with the SO(3) error
+    ``e_R = log(R R_d^T)`` (:func:`cableid.model.rotation.orientation_error` of ``(R_d, R)``).
+    The compiled kernel (:mod:`cableid.simulation._rigid_kernel`) runs the same law; a test
+    checks that both agree. Planar platforms use the rows ``F_x, F_y, tau_z``.
+
+    Parameters
+    ----------
+    e, e_dot, e_int : ndarray, shape (..., 3)
+        Position error ``p - p_d`` [m], its rate [m/s] and integral [m s].
+    e_rot, omega, rot_int : ndarray, shape (..., 3)
+        Orientation error [rad], world-frame angular velocity [rad/s], integral of ``e_R``.
+    gains : Gains
+    mass : float
+        Model mass [kg].
+    inertia_world : ndarray, shape (..., 3, 3)
+        Model inertia in the world frame [kg m^2].
+    gravity, a_des : ndarray, shape (3,) or (..., 3), optional
+    """
+    e = np.asarray(e, dtype=float)
+    g = np.zeros(3) if gravity is None else np.asarray(gravity, dtype=float)
+    ff = mass * ((0.0 if a_des is None else np.asarray(a_des, dtype=float)) - g)
+    F = ff - gains.kp * e - gains.kv * np.asarray(e_dot) - gains.ki * np.asarray(e_int)
+    w = np.asarray(omega, dtype=float)
+    Iw = np.einsum("...ij,...j->...i", np.asarray(inertia_world, dtype=float), w)
+    tau = (-gains.kr * np.asarray(e_rot) - gains.kw * w - gains.kri * np.asarray(rot_int)
+           + np.cross(w, Iw))
+    return np.concatenate([F, tau], axis=-1)
 
 
 def _columns(anchors: np.ndarray, p: np.ndarray, lengths: np.ndarray | None
@@ -224,12 +353,18 @@ def command_tensions(anchors: np.ndarray, p: np.ndarray, wrench: np.ndarray, gai
 __all__ = [
     "ADAPTIVE",
     "CONTROLLERS",
+    "DEFAULT_BANDWIDTH",
+    "DEFAULT_DAMPING",
+    "GAINS_FILE_KEYS",
     "ControllerError",
     "Gains",
     "check_controller",
     "command_tensions",
     "control_wrench",
+    "default_gains",
+    "gains_from_mapping",
     "internal_tensions",
+    "rigid_control_wrench",
     "tau0_method",
     "thesis_ba_gain",
 ]
