@@ -140,7 +140,7 @@ def identify(
         return identify_selfcal(run, nominal, method=method, log_name=log_name,
                                 max_std=max_std, say=say)
     say("aligning streams")
-    data = align(run)
+    data = align(run, orientation=nominal.is_rigid)
     plan = plan_for(method, data, nominal)
     pose_report = run.report.streams.get("pose")
     spread = pose_report.axis_spread if pose_report is not None else None
@@ -384,6 +384,39 @@ def _latency(est: Estimate, data: AlignedData, run: Run, nominal: Robot
     return {"pose_latency": 0.0, "pose_latency_std": float("nan")}, notes
 
 
+def _model_values(calibrated: Robot, nominal: Robot, est: Estimate) -> Robot:
+    """``calibrated`` with the rigid platform's attachments, the swivel axes and the axial
+    stiffnesses ``est`` holds, each with its std (#12)."""
+    layout, theta, cov = est.layout, est.theta, est.cov
+    std = np.sqrt(np.clip(np.diag(cov), 0, None))
+    if "attachments" in layout:
+        calibrated = calibrated.with_attachments(layout.get(theta, "attachments"),
+                                                 layout.get(std, "attachments"))
+    if "pulley_axes" in layout:
+        from cableid.identification.rigid import AxisChart
+
+        chart = AxisChart(nominal.pulley_axes)
+        tilt = layout.get(theta, "pulley_axes")
+        sl = layout.slice("pulley_axes")
+        k = tilt.shape[1]
+        blocks = np.stack([cov[sl, sl][i * k:(i + 1) * k, i * k:(i + 1) * k]
+                           for i in range(layout.n)])
+        free = (nominal.pulley_radii > 0) & ~nominal.pulley_axis_given
+        axes_std = np.where(free[:, None], chart.std(tilt, blocks), 0.0)
+        given = calibrated.with_pulley_axes(chart.axes(tilt), axes_std)
+        # a given axis stays as the file wrote it (no std)
+        cables = [g if f else c for c, g, f in zip(calibrated.cables, given.cables, free,
+                                                   strict=True)]
+        calibrated = replace(calibrated, cables=tuple(cables))
+    if "compliance" in layout:
+        c, c_std = layout.get(theta, "compliance"), layout.get(std, "compliance")
+        elastic = np.isfinite(nominal.axial_stiffness)
+        safe = np.where(elastic & (c > 0), c, 1.0)
+        ea = np.where(elastic & (c > 0), 1.0 / safe, np.inf)
+        calibrated = calibrated.with_stiffness(ea, np.where(elastic, c_std / safe**2, 0.0))
+    return calibrated
+
+
 def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
             load_cells: LoadCellFriction | None, run: Run, data: AlignedData, nominal: Robot,
             log_name: str) -> IdentificationResult:
@@ -401,6 +434,7 @@ def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
         from cableid.identification.selfcal.result import spools_with
 
         calibrated = calibrated.with_spools(spools_with(calibrated, layout, theta, std))
+    calibrated = _model_values(calibrated, nominal, est)
     residuals, residual_t, rms, n_samples, noise, info = _block_summaries(est, data)
     frictions = [c.friction for c in nominal.cables]
     names, units, theta_all, cov_all = layout.names, layout.units, theta, cov

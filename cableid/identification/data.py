@@ -18,6 +18,13 @@ import numpy as np
 from cableid.errors import IdentificationError
 from cableid.identification.smoothing import SmoothedPose, smooth_pose
 from cableid.io.run import Run
+from cableid.model.rotation import (
+    orientation_matrix,
+    so3_exp,
+    so3_left_jacobian,
+    so3_log,
+    yaw_to_matrix,
+)
 
 
 def interp_columns(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray,
@@ -50,6 +57,81 @@ def window_mean(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray,
     ok = cnt > 0
     mean = (cs[hi] - cs[lo]) / np.maximum(cnt, 1)[:, None]
     return mean, ok
+
+
+@dataclass(frozen=True)
+class SmoothedOrientation:
+    """The platform orientation at the pose stamps (rigid platforms).
+
+    Attributes
+    ----------
+    rotation : ndarray, shape (N, d, d)
+        The camera's orientations (platform -> world), raw.
+    angle : ndarray, shape (N, k)
+        Smoothed rotation vector relative to ``reference`` (``k = 1``: yaw [rad], unwrapped;
+        ``k = 3``: world-frame rotation vector, ``R = exp(angle) reference``).
+    omega, omega_dot : ndarray, shape (N, k)
+        Smoothed world-frame angular velocity [rad/s] and acceleration [rad/s^2].
+    reference : ndarray, shape (d, d)
+        The run's mean orientation.
+    noise : float
+        Camera orientation noise per axis [rad] (robust, from the smoother).
+    outlier : ndarray of bool, shape (N,)
+        Orientation glitches.
+    """
+
+    rotation: np.ndarray
+    angle: np.ndarray
+    omega: np.ndarray
+    omega_dot: np.ndarray
+    reference: np.ndarray
+    noise: float
+    outlier: np.ndarray
+
+    @property
+    def smoothed(self) -> np.ndarray:
+        """Smoothed orientations (N, d, d)."""
+        if self.angle.shape[1] == 1:
+            return yaw_to_matrix(self.angle[:, 0]) @ self.reference
+        return so3_exp(self.angle) @ self.reference
+
+    def turned(self, rotation: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """``rotation`` (N, d, d) turned by the world-frame rotation ``step`` (N, k)."""
+        if step.shape[1] == 1:
+            return yaw_to_matrix(step[:, 0]) @ rotation
+        return so3_exp(step) @ rotation
+
+    @property
+    def span_deg(self) -> np.ndarray:
+        """The 2nd-98th percentile range of the rotation about each world axis [deg], (k,)."""
+        lo, hi = np.percentile(self.angle[~self.outlier] if np.any(~self.outlier)
+                               else self.angle, [2, 98], axis=0)
+        return np.degrees(hi - lo)
+
+
+def smooth_orientation(t: np.ndarray, quaternions: np.ndarray, dimension: int,
+                       *, method: str = "auto") -> SmoothedOrientation:
+    """Smoothed orientation, angular velocity and acceleration from the camera's quaternions
+    (planar robots: the yaw about the plane's normal)."""
+    q = np.asarray(quaternions, dtype=float)
+    if dimension == 2:
+        yaw = np.unwrap(np.arctan2(2.0 * (q[:, 3] * q[:, 2] + q[:, 0] * q[:, 1]),
+                                   1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)))
+        R = orientation_matrix(yaw, 2)
+        ref = np.eye(2)
+        sm = smooth_pose(t, yaw[:, None], method=method)
+        omega, omega_dot = sm.v, sm.a
+    else:
+        R = orientation_matrix(q, 3)
+        U, _, Vt = np.linalg.svd(R.mean(axis=0))
+        ref = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+        phi = so3_log(R @ ref.T)
+        sm = smooth_pose(t, phi, method=method)
+        Jl = so3_left_jacobian(sm.p)
+        omega = np.einsum("kij,kj->ki", Jl, sm.v)
+        omega_dot = np.einsum("kij,kj->ki", Jl, sm.a)
+    return SmoothedOrientation(rotation=R, angle=sm.p, omega=omega, omega_dot=omega_dot,
+                               reference=ref, noise=float(sm.noise), outlier=sm.outlier)
 
 
 @dataclass(frozen=True)
@@ -86,6 +168,8 @@ class AlignedData:
     latency : float or None
         The run's pose latency when it is known (already taken out of ``t``); None when it is
         to be estimated.
+    orientation : SmoothedOrientation or None
+        The platform orientation (a run with orientations, aligned for a rigid platform).
     """
 
     t: np.ndarray
@@ -103,6 +187,7 @@ class AlignedData:
     cable_command: np.ndarray | None
     cable_command_ok: np.ndarray
     latency: float | None = 0.0
+    orientation: SmoothedOrientation | None = None
 
     @property
     def estimates_latency(self) -> bool:
@@ -126,8 +211,9 @@ def _median_dt(t: np.ndarray) -> float:
     return float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0
 
 
-def align(run: Run, *, smoother: str = "auto") -> AlignedData:
-    """Align a run's streams on the pose stamps (see module docstring).
+def align(run: Run, *, smoother: str = "auto", orientation: bool = False) -> AlignedData:
+    """Align a run's streams on the pose stamps (see module docstring); with
+    ``orientation`` (a rigid platform) and a run that carries orientations, those too.
 
     Raises
     ------
@@ -186,7 +272,10 @@ def align(run: Run, *, smoother: str = "auto") -> AlignedData:
         command=command, ldot=ldot, force_ok=force_ok & ~sm.outlier, cable_t=run.cable_t,
         cable_tension=cable_tension, cable_velocity=run.velocity, cable_command=cable_cmd,
         cable_command_ok=cable_cmd_ok, latency=run.pose_latency,
+        orientation=smooth_orientation(t, run.orientation, run.dimension, method=smoother)
+        if orientation and run.orientation is not None else None,
     )
 
 
-__all__ = ["AlignedData", "align", "interp_columns", "window_mean"]
+__all__ = ["AlignedData", "SmoothedOrientation", "align", "interp_columns", "smooth_orientation",
+           "window_mean"]

@@ -76,6 +76,14 @@ def _groups(dimension: int) -> dict[str, Group]:
         # (the other cables' entries are held at their nominal values by the priors)
         "spool_radius": Group("spool_radius", ("spool_radius",), ("m",), scalar=True),
         "spool_buildup": Group("spool_buildup", ("spool_buildup",), ("m",), scalar=True),
+        # rigid platforms, pulleys, elastic cables (#12): platform-frame attachment points,
+        # the swivel axis as a tilt from its starting direction (d - 1 angles) and the
+        # compliance 1/EA of elastic cables (the model is linear in it)
+        "attachments": Group("attachments", tuple(f"attachment_{a}" for a in AXES[:dimension]),
+                             ("m",) * dimension),
+        "pulley_axes": Group("pulley_axes", ("pulley_tilt_u", "pulley_tilt_v")[:dimension - 1],
+                             ("rad",) * (dimension - 1)),
+        "compliance": Group("compliance", ("compliance",), ("1/N",), scalar=True),
     }
 
 

@@ -36,6 +36,7 @@ from cableid.identification.models import friction_phi
 from cableid.identification.plan import FORCE_GAIN, FitPlan
 from cableid.identification.priors import PriorBlock, nominal_values
 from cableid.identification.result import Estimate
+from cableid.identification.rigid import cable_model_block, needs_cable_model
 from cableid.identification.sensor import kinematic_block
 from cableid.model.cable_model import encoder_lengths
 from cableid.model.kinematics import length_rates, unit_vectors_and_lengths
@@ -239,7 +240,9 @@ def build_blocks(plan: FitPlan, data: AlignedData, robot: Robot) -> list[Block]:
     blocks: list[Block] = []
     kinematic = "kinematic" in plan.blocks
     latency = "latency" in layout
-    if kinematic:
+    if kinematic and needs_cable_model(robot):  # rigid platform, pulleys, elastic cables
+        blocks.append(cable_model_block(data, robot, layout))
+    elif kinematic:
         ok = data.encoder_ok
         assert data.encoder is not None  # the plan has lengths
         blocks.append(kinematic_block(data.pose[ok], data.encoder[ok], layout,

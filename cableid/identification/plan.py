@@ -45,9 +45,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
-from cableid.errors import IdentificationError, MethodError
+import numpy as np
+
+from cableid.errors import IdentificationError, MethodError, NotIdentifiableError
 from cableid.identification.layout import Layout
 from cableid.identification.priors import has_priors, sensor_groups
+from cableid.identification.rigid import needs_cable_model
 from cableid.model.robot import Robot
 
 if TYPE_CHECKING:
@@ -92,18 +95,21 @@ class Carries:
         Commanded tensions.
     latency : bool
         The pose latency is unknown (to be estimated) and the run has lengths.
+    orientation : bool
+        Platform orientations (aligned for a rigid platform).
     """
 
     lengths: bool
     tension: bool
     command: bool
     latency: bool = False
+    orientation: bool = False
 
     @classmethod
     def of(cls, data: AlignedData) -> Carries:
         """What ``data`` carries."""
         return cls(lengths=data.has_lengths, tension=data.has_tension, command=data.has_command,
-                   latency=data.estimates_latency)
+                   latency=data.estimates_latency, orientation=data.orientation is not None)
 
 
 @dataclass(frozen=True)
@@ -210,6 +216,8 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
         ``auto`` on a run with neither encoder lengths nor tensions.
     """
     check_method(method)
+    if needs_cable_model(robot) and method != "selfcal":
+        return _model_plan(method, carries, robot)
     estimator = _estimator(method, carries)
     names, d = robot.cable_names, robot.dimension
     if estimator in RECURSIVE:
@@ -245,6 +253,59 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
         friction=friction, starts=starts,
         fusion="informative" if method == "auto" and kinematic and force else "all",
         notes=(NOTE_FRICTION_KEPT,) if friction == "nominal" else ())
+
+
+def _what(robot: Robot) -> str:
+    parts = (["a rigid platform"] if robot.is_rigid else []) + (
+        ["pulleys"] if robot.has_pulleys else []) + (
+        ["elastic cables"] if robot.has_elastic_cables else [])
+    return " and ".join(parts)
+
+
+def _model_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
+    """The plan for a robot the point-mass models would get wrong (rigid platform, pulleys,
+    elastic cables): the kinematic block through the one cable model
+    (:class:`~cableid.identification.rigid.CableModelBlock`)."""
+    what = _what(robot)
+    if method in RECURSIVE:
+        raise MethodError(
+            f"method {method!r} is not available for a robot with {what}: the recursive "
+            "estimators run the point-mass models; use --method kinematic (or auto), the "
+            "offline fit through the full cable model")
+    if method in ("force", "joint", "dynamics"):
+        raise MethodError(
+            f"method {method!r} is not available for a robot with {what} yet (the force "
+            "balance is the point-mass one); use --method kinematic (or auto)")
+    if not carries.lengths:
+        raise MethodError(f"a robot with {what} is identified from encoder lengths; the run "
+                          "has none")
+    if robot.is_rigid and not carries.orientation:
+        raise NotIdentifiableError(
+            "the run carries no platform orientation (pose messages without a rotation): a "
+            "rigid platform's attachments and anchors need it; log the orientation, or "
+            "calibrate the robot as a point mass (platform = \"point\", anchors taken to the "
+            "attachment points)")
+    notes: list[str] = []
+    groups: tuple[str, ...] = ("anchors",) + (("attachments",) if robot.is_rigid else ()) + (
+        "offsets",)
+    if robot.has_pulleys and not np.all(robot.pulley_axis_given[robot.pulley_radii > 0]):
+        groups += ("pulley_axes",)
+    if robot.has_elastic_cables:
+        if carries.tension:
+            groups += ("compliance",)
+        else:
+            notes.append("elastic cables taken as unstretched: the run has no measured "
+                         "tensions")
+    if carries.tension and method == "auto":
+        notes.append(f"force balance not fused: the force model for {what} is not there yet")
+    groups += sensor_groups(robot)
+    pins = "pulley_axes" in groups or "compliance" in groups
+    blocks: tuple[str, ...] = ("kinematic",) + (("prior",) if has_priors(robot) or pins else ())
+    if carries.latency:
+        groups += ("latency",)
+    return FitPlan(method=method, estimator="kinematic", blocks=blocks,
+                   layout=Layout(robot.cable_names, robot.dimension, groups), friction="none",
+                   starts=("nominal",), fusion="all", notes=tuple(notes))
 
 
 def plan_for(method: str, data: AlignedData, robot: Robot) -> FitPlan:

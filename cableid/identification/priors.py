@@ -57,7 +57,11 @@ def nominal_values(layout: Layout, robot: Robot) -> np.ndarray:
     values: dict[str, np.ndarray | None] = {"anchors": robot.anchors,
                                             "offsets": robot.length_offsets,
                                             "friction": friction, **spool_values(robot)}
-    return layout.pack(values)
+    if "attachments" in layout:
+        values["attachments"] = robot.attachments
+    if "compliance" in layout:
+        values["compliance"] = 1.0 / robot.axial_stiffness
+    return layout.pack(values)  # pulley_axes: tilts from the starting axes, 0
 
 
 def prior_std(layout: Layout, robot: Robot) -> np.ndarray:
@@ -67,6 +71,9 @@ def prior_std(layout: Layout, robot: Robot) -> np.ndarray:
     out = []
     for g in layout.groups:
         size = layout.slice(g).stop - layout.slice(g).start
+        if g in _MODEL_PRIORS:
+            out.append(_MODEL_PRIORS[g](robot, layout).reshape(-1))
+            continue
         if g not in _PRIOR_KEY:
             out.append(np.full(size, np.inf))
             continue
@@ -78,6 +85,29 @@ def prior_std(layout: Layout, robot: Robot) -> np.ndarray:
                     std[i] = 0.0
         out.append(std.reshape(-1))
     return np.concatenate(out) if out else np.zeros(0)
+
+
+def _compliance_prior(robot: Robot, layout: Layout) -> np.ndarray:
+    """Prior std of ``1/EA`` [1/N] (n,): from the ``axial_stiffness`` prior (``std / EA^2``),
+    inf without one, 0 (held) for rigid cables."""
+    ea = robot.axial_stiffness
+    std = robot.prior_std("axial_stiffness") / np.where(np.isfinite(ea), ea, 1.0) ** 2
+    return np.where(np.isfinite(ea), std, 0.0)
+
+
+def _tilt_prior(robot: Robot, layout: Layout) -> np.ndarray:
+    """Prior std of the swivel-axis tilts [rad] (n, d-1): the ``pulley_axis`` prior, 0 (held)
+    for axes the file gives and cables without a pulley."""
+    free = (robot.pulley_radii > 0) & ~robot.pulley_axis_given
+    std = np.where(free, robot.prior_std("pulley_axis"), 0.0)
+    return np.repeat(std[:, None], layout.dimension - 1, axis=1)
+
+
+_MODEL_PRIORS = {
+    "attachments": lambda robot, layout: robot.prior_std("attachment"),
+    "compliance": _compliance_prior,
+    "pulley_axes": _tilt_prior,
+}
 
 
 def robot_at(robot: Robot, layout: Layout, theta: np.ndarray) -> Robot:
@@ -99,9 +129,11 @@ def robot_at(robot: Robot, layout: Layout, theta: np.ndarray) -> Robot:
 
 
 def has_priors(robot: Robot) -> bool:
-    """True when the nominal file gives any prior (a finite or zero prior std) on the anchors
-    or offsets, or asks to identify spool parameters."""
-    finite = [np.isfinite(robot.prior_std(k)).any() for k in ("anchor", "length_offset")]
+    """True when the nominal file gives any prior (a finite or zero prior std) on the anchors,
+    offsets, attachments, stiffnesses or pulley axes, or asks to identify spool parameters."""
+    finite = [np.isfinite(robot.prior_std(k)).any()
+              for k in ("anchor", "length_offset", "attachment", "axial_stiffness",
+                        "pulley_axis")]
     return any(finite) or bool(sensor_groups(robot))
 
 

@@ -211,6 +211,12 @@ def nominal_theta(robot: Robot, names: tuple[str, ...]) -> np.ndarray:
             out[k] = c.anchor[axes[key[-1]]]
         elif key == "length_offset":
             out[k] = c.length_offset
+        elif key.startswith("attachment_") and c.attachment is not None:
+            out[k] = c.attachment[axes[key[-1]]]
+        elif key == "compliance":
+            out[k] = 0.0 if c.axial_stiffness is None else 1.0 / c.axial_stiffness
+        elif key.startswith("pulley_tilt_"):
+            out[k] = 0.0
         elif key.startswith("spool_") and c.spool is not None:
             out[k] = getattr(c.spool, key.removeprefix("spool_"))
         elif c.friction is not None and hasattr(c.friction, key):

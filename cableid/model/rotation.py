@@ -181,6 +181,23 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     return rotvec_from_quat(matrix_to_quat(R))
 
 
+def so3_left_jacobian(omega: np.ndarray) -> np.ndarray:
+    """Left Jacobian ``J_l`` of SO(3) at rotation vectors ``omega``, (..., 3) -> (..., 3, 3).
+
+    ``exp(omega + d) = exp(J_l(omega) d) exp(omega)`` to first order, so a rotation
+    ``R(t) = exp(phi(t)) R_0`` turns at the world-frame angular velocity
+    ``J_l(phi) phi_dot``: ``J_l = I + (1 - cos t)/t^2 [omega]x + (t - sin t)/t^3 [omega]x^2``.
+    """
+    omega = np.asarray(omega, dtype=float)
+    theta = np.linalg.norm(omega, axis=-1)[..., None, None]
+    small = theta < _SMALL_ANGLE
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    b = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (safe - np.sin(safe)) / safe**3)
+    K = skew(omega)
+    return np.eye(3) + a * K + b * (K @ K)
+
+
 def orientation_error(R: np.ndarray, R_target: np.ndarray) -> np.ndarray:
     """World-frame rotation vector that turns ``R`` into ``R_target``: ``log(R_target R^T)``.
 
@@ -273,6 +290,7 @@ __all__ = [
     "rotvec_from_quat",
     "skew",
     "so3_exp",
+    "so3_left_jacobian",
     "so3_log",
     "wrap_angle",
     "yaw_to_matrix",

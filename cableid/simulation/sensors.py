@@ -60,6 +60,9 @@ class SensorNoise:
         Noise on the controller's position [m] and velocity [m/s] feedback (closed loop only).
     feedback_tension : float
         Noise on the tensions the online anchor estimator sees [N] (closed loop only).
+    orientation : float
+        Camera orientation noise per axis [rad] (a small world-frame rotation; rigid
+        platforms only, default 1 mrad = 0.057 deg).
     """
 
     pose: float = 1e-3
@@ -77,6 +80,7 @@ class SensorNoise:
     feedback_position: float = 0.0
     feedback_velocity: float = 0.0
     feedback_tension: float = 0.0
+    orientation: float = 1e-3
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -101,7 +105,7 @@ class SensorNoise:
     def ideal(cls) -> SensorNoise:
         """Exact samples on a regular grid: no noise, glitches, jitter, latency or dropouts."""
         return cls(pose=0.0, length=0.0, velocity=0.0, tension=0.0, outlier_fraction=0.0,
-                   outlier_size=0.0, jitter=0.0)
+                   outlier_size=0.0, jitter=0.0, orientation=0.0)
 
     @classmethod
     def clean(cls) -> SensorNoise:

@@ -21,9 +21,17 @@ import numpy as np
 
 from cableid.errors import InfeasibleTensionError, SimulationInputError
 from cableid.io.run import Run
+from cableid.model.cable_model import cable_geometry, length_to_encoder
 from cableid.model.friction import stribeck_force
 from cableid.model.kinematics import cable_lengths, length_rates, structure_matrix
 from cableid.model.robot import Robot
+from cableid.model.rotation import (
+    matrix_to_quat,
+    so3_exp,
+    so3_left_jacobian,
+    yaw_to_matrix,
+    yaw_to_quat,
+)
 from cableid.simulation.sensors import T0_NS, SensorNoise, add_outliers, kept, stamps
 from cableid.simulation.trajectories import Trajectory, TrajectoryFn, as_trajectory
 
@@ -83,6 +91,18 @@ def realising_tensions(robot: Robot, p: np.ndarray, p_ddot: np.ndarray) -> np.nd
     """
     A = structure_matrix(robot.anchors, p)  # (N, d, n)
     w = robot.mass * (p_ddot - robot.gravity)  # (N, d)
+    return wrench_tensions(robot, A, w, p)
+
+
+def wrench_tensions(robot: Robot, A: np.ndarray, w: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Tensions [N] (N, n) with ``A tau = w`` (``A`` (N, m, n) the structure or wrench
+    matrix, ``w`` (N, m) the wrench), closest to mid-range (see :func:`realising_tensions`).
+
+    Raises
+    ------
+    InfeasibleTensionError
+        If a sample needs a tension outside ``[tension_min, tension_max]``.
+    """
     tmin, tmax = robot.tension_min, robot.tension_max
     tmax_f = np.where(np.isfinite(tmax), tmax, 10 * np.maximum(tmin, 1.0) + 10 * np.abs(w).max())
     t_mid = 0.5 * (tmin + tmax_f)
@@ -236,8 +256,153 @@ def synthetic_run(
     )
 
 
+# -- rigid platforms, pulleys, elastic cables (#12) ------------------------------------------
+ROTATION_FREQUENCIES = (0.061, 0.097, 0.143)
+"""[Hz] Base frequencies of the orientation motion of :func:`synthetic_rigid_run` (one per
+rotation axis; each axis is the sum of this and a 1.7x faster sine)."""
+
+
+def orientation_states(t: np.ndarray, dimension: int, amplitude_deg: float | np.ndarray,
+                       seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A smooth orientation motion: rotations (N, d, d), world-frame angular velocity and
+    acceleration (N, k) (``k = 1`` planar yaw, 3 spatial).
+
+    Each rotation-vector (or yaw) component is ``A (0.6 sin(2 pi f t + a) + 0.4 sin(2 pi 1.7 f
+    t + b))``, so it stays within ``+-A`` (``amplitude_deg``, per axis or one for all) and
+    visits it; phases from ``seed``.
+    """
+    k = 1 if dimension == 2 else 3
+    amp = np.radians(np.broadcast_to(np.asarray(amplitude_deg, dtype=float), (k,)))
+    rng = np.random.default_rng(seed + 7919)
+    ph = rng.uniform(0, 2 * np.pi, (2, k))
+    f = np.array(ROTATION_FREQUENCIES[:k]) if k == 3 else np.array(ROTATION_FREQUENCIES[:1])
+    t = np.asarray(t, dtype=float)[:, None]
+    w1, w2 = 2 * np.pi * f, 2 * np.pi * 1.7 * f
+    phi = amp * (0.6 * np.sin(w1 * t + ph[0]) + 0.4 * np.sin(w2 * t + ph[1]))
+    dphi = amp * (0.6 * w1 * np.cos(w1 * t + ph[0]) + 0.4 * w2 * np.cos(w2 * t + ph[1]))
+    ddphi = -amp * (0.6 * w1**2 * np.sin(w1 * t + ph[0]) + 0.4 * w2**2 * np.sin(w2 * t + ph[1]))
+    if k == 1:
+        return yaw_to_matrix(phi[:, 0]), dphi, ddphi
+    Jl = so3_left_jacobian(phi)
+    omega = np.einsum("kij,kj->ki", Jl, dphi)
+    # d/dt (J_l phi_dot) by a central difference of J_l along the motion
+    h = 1e-4
+    dJ = (so3_left_jacobian(phi + h * dphi) - so3_left_jacobian(phi - h * dphi)) / (2 * h)
+    omega_dot = np.einsum("kij,kj->ki", Jl, ddphi) + np.einsum("kij,kj->ki", dJ, dphi)
+    return so3_exp(phi), omega, omega_dot
+
+
+def platform_wrench(robot: Robot, R: np.ndarray, p_ddot: np.ndarray, omega: np.ndarray,
+                    omega_dot: np.ndarray) -> np.ndarray:
+    """The wrench the cables must exert (N, dof) (Newton-Euler about the centre of mass):
+    ``m (p_ddot - g)`` and ``I_w omega_dot + omega x I_w omega`` with ``I_w = R I R^T``."""
+    force = robot.mass * (p_ddot - robot.gravity)
+    if not robot.is_rigid:
+        return force
+    inertia = robot.inertia_matrix
+    if robot.dimension == 2:
+        return np.concatenate([force, inertia[0, 0] * omega_dot], axis=1)
+    Iw = np.einsum("kij,jl,kml->kim", R, inertia, R)
+    Iw_w = np.einsum("kij,kj->ki", Iw, omega)
+    moment = np.einsum("kij,kj->ki", Iw, omega_dot) + np.cross(omega, Iw_w)
+    return np.concatenate([force, moment], axis=1)
+
+
+def synthetic_rigid_run(
+    truth: Robot,
+    *,
+    trajectory: str | TrajectoryFn | Trajectory = "multisine",
+    duration: float = 60.0,
+    rotation_deg: float | np.ndarray = 20.0,
+    pose_rate: float | None = None,
+    cable_rate: float | None = None,
+    noise: SensorNoise | None = None,
+    tension: bool = True,
+    radius: float | None = None,
+    accel: float = 0.5,
+    seed: int = 0,
+) -> Run:
+    """An open-loop logging run of any robot through the one cable model, with known truth.
+
+    The platform follows ``trajectory`` (positions) and, for a rigid platform, a smooth
+    orientation motion within ``+-rotation_deg`` about every axis (:func:`orientation_states`;
+    planar: the yaw); the cables' tensions realise the Newton-Euler wrench closest to
+    mid-range (:func:`wrench_tensions`); encoder readings are the exact geometric lengths of
+    :func:`cableid.model.cable_model.cable_geometry` (pulleys, attachments) turned into
+    encoder units by :func:`~cableid.model.cable_model.length_to_encoder` (offsets, stretch
+    under the true tension, spools). The sensors are :class:`SensorNoise`'s (position and
+    orientation noise, glitches, jitter, latency, dropouts); the run carries orientations as
+    quaternions. No command stream, no friction.
+
+    Raises
+    ------
+    InfeasibleTensionError
+        If the motion needs tensions outside the bounds.
+    SimulationInputError
+        On a non-positive duration or rate, or an unknown trajectory.
+    """
+    if isinstance(duration, bool) or not isinstance(duration, int | float) \
+            or not math.isfinite(duration) or duration <= 0:
+        raise SimulationInputError(f"duration must be a positive number of seconds, got "
+                                   f"{duration!r}")
+    noise = SensorNoise() if noise is None else noise
+    pose_rate = noise.pose_rate if pose_rate is None else _rate(pose_rate, "pose_rate")
+    cable_rate = noise.cable_rate if cable_rate is None else _rate(cable_rate, "cable_rate")
+    ref = as_trajectory(trajectory, truth, duration=duration, radius=radius, accel=accel,
+                        seed=seed)
+    rng = np.random.default_rng(seed)
+    d = truth.dimension
+
+    def states(t: np.ndarray, latency: float):
+        tt = t if latency == 0 else np.maximum(t - latency, 0.0)
+        p, _, a = ref.evaluate(tt, d)
+        R, w, wd = orientation_states(tt, d, rotation_deg if truth.is_rigid else 0.0, seed)
+        return p, a, R, w, wd
+
+    tp = stamps(pose_rate, duration, noise.jitter, rng)
+    p_true, _, R_true, _, _ = states(tp, noise.pose_latency)
+    pose = add_outliers(p_true, p_true + noise.pose * rng.standard_normal(p_true.shape),
+                        noise, rng)
+    orientation = None
+    if truth.is_rigid:
+        k = truth.n_rotations
+        turn = noise.orientation * rng.standard_normal((tp.size, k))
+        if d == 2:
+            yaw = np.arctan2(R_true[:, 1, 0], R_true[:, 0, 0]) + turn[:, 0]
+            orientation = yaw_to_quat(yaw)
+        else:
+            orientation = matrix_to_quat(so3_exp(turn) @ R_true)
+
+    tc = stamps(cable_rate, duration, noise.jitter, rng)
+    pc, ac, Rc, wc, wdc = states(tc, noise.cable_latency)
+    geo = cable_geometry(truth, pc, Rc if truth.is_rigid else None)
+    tau = wrench_tensions(truth, geo.wrench_matrix, platform_wrench(truth, Rc, ac, wc, wdc), pc)
+    position = length_to_encoder(truth, geo.lengths, tau)
+    dpos = length_to_encoder(truth, geo.lengths + 1e-6, tau) - position  # units per um
+    position = position + noise.length * 1e6 * dpos * rng.standard_normal(position.shape)
+    meas = tau + noise.tension * rng.standard_normal(tau.shape) if tension else None
+
+    if noise.dropout > 0:
+        kp = kept(rng, tp.size, noise.dropout)
+        kc = kept(rng, tc.size, noise.dropout)
+        tp, pose = tp[kp], pose[kp]
+        orientation = None if orientation is None else orientation[kp]
+        tc, position = tc[kc], position[kc]
+        meas = None if meas is None else meas[kc]
+    shift = float(min(tp[0], tc[0]))
+    return Run(
+        t0_ns=T0_NS + int(round(shift * 1e9)), cable_names=truth.cable_names, dimension=d,
+        pose_t=tp - shift, pose=pose, cable_t=tc - shift, length=position, tension=meas,
+        orientation=orientation,
+    )
+
+
 __all__ = [
+    "orientation_states",
+    "platform_wrench",
     "realising_tensions",
+    "synthetic_rigid_run",
+    "wrench_tensions",
     "synthetic_run",
     "trajectory_states",
 ]

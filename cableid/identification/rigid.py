@@ -1,0 +1,370 @@
+"""The kinematic block through the one cable model: rigid platforms, pulleys, elastic cables.
+
+:class:`CableModelBlock` is the pose-based kinematic residual of any robot the model layer
+describes (:mod:`cableid.model.cable_model`), used wherever the point-mass block
+(:class:`~cableid.identification.blocks.KinematicBlock`) would be wrong — a rigid platform
+(planar ``x, y, yaw`` or spatial 6-DOF), cables over pulleys, elastic cables:
+
+``r_ki = l_i(a_i, b_i, pulley_i; p_k, R_k) - (e_ki + o_i) (1 + c_i T_ki)``
+
+with the camera pose ``(p_k, R_k)``, the encoder length ``e`` (through the spools where there
+are), the compliance ``c_i = 1 / EA_i`` and the measured tension ``T`` (window means at the pose
+stamps). Parameters (groups of :mod:`~cableid.identification.layout`): ``anchors`` (the pulley
+positions for cables over pulleys), ``attachments`` (platform frame), ``offsets``,
+``pulley_axes`` (the tilt of a swivel axis the file does not give, ``d - 1`` angles from its
+starting direction), ``compliance`` (cables with an ``axial_stiffness``, a run with tensions),
+the spool groups and ``latency``. The Jacobian is analytic, from the cable model's
+derivatives: ``dl/da = u``, ``dl/db = -R^T u``, ``dl/de_axis`` (the pulley's), ``dl/d(p, theta)
+= -W^T``.
+
+**Noise** (errors in variables, as the point-mass block): per sample the residual's covariance
+is ``sigma_p^2 J_p J_p^T + sigma_r^2 J_r J_r^T + sigma_e^2 I`` with ``J = -W^T = [J_p, J_r]``
+the length Jacobian by position and world-frame rotation: camera position and orientation
+noise along the directions they move the lengths, encoder noise in every cable. The three are
+re-estimated from the residuals (the per-sample least-squares pose correction gives
+``sigma_p`` and ``sigma_r``, the part it cannot explain ``sigma_e``, medians for robustness).
+
+**Pose latency**: the platform is moved to the encoders' time with the smoothed motion,
+``p + tau v + tau^2 a / 2`` and ``R -> exp(tau omega + tau^2 omega_dot / 2) R``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import stats
+
+from cableid.identification.blocks import REJECT_TAIL, KinematicBlock, score_inflation
+from cableid.identification.data import AlignedData
+from cableid.identification.layout import Layout
+from cableid.identification.models import autocorrelation_time, whitening
+from cableid.identification.priors import robot_at
+from cableid.model.cable_model import (
+    CableGeometry,
+    EncoderDerivatives,
+    cable_geometry,
+    encoder_lengths,
+    encoder_to_length_derivatives,
+)
+from cableid.model.robot import Robot
+from cableid.model.rotation import so3_exp, yaw_to_matrix
+
+
+def needs_cable_model(robot: Robot) -> bool:
+    """True when the point-mass kinematic block would be wrong for ``robot``: a rigid
+    platform, a pulley or an elastic cable."""
+    return robot.is_rigid or robot.has_pulleys or robot.has_elastic_cables
+
+
+def frozen_base(robot: Robot) -> Robot:
+    """``robot`` as the block's base: pulley axes frozen (the guess of an absent axis depends
+    on the anchors, which the fit moves) and no elasticity (the block stretches itself)."""
+    base = robot.without_elasticity()
+    if base.has_pulleys:
+        base = base.with_pulley_axes(robot.pulley_axes)
+    return base
+
+
+def nominal_compliance(robot: Robot) -> np.ndarray:
+    """``1 / EA`` [1/N] per cable (0 for rigid cables)."""
+    return 1.0 / robot.axial_stiffness
+
+
+class AxisChart:
+    """Swivel axes as tilts from their starting directions ``e0`` (n, d): ``e = (e0 + T t) /
+    |e0 + T t|`` with ``T`` (n, d, d - 1) an orthonormal basis perpendicular to ``e0``."""
+
+    def __init__(self, axes0: np.ndarray) -> None:
+        e0 = np.array(axes0, dtype=float)
+        e0[~np.all(np.isfinite(e0), axis=1)] = np.eye(e0.shape[1])[0]
+        e0 /= np.linalg.norm(e0, axis=1, keepdims=True)
+        self.e0 = e0
+        if e0.shape[1] == 2:
+            self.T = np.stack([-e0[:, 1], e0[:, 0]], axis=1)[:, :, None]
+        else:
+            helper = np.where(np.abs(e0[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+            t1 = np.cross(e0, helper)
+            t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+            t2 = np.cross(e0, t1)
+            self.T = np.stack([t1, t2], axis=2)
+
+    def axes(self, tilt: np.ndarray) -> np.ndarray:
+        """Unit axes (n, d) at tilts (n, d - 1) [rad]."""
+        v = self.e0 + np.einsum("ndk,nk->nd", self.T, tilt)
+        return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+    def d_tilt(self, tilt: np.ndarray) -> np.ndarray:
+        """``de/dt`` (n, d, d - 1)."""
+        v = self.e0 + np.einsum("ndk,nk->nd", self.T, tilt)
+        norm = np.linalg.norm(v, axis=1)
+        e = v / norm[:, None]
+        proj = np.eye(v.shape[1])[None] - e[:, :, None] * e[:, None, :]
+        return np.einsum("nde,nek->ndk", proj, self.T) / norm[:, None, None]
+
+    def std(self, tilt: np.ndarray, cov: np.ndarray) -> np.ndarray:
+        """Std of the axis components (n, d) from the tilts' covariances (n, d-1, d-1)."""
+        D = self.d_tilt(tilt)
+        C = np.einsum("ndk,nkl,nel->nde", D, cov, D)
+        return np.sqrt(np.clip(np.diagonal(C, axis1=1, axis2=2), 0, None))
+
+
+def model_robot(base: Robot, layout: Layout, theta: np.ndarray, chart: AxisChart) -> Robot:
+    """``base`` with ``theta``'s anchors, offsets, spools, attachments and pulley axes (the
+    groups ``layout`` holds)."""
+    rob = robot_at(base, layout, theta)
+    if "attachments" in layout:
+        rob = rob.with_attachments(layout.get(theta, "attachments"))
+    if "pulley_axes" in layout:
+        rob = rob.with_pulley_axes(chart.axes(layout.get(theta, "pulley_axes")))
+    return rob
+
+
+def _spread(W: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """Whitened per-cable parameter columns: ``W (N, n, n)`` times the block-diagonal
+    derivative ``D (N, n, m)`` (cable i's m parameters move only residual i) -> (N, n, n*m)."""
+    N, n, m = D.shape
+    return (W[:, :, :, None] * D[:, None, :, :]).reshape(N, n, n * m)
+
+
+def pose_noise(r: np.ndarray, J: np.ndarray, d: int,
+               fallback: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Robust camera position [m], orientation [rad] and encoder [m] noise from residuals.
+
+    ``r = J dx + de`` per sample with ``J`` (N, n, dof) the length Jacobian: the least-squares
+    ``dx`` gives the pose noise (``|dp|^2 ~ sigma_p^2 chi2(d)``, ``|dtheta|^2 ~ sigma_r^2
+    chi2(dof - d)``), the part orthogonal to ``J`` the encoder noise (``chi2(n - dof)``). With
+    ``n <= dof`` the encoder noise cannot be told apart: ``fallback``'s is kept (and with
+    ``n < dof`` the pose noises keep their ratio, scaled to the residuals).
+    """
+    _, n, dof = J.shape
+    sp0, sr0, se0 = fallback
+    if n < dof:
+        cov = sp0**2 * np.einsum("kid,kjd->kij", J[..., :d], J[..., :d]) + sr0**2 * np.einsum(
+            "kid,kjd->kij", J[..., d:], J[..., d:]) + se0**2 * np.eye(n)
+        w = np.einsum("kij,kj->ki", whitening(cov), r)
+        scale = np.sqrt(np.median(np.sum(w * w, axis=1)) / stats.chi2.median(n))
+        return sp0 * scale, sr0 * scale, se0
+    JtJ = np.einsum("kid,kie->kde", J, J)
+    dx = np.linalg.solve(JtJ, np.einsum("kid,ki->kd", J, r)[..., None])[..., 0]
+    perp = r - np.einsum("kid,kd->ki", J, dx)
+    sp2 = np.median(np.sum(dx[:, :d] ** 2, axis=1)) / stats.chi2.median(d)
+    sr2 = (np.median(np.sum(dx[:, d:] ** 2, axis=1)) / stats.chi2.median(dof - d)
+           if dof > d else 0.0)
+    se = (float(np.sqrt(max(np.median(np.sum(perp**2, axis=1)) / stats.chi2.median(n - dof),
+                            1e-18))) if n > dof else se0)
+    return float(np.sqrt(max(sp2, 1e-18))), float(np.sqrt(max(sr2, 1e-18))), se
+
+
+class CableModelBlock(KinematicBlock):
+    """Whitened kinematic residuals through the one cable model (see the module docstring).
+
+    Parameters
+    ----------
+    p : ndarray, shape (N, d)
+        Camera positions [m].
+    position : ndarray, shape (N, n)
+        Cable-state positions (m, or rad / counts for cables with a spool).
+    layout : Layout
+    sigma_p, sigma_e : float
+        Initial camera position and encoder noise [m].
+    robot : Robot
+        The nominal robot (the values ``theta`` does not hold).
+    t : ndarray, optional
+    motion : (ndarray, ndarray), optional
+        Smoothed velocity and acceleration (N, d) (pose latency, residual lag).
+    rotation : ndarray, shape (N, d, d), optional
+        Camera orientations (a rigid platform; required for one).
+    angular : (ndarray, ndarray), optional
+        Smoothed world-frame angular velocity and acceleration (N, k).
+    sigma_r : float
+        Initial camera orientation noise [rad].
+    tension : ndarray, shape (N, n), optional
+        Measured tensions at the samples [N] (elastic cables stretch by ``1 + c T``).
+    """
+
+    def __init__(self, p: np.ndarray, position: np.ndarray, layout: Layout, sigma_p: float,
+                 sigma_e: float, robot: Robot, *, t: np.ndarray | None = None,
+                 name: str = "kinematic",
+                 motion: tuple[np.ndarray, np.ndarray] | None = None,
+                 rotation: np.ndarray | None = None,
+                 angular: tuple[np.ndarray, np.ndarray] | None = None,
+                 sigma_r: float = 1e-3, tension: np.ndarray | None = None) -> None:
+        base = frozen_base(robot)
+        super().__init__(p, encoder_lengths(base, position), layout, sigma_p, sigma_e, t=t,
+                         name=name, motion=motion)
+        self.base = base
+        self.position = position
+        self.rigid = robot.is_rigid
+        self.R0 = rotation if robot.is_rigid else None
+        self.angular = angular if robot.is_rigid else None
+        self.sigma_r = sigma_r
+        self.tension_at = tension if robot.has_elastic_cables else None
+        self.c0 = nominal_compliance(robot)
+        self.chart = AxisChart(base.pulley_axes)
+        self._pose_cache: tuple[float, np.ndarray, np.ndarray | None] | None = None
+
+    # -- the model ---------------------------------------------------------------------------
+    def pose(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Platform positions (N, d) and orientations (N, d, d) at the encoders' time."""
+        if self.motion is None:
+            return self.p0, self.R0
+        tau = float(self.layout.get(theta, "latency")[0])
+        if self._pose_cache is None or self._pose_cache[0] != tau:
+            v, acc = self.motion
+            p = self.p0 + tau * v + 0.5 * tau * tau * acc
+            R = self.R0
+            if R is not None and self.angular is not None:
+                w, wd = self.angular
+                step = tau * w + 0.5 * tau * tau * wd
+                R = (np.einsum("kij,kjl->kil", _turn(step), R))
+            self._pose_cache = (tau, p, R)
+        return self._pose_cache[1], self._pose_cache[2]
+
+    def positions(self, theta: np.ndarray) -> np.ndarray:
+        return self.pose(theta)[0]
+
+    def _robot(self, theta: np.ndarray) -> Robot:
+        return model_robot(self.base, self.layout, theta, self.chart)
+
+    def _compliance(self, theta: np.ndarray) -> np.ndarray:
+        return np.asarray(self.layout.get(theta, "compliance", self.c0))
+
+    def geometry(self, theta: np.ndarray, keep: np.ndarray) -> CableGeometry:
+        p, R = self.pose(theta)
+        return cable_geometry(self._robot(theta), p[keep], None if R is None else R[keep])
+
+    def _encoder(self, theta: np.ndarray, keep: np.ndarray
+                 ) -> tuple[EncoderDerivatives, np.ndarray, np.ndarray]:
+        """Encoder derivatives (unstretched), the stretch ``1 + c T`` and ``T`` (N_kept, n)."""
+        ed = encoder_to_length_derivatives(self._robot(theta), self.position[keep])
+        if self.tension_at is None:
+            T = np.zeros_like(ed.unstretched)
+            return ed, np.ones_like(T), T
+        T = self.tension_at[keep]
+        return ed, 1.0 + self._compliance(theta) * T, T
+
+    def _raw(self, theta: np.ndarray, keep: np.ndarray
+             ) -> tuple[np.ndarray, CableGeometry, EncoderDerivatives, np.ndarray, np.ndarray]:
+        geo = self.geometry(theta, keep)
+        ed, s, T = self._encoder(theta, keep)
+        return geo.lengths - ed.unstretched * s, geo, ed, s, T
+
+    def raw(self, theta: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+        """Unwhitened residuals [m] (N_kept, n)."""
+        return self._raw(theta, self.keep if keep is None else keep)[0]
+
+    def _covariance(self, J: np.ndarray) -> np.ndarray:
+        d = self.layout.dimension
+        Jp, Jr = J[..., :d], J[..., d:]
+        cov = self.sigma_p**2 * np.einsum("kid,kjd->kij", Jp, Jp)
+        if Jr.shape[-1]:
+            cov += self.sigma_r**2 * np.einsum("kid,kjd->kij", Jr, Jr)
+        return cov + self.sigma_e**2 * np.eye(J.shape[1])
+
+    def set_whitening(self, theta: np.ndarray) -> None:
+        geo = self.geometry(theta, self.keep)
+        self.W = whitening(self._covariance(geo.length_jacobian))
+
+    def _twist(self, theta: np.ndarray, keep: np.ndarray) -> np.ndarray:
+        """The platform's twist (N_kept, dof) at the encoders' time (for d r / d tau)."""
+        assert self.smooth_motion is not None
+        tau = float(self.layout.get(theta, "latency")[0]) if "latency" in self.layout else 0.0
+        v, acc = self.smooth_motion
+        parts = [v[keep] + tau * acc[keep]]
+        if self.rigid:
+            if self.angular is None:
+                parts.append(np.zeros((int(keep.sum()), self.base.n_rotations)))
+            else:
+                w, wd = self.angular
+                parts.append(w[keep] + tau * wd[keep])
+        return np.concatenate(parts, axis=1)
+
+    def latency_column(self, theta: np.ndarray) -> np.ndarray:
+        """Whitened ``dr/dtau = J (v, omega)`` (N_kept * n,)."""
+        geo = self.geometry(theta, self.keep)
+        dr = np.einsum("kid,kd->ki", geo.length_jacobian, self._twist(theta, self.keep))
+        return (np.einsum("kij,kj->ki", self.W, dr) / np.sqrt(self.tau)).ravel()
+
+    def jacobian(self, theta: np.ndarray) -> np.ndarray:
+        lay, W, keep = self.layout, self.W, self.keep
+        _, geo, ed, s, T = self._raw(theta, keep)
+        N, n = geo.lengths.shape
+        J = np.zeros((N, n, lay.size))
+        J[:, :, lay.slice("anchors")] = _spread(W, geo.d_anchor)
+        if "attachments" in lay:
+            J[:, :, lay.slice("attachments")] = _spread(W, geo.d_attachment)
+        if "offsets" in lay:
+            J[:, :, lay.slice("offsets")] = -W * s[:, None, :]
+        if "compliance" in lay:
+            J[:, :, lay.slice("compliance")] = -W * (ed.unstretched * T)[:, None, :]
+        if "pulley_axes" in lay:
+            dt = self.chart.d_tilt(lay.get(theta, "pulley_axes"))  # (n, d, d-1)
+            D = np.einsum("kid,idm->kim", geo.d_pulley_axis, dt)
+            J[:, :, lay.slice("pulley_axes")] = _spread(W, D)
+        for g, deriv in (("spool_radius", ed.spool_radius), ("spool_buildup", ed.spool_buildup)):
+            if g in lay:
+                J[:, :, lay.slice(g)] = -W * (deriv * s)[:, None, :]
+        if self.motion is not None:
+            dr = np.einsum("kid,kd->ki", geo.length_jacobian, self._twist(theta, keep))
+            J[:, :, lay.slice("latency")] = np.einsum("kij,kj->ki", W, dr)[:, :, None]
+        return (J / np.sqrt(self.tau)).reshape(-1, lay.size)
+
+    def refine(self, theta: np.ndarray) -> None:
+        """Re-estimate the noise (position, orientation, encoder), reject outliers, set the
+        autocorrelation time."""
+        everything = np.ones(self.p.shape[0], dtype=bool)
+        r, geo, *_ = self._raw(theta, everything)
+        J = geo.length_jacobian
+        self.sigma_p, self.sigma_r, self.sigma_e = pose_noise(
+            r[self.keep], J[self.keep], self.layout.dimension,
+            (self.sigma_p, self.sigma_r, self.sigma_e))
+        self.sigma_p, self.sigma_r = max(self.sigma_p, 1e-7), max(self.sigma_r, 1e-7)
+        self.sigma_e = max(self.sigma_e, 1e-8)
+        W = whitening(self._covariance(J))
+        w = np.einsum("kij,kj->ki", W, r)
+        chi2 = np.sum(w * w, axis=1)
+        self.keep = chi2 < stats.chi2.isf(REJECT_TAIL, self.layout.n)
+        self.W = W[self.keep]
+        self.tau = 1.0
+        self.tau = max(autocorrelation_time(w[self.keep]),
+                       score_inflation(self.jacobian(theta), self.residual(theta), self.n_used))
+
+
+def cable_model_block(data: AlignedData, robot: Robot, layout: Layout) -> CableModelBlock:
+    """The :class:`CableModelBlock` of an aligned run: samples with encoder lengths (and, for
+    elastic cables with tensions, the load cells' window means)."""
+    assert data.encoder is not None  # the plan has lengths
+    ok = data.encoder_ok.copy()
+    tension = None
+    if robot.has_elastic_cables and data.tension is not None:
+        ok &= data.force_ok | data.smooth.outlier  # windows filled (glitches: rejected later)
+        tension = data.tension[ok]
+    ori = data.orientation
+    rotation = angular = None
+    sigma_r = 1e-3
+    if robot.is_rigid:
+        assert ori is not None  # the plan checked it
+        rotation = ori.rotation[ok]
+        angular = (ori.omega[ok], ori.omega_dot[ok])
+        sigma_r = max(ori.noise, 1e-6)
+    return CableModelBlock(data.pose[ok], data.encoder[ok], layout, data.smooth.noise,
+                           data.smooth.noise, robot, t=data.t[ok],
+                           motion=(data.smooth.v[ok], data.smooth.a[ok]), rotation=rotation,
+                           angular=angular, sigma_r=sigma_r, tension=tension)
+
+
+def _turn(step: np.ndarray) -> np.ndarray:
+    """Rotation matrices of world-frame rotation steps (N, k): yaw (k = 1) or rotation
+    vectors (k = 3)."""
+    return yaw_to_matrix(step[:, 0]) if step.shape[1] == 1 else so3_exp(step)
+
+
+__all__ = [
+    "AxisChart",
+    "CableModelBlock",
+    "cable_model_block",
+    "frozen_base",
+    "model_robot",
+    "needs_cable_model",
+    "nominal_compliance",
+    "pose_noise",
+]

@@ -1,0 +1,182 @@
+"""Identification of rigid platforms, pulleys and elastic cables (#12): the kinematic block
+through the one cable model, its Jacobian, the plans, and calibration from simulated runs with
+known truth."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cableid.errors import MethodError, NotIdentifiableError
+from cableid.identification import identify
+from cableid.identification.layout import Layout
+from cableid.identification.priors import nominal_values, prior_std
+from cableid.identification.rigid import AxisChart, CableModelBlock
+from cableid.io.robotfile import load_robot
+from cableid.model.rotation import so3_exp, so3_left_jacobian
+from cableid.simulation.sensors import SensorNoise
+from cableid.simulation.synthetic import orientation_states, synthetic_rigid_run
+
+ROBOTS = Path(__file__).resolve().parents[1] / "data" / "robots"
+NOISE = SensorNoise(pose=3e-4, orientation=np.radians(0.05), length=2e-5, tension=0.5)
+
+
+def robot(name: str):
+    return load_robot(ROBOTS / f"{name}.toml")
+
+
+def _fd_jacobian(block: CableModelBlock, theta: np.ndarray, h: np.ndarray) -> np.ndarray:
+    cols = []
+    for k in range(theta.size):
+        up, down = theta.copy(), theta.copy()
+        up[k] += h[k]
+        down[k] -= h[k]
+        cols.append((block.residual(up) - block.residual(down)) / (2 * h[k]))
+    return np.stack(cols, axis=1)
+
+
+def _block(rob, groups, *, seed=0, N=40, tension=False):
+    rng = np.random.default_rng(seed)
+    d = rob.dimension
+    t = np.linspace(0.0, 4.0, N)
+    p = 0.2 * rng.uniform(-1, 1, (N, d)) + (np.array([0, 0, 2.0]) if rob.gravity[-1] and
+                                             d == 3 and not rob.is_rigid else 0.0)
+    R, w, wd = orientation_states(t, d, 15.0, seed) if rob.is_rigid else (None, None, None)
+    lay = Layout(rob.cable_names, d, groups)
+    T = rng.uniform(100, 2000, (N, rob.n_cables)) if tension else None
+    block = CableModelBlock(p, rng.uniform(2, 6, (N, rob.n_cables)), lay, 3e-4, 2e-5, rob,
+                            t=t, motion=(rng.normal(0, 0.3, (N, d)), rng.normal(0, 1, (N, d))),
+                            rotation=R, angular=None if w is None else (w, wd), sigma_r=1e-3,
+                            tension=T)
+    theta = nominal_values(lay, rob)
+    if "latency" in lay:
+        theta[lay.slice("latency")] = 0.02
+    if "pulley_axes" in lay:
+        theta[lay.slice("pulley_axes")] = 0.05
+    block.set_whitening(theta)
+    return block, theta, lay
+
+
+@pytest.mark.parametrize("name", ["spatial8_rigid_nominal", "planar4_rigid_nominal"])
+def test_rigid_jacobian_matches_finite_differences(name):
+    rob = robot(name)
+    block, theta, lay = _block(rob, ("anchors", "attachments", "offsets", "latency"))
+    J = block.jacobian(theta)
+    h = np.where(np.array(lay.units) == "s", 1e-6, 1e-6)
+    Jn = _fd_jacobian(block, theta, h)
+    scale = np.abs(Jn).max(axis=0) + 1e-12
+    assert np.max(np.abs(J - Jn) / scale) < 1e-5
+
+
+def test_pulley_and_compliance_jacobian_matches_finite_differences():
+    rob = robot("spatial4_pulleys_elastic_nominal")
+    assert not rob.pulley_axis_given.all()
+    block, theta, lay = _block(rob, ("anchors", "offsets", "pulley_axes", "compliance",
+                                     "latency"), tension=True)
+    J = block.jacobian(theta)
+    units = np.array(lay.units)
+    h = np.where(units == "1/N", 1e-8, 1e-6)
+    Jn = _fd_jacobian(block, theta, h)
+    scale = np.abs(Jn).max(axis=0) + 1e-12
+    used = np.abs(Jn).max(axis=0) > 0
+    assert np.max((np.abs(J - Jn) / scale)[:, used]) < 1e-4
+    # the axes the file gives are held by the prior (std 0), the others free
+    std = prior_std(lay, rob)[lay.slice("pulley_axes")]
+    given = np.repeat(rob.pulley_axis_given, 2)
+    assert np.all(std[given] == 0) and np.all(std[~given] > 0)
+
+
+def test_axis_chart_round_trip():
+    e0 = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.6, 0.0, 0.8]])
+    chart = AxisChart(e0)
+    assert np.allclose(chart.axes(np.zeros((3, 2))), e0)
+    tilt = np.array([[0.1, -0.2], [0.0, 0.3], [0.05, 0.05]])
+    h = 1e-7
+    D = chart.d_tilt(tilt)
+    for k in range(2):
+        dt = np.zeros_like(tilt)
+        dt[:, k] = h
+        num = (chart.axes(tilt + dt) - chart.axes(tilt - dt)) / (2 * h)
+        assert np.allclose(D[:, :, k], num, atol=1e-7)
+
+
+def test_left_jacobian_turns_the_rotation_vector_rate_into_angular_velocity():
+    rng = np.random.default_rng(3)
+    phi = rng.normal(0, 0.5, 3)
+    dphi = rng.normal(0, 1, 3)
+    h = 1e-6
+    Rdot = (so3_exp(phi + h * dphi) - so3_exp(phi - h * dphi)) / (2 * h)
+    W = Rdot @ so3_exp(phi).T
+    omega = np.array([W[2, 1], W[0, 2], W[1, 0]])
+    assert np.allclose(so3_left_jacobian(phi) @ dphi, omega, atol=1e-7)
+    assert np.allclose(so3_left_jacobian(np.zeros(3)), np.eye(3))
+
+
+def _errors(res, truth):
+    cal = res.robot
+    ea = cal.anchors - truth.anchors
+    eb = cal.attachments - truth.attachments
+    eo = cal.length_offsets - truth.length_offsets
+    sa = np.array([c.anchor_std for c in cal.cables])
+    sb = np.array([c.attachment_std for c in cal.cables])
+    so = np.array([c.length_offset_std for c in cal.cables])
+    return (ea, eb, eo), (sa, sb, so)
+
+
+def test_planar_rigid_calibration_within_its_std(tmp_path):
+    truth, nominal = robot("planar4_rigid_actual"), robot("planar4_rigid_nominal")
+    run = synthetic_rigid_run(truth, duration=40, radius=0.3, rotation_deg=20, seed=2,
+                              noise=NOISE)
+    res = identify(run, nominal)
+    (ea, eb, eo), (sa, sb, so) = _errors(res, truth)
+    assert np.all(np.abs(ea) < 4.5 * sa) and np.all(np.abs(eb) < 4.5 * sb)
+    assert np.all(np.abs(eo) < 4.5 * so)
+    assert np.abs(ea).max() < 3e-3 and np.abs(eb).max() < 5e-4
+    # the nominal was 2-3 cm off: the calibration moved it
+    assert np.abs(nominal.anchors - truth.anchors).max() > 0.015
+    out = res.save(tmp_path / "cal.toml")
+    back = load_robot(out)
+    assert back.is_rigid
+    assert np.allclose(back.attachments, res.robot.attachments)
+    assert all(c.attachment_std is not None for c in back.cables)
+    assert "attachment_std" in out.read_text()
+
+
+def test_spatial_rigid_calibration_within_its_std():
+    truth, nominal = robot("spatial8_rigid_actual"), robot("spatial8_rigid_nominal")
+    run = synthetic_rigid_run(truth, duration=25, radius=0.3, rotation_deg=20, seed=3,
+                              noise=NOISE)
+    res = identify(run, nominal)
+    (ea, eb, eo), (sa, sb, so) = _errors(res, truth)
+    assert np.all(np.abs(ea) < 4.5 * sa) and np.all(np.abs(eb) < 4.5 * sb)
+    assert np.all(np.abs(eo) < 4.5 * so)
+    assert np.abs(eb).max() < 5e-4
+    assert res.noise["pose_m"] == pytest.approx(3e-4, rel=0.25)
+
+
+def test_rigid_latency_estimated():
+    truth, nominal = robot("planar4_rigid_actual"), robot("planar4_rigid_nominal")
+    run = synthetic_rigid_run(truth, duration=30, radius=0.3, rotation_deg=20, seed=4,
+                              noise=NOISE.replace(pose_latency=0.012))
+    run.pose_latency = None  # unknown, as read from a log
+    res = identify(run, nominal)
+    tau, std = res.estimate("pose_latency")
+    assert abs(tau - 0.012) < max(4 * std, 1e-3)
+
+
+def test_recursive_methods_refuse_rigid_platforms():
+    truth, nominal = robot("planar4_rigid_actual"), robot("planar4_rigid_nominal")
+    run = synthetic_rigid_run(truth, duration=5, radius=0.3, seed=5, noise=NOISE)
+    for method in ("rls", "ukf", "force"):
+        with pytest.raises(MethodError, match="kinematic"):
+            identify(run, nominal, method=method)
+
+
+def test_rigid_platform_needs_the_orientation():
+    truth, nominal = robot("planar4_rigid_actual"), robot("planar4_rigid_nominal")
+    run = synthetic_rigid_run(truth, duration=5, radius=0.3, seed=5, noise=NOISE)
+    run.orientation = None
+    with pytest.raises(NotIdentifiableError, match="orientation"):
+        identify(run, nominal)
