@@ -180,3 +180,31 @@ def test_rigid_platform_needs_the_orientation():
     run.orientation = None
     with pytest.raises(NotIdentifiableError, match="orientation"):
         identify(run, nominal)
+
+
+def test_a_run_without_rotation_names_the_attachments_and_the_motion_to_fix_it():
+    truth, nominal = robot("spatial8_rigid_actual"), robot("spatial8_rigid_nominal")
+    run = synthetic_rigid_run(truth, duration=10, radius=0.3, rotation_deg=0.0, seed=6,
+                              noise=NOISE)
+    with pytest.raises(NotIdentifiableError) as err:
+        identify(run, nominal)
+    msg = str(err.value)
+    assert "attachment_" in msg and "rotate the platform by +-10 deg about x and y and z" in msg
+    assert "weakest directions" in msg
+
+
+def test_planar_run_without_yaw_asks_for_yaw():
+    truth, nominal = robot("planar4_rigid_actual"), robot("planar4_rigid_nominal")
+    run = synthetic_rigid_run(truth, duration=10, radius=0.3, rotation_deg=0.0, seed=6,
+                              noise=NOISE)
+    with pytest.raises(NotIdentifiableError, match="about the plane's normal"):
+        identify(run, nominal)
+
+
+def test_rotation_about_z_only_leaves_honest_attachment_z_std():
+    truth, nominal = robot("spatial8_rigid_actual"), robot("spatial8_rigid_nominal")
+    run = synthetic_rigid_run(truth, duration=15, radius=0.3,
+                              rotation_deg=np.array([0.0, 0.0, 20.0]), seed=7, noise=NOISE)
+    with pytest.raises(NotIdentifiableError, match="about x and y") as err:
+        identify(run, nominal)
+    assert "attachment_z" in str(err.value)

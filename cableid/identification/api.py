@@ -42,6 +42,7 @@ from cableid.identification.identifiability import (
     Identifiability,
     analyse,
     check_motion,
+    rotation_advice,
 )
 from cableid.identification.layout import Layout
 from cableid.identification.plan import METHODS, FitPlan, check_method, describe
@@ -155,6 +156,12 @@ def identify(
         else:
             est = fit_offline(plan, data, nominal, say=say, history_points=history_points)
         ident = analyse(est.info, est.cov, est.layout, max_std=max_std)
+        if nominal.is_rigid:  # attachments need rotation: say which, and what motion (#12)
+            span = None if data.orientation is None else data.orientation.span_deg
+            noise_r = 0.0 if data.orientation is None else data.orientation.noise
+            advice = rotation_advice(ident, est.info, est.layout, span, noise_r)
+            if advice is not None:
+                raise NotIdentifiableError(advice)
         require_determined(ident, est.layout, recursive=plan.recursive, max_std=max_std)
     except NotIdentifiableError as err:
         # "too little motion" is often wrong units or a wrong frame: name those instead
@@ -324,6 +331,8 @@ def _block_summaries(est: Estimate, data: AlignedData
         if isinstance(b, KinematicBlock):
             noise["pose_m"] = float(b.sigma_p)
             noise["encoder_m"] = float(b.sigma_e)
+            if getattr(b, "rigid", False):
+                noise["orientation_rad"] = float(getattr(b, "sigma_r"))
         elif b.name == "force":
             noise["force_N"] = float(np.sqrt(np.trace(b.cov) / b.cov.shape[0]))
     return residuals, residual_t, rms, n_samples, noise, info
@@ -486,6 +495,8 @@ def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
         "camera_glitches_rejected": int(info["camera_glitches"]),
         "cableid_version": __version__,
     }
+    if data.orientation is not None:
+        table["rotation_span_deg"] = [float(x) for x in data.orientation.span_deg]
     lat_table, lat_notes = _latency(est, data, run, nominal)
     table.update(lat_table)
     notes += lat_notes

@@ -141,6 +141,92 @@ def analyse(info: np.ndarray, cov: np.ndarray, layout: Layout, *,
                            anchor_offset_correlation=corr, undetermined=tuple(bad))
 
 
+ROTATION_ADVICE_DEG = 10.0
+"""The rotation suggested to a run that leaves attachments undetermined [deg, +-]."""
+
+
+def weak_directions(info: np.ndarray, layout: Layout, *, count: int = 2,
+                    terms: int = 3) -> list[str]:
+    """The ``count`` weakest directions of the (unit-scaled) information matrix, each as its
+    ``terms`` largest loadings (``+0.71 c1.anchor_x -0.71 c1.attachment_x``)."""
+    diag = np.diag(info)
+    scale = np.sqrt(np.where(diag > 0, diag, 1.0))
+    ev, vecs = np.linalg.eigh(info / np.outer(scale, scale))
+    out = []
+    for k in range(min(count, ev.size)):
+        v = vecs[:, k]
+        top = np.argsort(-np.abs(v))[:terms]
+        out.append(" ".join(f"{v[j]:+.2f} {layout.names[j]}" for j in top))
+    return out
+
+
+ROTATION_MIN_DEG = 1.0
+"""A rotation range below this [deg] (or below 20 orientation-noise sigmas) does not excite
+the attachments: what the fit would take from it is the camera's orientation noise."""
+
+
+def unexcited_attachments(layout: Layout, span_deg: np.ndarray | None,
+                          noise_rad: float = 0.0) -> list[str]:
+    """Attachment parameters the run's rotation does not excite.
+
+    Component ``j`` of an attachment moves the cable only under a rotation about another axis
+    (planar: the yaw); with no rotation about such an axis beyond :data:`ROTATION_MIN_DEG` (or
+    20 noise sigmas) it is confounded with the anchor and the offset — however small the std
+    the orientation noise would make it look.
+    """
+    if "attachments" not in layout:
+        return []
+    limit = max(ROTATION_MIN_DEG, 20.0 * np.degrees(noise_rad))
+    span = np.zeros(1 if layout.dimension == 2 else 3) if span_deg is None else span_deg
+    moved = np.asarray(span) >= limit
+    names = [n for n in layout.names if ".attachment_" in n]
+    if moved.size == 1:
+        return [] if moved[0] else names
+    return [n for n in names if not any(moved[k] for k in range(3) if "xyz"[k] != n[-1])]
+
+
+def rotation_advice(ident: Identifiability, info: np.ndarray, layout: Layout,
+                    span_deg: np.ndarray | None, noise_rad: float = 0.0) -> str | None:
+    """Why a rigid platform's attachments are not determined and what motion would fix it, or
+    None when the run determines them.
+
+    Attachments are confounded with anchors and offsets unless the platform rotates: a
+    rotation about axis k moves every attachment component but the k-th, so component ``j``
+    needs a rotation about another axis (a planar platform: any yaw).
+
+    Parameters
+    ----------
+    ident : Identifiability
+    info : ndarray, shape (P, P)
+    layout : Layout
+    span_deg : ndarray, shape (k,), or None
+        The run's rotation range about each world axis (``k = 1``: yaw) [deg].
+    noise_rad : float
+        The camera's orientation noise [rad] (:func:`unexcited_attachments`).
+    """
+    unexcited = set(unexcited_attachments(layout, span_deg, noise_rad))
+    bad = [n for n in layout.names
+           if ".attachment_" in n and (n in ident.undetermined or n in unexcited)]
+    if not bad or "attachments" not in layout:
+        return None
+    shown = ", ".join(bad[:4]) + (f" (+{len(bad) - 4} more)" if len(bad) > 4 else "")
+    axes = "xyz"
+    if span_deg is None or len(span_deg) == 1:
+        turned = "" if span_deg is None else f"the platform turned by only {span_deg[0]:.1f} deg"
+        fix = f"rotate the platform by +-{ROTATION_ADVICE_DEG:.0f} deg about the plane's normal"
+    else:
+        turned = "the platform turned by only " + ", ".join(
+            f"{s:.1f}" for s in span_deg) + " deg about x, y, z (2nd-98th percentile)"
+        need = sorted({k for n in bad for k in range(3) if axes[k] != n[-1]})
+        small = [k for k in need if span_deg[k] < ROTATION_ADVICE_DEG] or need
+        fix = (f"rotate the platform by +-{ROTATION_ADVICE_DEG:.0f} deg about "
+               + " and ".join(axes[k] for k in small))
+    weak = weak_directions(info, layout)
+    return (f"the run does not determine {shown}: attachments are confounded with the anchors "
+            f"and offsets unless the platform rotates; {turned + '; ' if turned else ''}{fix} "
+            f"(weakest directions: {'; '.join(weak)})")
+
+
 def check_motion(pose: np.ndarray, noise: float, *, what: str = "anchors") -> float:
     """Raise if the platform hardly moved; return the motion span [m].
 
@@ -162,4 +248,5 @@ def check_motion(pose: np.ndarray, noise: float, *, what: str = "anchors") -> fl
     return span
 
 
-__all__ = ["MAX_STD_M", "Identifiability", "analyse", "check_motion"]
+__all__ = ["MAX_STD_M", "ROTATION_ADVICE_DEG", "ROTATION_MIN_DEG", "Identifiability", "analyse",
+           "check_motion", "rotation_advice", "unexcited_attachments", "weak_directions"]
