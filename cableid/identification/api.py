@@ -310,6 +310,7 @@ def _block_summaries(est: Estimate, data: AlignedData
                                 dict[str, int], dict[str, float], dict[str, Any]]:
     """Residuals, their times, RMS, samples used, noise and diagnostics of the fitted blocks."""
     from cableid.identification.blocks import ForceBlock, KinematicBlock
+    from cableid.identification.rigid import CableModelBlock
 
     residuals: dict[str, np.ndarray] = {}
     residual_t: dict[str, np.ndarray] = {}
@@ -331,8 +332,8 @@ def _block_summaries(est: Estimate, data: AlignedData
         if isinstance(b, KinematicBlock):
             noise["pose_m"] = float(b.sigma_p)
             noise["encoder_m"] = float(b.sigma_e)
-            if getattr(b, "rigid", False):
-                noise["orientation_rad"] = float(getattr(b, "sigma_r"))
+            if isinstance(b, CableModelBlock) and b.rigid:
+                noise["orientation_rad"] = float(b.sigma_r)
         elif b.name == "force":
             noise["force_N"] = float(np.sqrt(np.trace(b.cov) / b.cov.shape[0]))
     return residuals, residual_t, rms, n_samples, noise, info
