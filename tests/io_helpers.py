@@ -82,10 +82,12 @@ def pose_msgs(run: Run):
     out = []
     for k, ns in enumerate(stamps(run, run.pose_t)):
         p = list(run.pose[k]) + [0.0] * (3 - run.dimension)
+        q = [0.0, 0.0, 0.0, 1.0] if run.orientation is None else [
+            float(v) for v in run.orientation[k]]
         out.append((ns, {
             "header": {"stamp": _ros_time(ns), "frame_id": "world"},
             "pose": {"position": {"x": p[0], "y": p[1], "z": p[2]},
-                     "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+                     "orientation": {"x": q[0], "y": q[1], "z": q[2], "w": q[3]}},
         }))
     return out
 

@@ -208,3 +208,32 @@ def test_rotation_about_z_only_leaves_honest_attachment_z_std():
     with pytest.raises(NotIdentifiableError, match="about x and y") as err:
         identify(run, nominal)
     assert "attachment_z" in str(err.value)
+
+
+def test_cli_calibrates_a_rigid_platform_from_a_third_party_ros2_log(tmp_path):
+    """A planar rigid platform's log written by mcap_ros2 (PoseStamped with quaternions,
+    JointState), read with the default topics (pose latency estimated), calibrated by
+    ``cableid identify``; the calibrated file carries the attachments with their stds."""
+    import tomllib
+
+    from conftest import run_cli
+    from io_helpers import write_mcap_ros2
+
+    truth = robot("planar4_rigid_actual")
+    run = synthetic_rigid_run(truth, duration=30, radius=0.3, rotation_deg=20, seed=8,
+                              noise=NOISE.replace(pose_latency=0.008))
+    log = write_mcap_ros2(tmp_path / "rigid.mcap", run)
+    out = tmp_path / "cal.toml"
+    proc = run_cli("identify", str(log), "--robot", str(ROBOTS / "planar4_rigid_nominal.toml"),
+                   "--output", str(out))
+    assert proc.returncode == 0, proc.stderr
+    doc = tomllib.loads(out.read_text())
+    assert doc["platform"] == "rigid"
+    cal = load_robot(out)
+    for c, t in zip(cal.cables, truth.cables, strict=True):
+        assert c.attachment_std is not None and c.anchor_std is not None
+        assert np.all(np.abs(c.attachment - t.attachment) < 4.5 * c.attachment_std + 1e-4)
+        assert np.all(np.abs(c.anchor - t.anchor) < 4.5 * c.anchor_std + 1e-4)
+    table = doc["identification"]
+    assert abs(table["pose_latency"] - 0.008) < max(4 * table["pose_latency_std"], 1e-3)
+    assert table["rotation_span_deg"][0] > 20
