@@ -169,7 +169,7 @@ def test_rigid_latency_estimated():
 def test_recursive_methods_refuse_rigid_platforms():
     truth, nominal = robot("planar4_rigid_actual"), robot("planar4_rigid_nominal")
     run = synthetic_rigid_run(truth, duration=5, radius=0.3, seed=5, noise=NOISE)
-    for method in ("rls", "ukf", "force"):
+    for method in ("rls", "ukf", "gradient"):
         with pytest.raises(MethodError, match="kinematic"):
             identify(run, nominal, method=method)
 
@@ -237,3 +237,58 @@ def test_cli_calibrates_a_rigid_platform_from_a_third_party_ros2_log(tmp_path):
     table = doc["identification"]
     assert abs(table["pose_latency"] - 0.008) < max(4 * table["pose_latency_std"], 1e-3)
     assert table["rotation_span_deg"][0] > 20
+
+
+def test_joint_fit_fuses_the_force_and_moment_balance():
+    truth, nominal = robot("planar4_rigid_actual"), robot("planar4_rigid_nominal")
+    run = synthetic_rigid_run(truth, duration=30, radius=0.3, rotation_deg=20, seed=9,
+                              noise=NOISE)
+    kin = identify(run, nominal, method="kinematic")
+    res = identify(run, nominal, method="joint")
+    assert res.method == "joint" and "force" in res.residual_rms
+    (ea, eb, eo), (sa, sb, so) = _errors(res, truth)
+    assert np.all(np.abs(ea) < 4.5 * sa) and np.all(np.abs(eb) < 4.5 * sb)
+    # the load cells (0.5 N) add information: the anchors' stds shrink
+    assert res.std.filter(like="anchor_").sum() < kin.std.filter(like="anchor_").sum()
+    # the wrench residual is the load cells' noise averaged over a camera interval
+    assert res.noise["force_N"] < 0.5
+    with pytest.raises(MethodError, match="joint or auto"):
+        identify(run, nominal, method="force")
+
+
+def test_newton_euler_wrench_balances_the_simulated_tensions():
+    from cableid.model.cable_model import cable_geometry, platform_wrench
+
+    truth = robot("spatial8_rigid_actual")
+    t = np.linspace(0, 10, 5001)
+    R, w, wd = orientation_states(t, 3, 20.0, 1)
+    p = np.zeros((5001, 3))
+    a = np.zeros((5001, 3))
+    wrench = platform_wrench(truth, R, a, w, wd)
+    # at rest with zero angular velocity the wrench is the weight, no moment
+    rest = platform_wrench(truth, R, a)
+    assert np.allclose(rest[:, :3], truth.mass * -truth.gravity) and np.allclose(rest[:, 3:], 0)
+    # the moment is d/dt of the world-frame angular momentum I_w omega
+    Iw = np.einsum("kij,jl,kml->kim", R, truth.inertia_matrix, R)
+    L = np.einsum("kij,kj->ki", Iw, w)
+    dL = np.gradient(L, t, axis=0)
+    assert np.allclose(wrench[2:-2, 3:], dL[2:-2], atol=2e-3 * np.abs(dL).max())
+    geo = cable_geometry(truth, p, R)
+    assert geo.wrench_matrix.shape == (5001, 6, 8)
+
+
+def test_attachments_known_from_a_prior_need_no_rotation():
+    from dataclasses import replace
+
+    from cableid.model.robot import CablePrior
+
+    truth, nominal = robot("planar4_rigid_actual"), robot("planar4_rigid_nominal")
+    # the nominal file knows the attachments to 0.1 mm: no rotation needed for them
+    nominal = replace(nominal, cables=tuple(
+        replace(c, attachment=t.attachment, prior=CablePrior(attachment=[1e-4, 1e-4]))
+        for c, t in zip(nominal.cables, truth.cables, strict=True)))
+    run = synthetic_rigid_run(truth, duration=20, radius=0.3, rotation_deg=0.0, seed=10,
+                              noise=NOISE)
+    res = identify(run, nominal, method="kinematic")
+    (ea, eb, _), (sa, sb, _) = _errors(res, truth)
+    assert np.all(sb <= 1.01e-4) and np.all(np.abs(ea) < 4.5 * sa)

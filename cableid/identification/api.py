@@ -159,7 +159,12 @@ def identify(
         if nominal.is_rigid:  # attachments need rotation: say which, and what motion (#12)
             span = None if data.orientation is None else data.orientation.span_deg
             noise_r = 0.0 if data.orientation is None else data.orientation.noise
-            advice = rotation_advice(ident, est.info, est.layout, span, noise_r)
+            from cableid.identification.priors import prior_std
+
+            held = frozenset(n for n, s in zip(est.layout.names,
+                                               prior_std(est.layout, nominal), strict=True)
+                             if np.isfinite(s))
+            advice = rotation_advice(ident, est.info, est.layout, span, noise_r, held)
             if advice is not None:
                 raise NotIdentifiableError(advice)
         require_determined(ident, est.layout, recursive=plan.recursive, max_std=max_std)

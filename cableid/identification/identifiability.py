@@ -186,7 +186,8 @@ def unexcited_attachments(layout: Layout, span_deg: np.ndarray | None,
 
 
 def rotation_advice(ident: Identifiability, info: np.ndarray, layout: Layout,
-                    span_deg: np.ndarray | None, noise_rad: float = 0.0) -> str | None:
+                    span_deg: np.ndarray | None, noise_rad: float = 0.0,
+                    held: frozenset[str] = frozenset()) -> str | None:
     """Why a rigid platform's attachments are not determined and what motion would fix it, or
     None when the run determines them.
 
@@ -203,8 +204,10 @@ def rotation_advice(ident: Identifiability, info: np.ndarray, layout: Layout,
         The run's rotation range about each world axis (``k = 1``: yaw) [deg].
     noise_rad : float
         The camera's orientation noise [rad] (:func:`unexcited_attachments`).
+    held : set of str
+        Parameters a prior of the nominal file determines (not blamed on the motion).
     """
-    unexcited = set(unexcited_attachments(layout, span_deg, noise_rad))
+    unexcited = set(unexcited_attachments(layout, span_deg, noise_rad)) - set(held)
     bad = [n for n in layout.names
            if ".attachment_" in n and (n in ident.undetermined or n in unexcited)]
     if not bad or "attachments" not in layout:

@@ -36,7 +36,11 @@ from cableid.identification.models import friction_phi
 from cableid.identification.plan import FORCE_GAIN, FitPlan
 from cableid.identification.priors import PriorBlock, nominal_values
 from cableid.identification.result import Estimate
-from cableid.identification.rigid import cable_model_block, needs_cable_model
+from cableid.identification.rigid import (
+    cable_model_block,
+    cable_model_force_block,
+    needs_cable_model,
+)
 from cableid.identification.sensor import kinematic_block
 from cableid.model.cable_model import encoder_lengths
 from cableid.model.kinematics import length_rates, unit_vectors_and_lengths
@@ -258,7 +262,9 @@ def build_blocks(plan: FitPlan, data: AlignedData, robot: Robot) -> list[Block]:
     p, acc = data.smooth.p[fo], data.smooth.a[fo]
     motion = (data.t, data.smooth.a) if latency else None  # p_ddot at t + latency
 
-    if "force" in plan.blocks:
+    if "force" in plan.blocks and needs_cable_model(robot):  # Newton-Euler, the cable model
+        blocks.append(cable_model_force_block(data, robot, layout, fo))
+    elif "force" in plan.blocks:
         assert data.tension is not None  # the plan has tensions
         blocks.append(ForceBlock(p, acc, data.tension[fo], robot.mass, robot.gravity, layout,
                                  encoder=enc_f, t=data.t[fo], name="force",

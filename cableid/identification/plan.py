@@ -265,47 +265,55 @@ def _what(robot: Robot) -> str:
 def _model_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
     """The plan for a robot the point-mass models would get wrong (rigid platform, pulleys,
     elastic cables): the kinematic block through the one cable model
-    (:class:`~cableid.identification.rigid.CableModelBlock`)."""
+    (:class:`~cableid.identification.rigid.CableModelBlock`) and, with load cells, the force
+    and moment balance (:class:`~cableid.identification.rigid.CableModelForceBlock`)."""
     what = _what(robot)
     if method in RECURSIVE:
         raise MethodError(
             f"method {method!r} is not available for a robot with {what}: the recursive "
-            "estimators run the point-mass models; use --method kinematic (or auto), the "
-            "offline fit through the full cable model")
-    if method in ("force", "joint", "dynamics"):
+            "estimators run the point-mass models; use --method kinematic (or auto, joint), "
+            "the offline fit through the full cable model")
+    if method == "dynamics":
         raise MethodError(
-            f"method {method!r} is not available for a robot with {what} yet (the force "
-            "balance is the point-mass one); use --method kinematic (or auto)")
-    if not carries.lengths:
-        raise MethodError(f"a robot with {what} is identified from encoder lengths; the run "
-                          "has none")
+            f"method 'dynamics' is not available for a robot with {what} (friction from the "
+            "dynamics is the point-mass model); use --method kinematic, joint or auto")
+    estimator = _estimator(method, carries)
+    if estimator == "force":
+        raise MethodError(
+            f"method {method!r}: the force and moment balance alone does not calibrate a robot "
+            f"with {what} reliably (it is fused with the lengths); the run needs encoder "
+            "lengths, then use --method joint or auto")
     if robot.is_rigid and not carries.orientation:
         raise NotIdentifiableError(
             "the run carries no platform orientation (pose messages without a rotation): a "
             "rigid platform's attachments and anchors need it; log the orientation, or "
             "calibrate the robot as a point mass (platform = \"point\", anchors taken to the "
             "attachment points)")
+    kinematic = estimator in ("kinematic", "joint")
+    force = estimator in ("force", "joint")
     notes: list[str] = []
-    groups: tuple[str, ...] = ("anchors",) + (("attachments",) if robot.is_rigid else ()) + (
-        "offsets",)
+    groups: tuple[str, ...] = ("anchors",) + (("attachments",) if robot.is_rigid else ())
+    groups += ("offsets",) if kinematic else ()
     if robot.has_pulleys and not np.all(robot.pulley_axis_given[robot.pulley_radii > 0]):
         groups += ("pulley_axes",)
-    if robot.has_elastic_cables:
+    if robot.has_elastic_cables and kinematic:
         if carries.tension:
             groups += ("compliance",)
         else:
             notes.append("elastic cables taken as unstretched: the run has no measured "
                          "tensions")
-    if carries.tension and method == "auto":
-        notes.append(f"force balance not fused: the force model for {what} is not there yet")
-    groups += sensor_groups(robot)
+    if kinematic:
+        groups += sensor_groups(robot)
     pins = "pulley_axes" in groups or "compliance" in groups
-    blocks: tuple[str, ...] = ("kinematic",) + (("prior",) if has_priors(robot) or pins else ())
-    if carries.latency:
+    blocks: tuple[str, ...] = (("kinematic",) if kinematic else ()) + (
+        ("force",) if force else ()) + (("prior",) if has_priors(robot) or pins else ())
+    if carries.latency and kinematic:
         groups += ("latency",)
-    return FitPlan(method=method, estimator="kinematic", blocks=blocks,
+    return FitPlan(method=method, estimator=estimator, blocks=blocks,
                    layout=Layout(robot.cable_names, robot.dimension, groups), friction="none",
-                   starts=("nominal",), fusion="all", notes=tuple(notes))
+                   starts=("nominal",),
+                   fusion="informative" if method == "auto" and kinematic and force else "all",
+                   notes=tuple(notes))
 
 
 def plan_for(method: str, data: AlignedData, robot: Robot) -> FitPlan:

@@ -33,7 +33,13 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
-from cableid.identification.blocks import REJECT_TAIL, KinematicBlock, score_inflation
+from cableid.identification.blocks import (
+    REJECT_TAIL,
+    ForceBlock,
+    KinematicBlock,
+    robust_cov,
+    score_inflation,
+)
 from cableid.identification.data import AlignedData
 from cableid.identification.layout import Layout
 from cableid.identification.models import autocorrelation_time, whitening
@@ -44,6 +50,7 @@ from cableid.model.cable_model import (
     cable_geometry,
     encoder_lengths,
     encoder_to_length_derivatives,
+    platform_wrench,
 )
 from cableid.model.robot import Robot
 from cableid.model.rotation import so3_exp, yaw_to_matrix
@@ -329,6 +336,113 @@ class CableModelBlock(KinematicBlock):
                        score_inflation(self.jacobian(theta), self.residual(theta), self.n_used))
 
 
+class CableModelForceBlock(ForceBlock):
+    """Whitened force **and moment** balance through the one cable model (Newton-Euler).
+
+    ``r_k = W(a, b, pulleys; p_k, R_k) T_k - w_k`` (dof,) with the wrench matrix ``W``
+    (columns ``[u_i; r_i x u_i]``, force directions towards the pulleys' tangent points) and
+    the wrench the motion needs, ``w = [m (p_ddot - g); I_w omega_dot + omega x I_w omega]``
+    (:func:`cableid.model.cable_model.platform_wrench`), on the smoothed pose, acceleration
+    and angular motion; ``T`` the measured tensions (window means). The noise is a robust
+    covariance of the residuals (dof, dof) as in the point-mass force block, with its
+    outlier rejection, autocorrelation time and Birge-ratio weighting against the lengths.
+    The Jacobian by the anchors, attachments and pulley tilts is a central difference, one
+    coordinate of every cable at a time (cable i's parameters move only its column of ``W``).
+    The latency is not modelled here (the lengths carry it).
+
+    Parameters
+    ----------
+    p : ndarray, shape (N, d)
+        Smoothed positions [m].
+    rotation : ndarray, shape (N, d, d), or None
+        Smoothed orientations (rigid platforms).
+    wrench : ndarray, shape (N, dof)
+        The wrench the motion needs [N, N m].
+    tension : ndarray, shape (N, n)
+        Measured tensions [N].
+    layout : Layout
+    robot : Robot
+    t : ndarray, optional
+    """
+
+    def __init__(self, p: np.ndarray, rotation: np.ndarray | None, wrench: np.ndarray,
+                 tension: np.ndarray, layout: Layout, robot: Robot, *,
+                 t: np.ndarray | None = None) -> None:
+        super().__init__(p, np.zeros_like(p), tension, robot.mass, robot.gravity, layout, t=t)
+        self.rotation = rotation if robot.is_rigid else None
+        self.wrench = wrench
+        self.base = frozen_base(robot)
+        self.chart = AxisChart(self.base.pulley_axes)
+        dof = wrench.shape[1]
+        self.Wf = np.eye(dof)
+        self.cov = np.eye(dof)
+        self.acceleration = None
+
+    def _columns(self, theta: np.ndarray, keep: np.ndarray) -> np.ndarray:
+        """``T_i [u_i; r_i x u_i]`` per sample and cable, (N_kept, dof, n)."""
+        rob = model_robot(self.base, self.layout, theta, self.chart)
+        R = None if self.rotation is None else self.rotation[keep]
+        W = cable_geometry(rob, self.p[keep], R).wrench_matrix
+        return W * self.tension0[keep][:, None, :]
+
+    def raw(self, theta: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+        """Unwhitened residuals [N, N m] (N_kept, dof)."""
+        k = self.keep if keep is None else keep
+        return self._columns(theta, k).sum(axis=2) - self.wrench[k]
+
+    def jacobian(self, theta: np.ndarray) -> np.ndarray:
+        lay, keep = self.layout, self.keep
+        n = lay.n
+        N = int(keep.sum())
+        dof = self.wrench.shape[1]
+        J = np.zeros((N, dof, lay.size))
+        for g, h in (("anchors", 1e-6), ("attachments", 1e-6), ("pulley_axes", 1e-6)):
+            if g not in lay:
+                continue
+            sl = lay.slice(g)
+            m = (sl.stop - sl.start) // n
+            for j in range(m):
+                up, down = theta.copy(), theta.copy()
+                idx = sl.start + np.arange(n) * m + j
+                up[idx] += h
+                down[idx] -= h
+                diff = (self._columns(up, keep) - self._columns(down, keep)) / (2 * h)
+                J[:, :, idx] = diff  # cable i's column moves with its own coordinate
+        J = np.einsum("ef,kfp->kep", self.Wf, J)
+        return (J / np.sqrt(self.tau * self.inflation)).reshape(-1, lay.size)
+
+    def refine(self, theta: np.ndarray) -> None:
+        everything = np.ones(self.p.shape[0], dtype=bool)
+        r = self.raw(theta, everything)
+        self.cov = robust_cov(r[self.keep])
+        self.Wf = whitening(self.cov)
+        w = r @ self.Wf.T
+        chi2 = np.sum(w * w, axis=1)
+        self.keep = chi2 < stats.chi2.isf(REJECT_TAIL, r.shape[1])
+        if self.keep.sum() < 4 * r.shape[1]:
+            # a residual offset far beyond its spread (a run that does not determine the
+            # geometry, e.g. without rotation): keep the samples, the diagnosis follows
+            self.keep = np.isfinite(chi2)
+        self.tau = 1.0
+        self.tau = max(autocorrelation_time(w[self.keep]),
+                       score_inflation(self.jacobian(theta), self.residual(theta), self.n_used)
+                       / self.inflation)
+
+
+def cable_model_force_block(data: AlignedData, robot: Robot, layout: Layout,
+                            ok: np.ndarray) -> CableModelForceBlock:
+    """The :class:`CableModelForceBlock` of an aligned run on the samples ``ok``."""
+    assert data.tension is not None  # the plan has tensions
+    ori = data.orientation
+    R = w = wd = None
+    if robot.is_rigid:
+        assert ori is not None  # the plan checked it
+        R, w, wd = ori.smoothed[ok], ori.omega[ok], ori.omega_dot[ok]
+    wrench = platform_wrench(robot, R, data.smooth.a[ok], w, wd)
+    return CableModelForceBlock(data.smooth.p[ok], R, wrench, data.tension[ok], layout, robot,
+                                t=data.t[ok])
+
+
 def cable_model_block(data: AlignedData, robot: Robot, layout: Layout) -> CableModelBlock:
     """The :class:`CableModelBlock` of an aligned run: samples with encoder lengths (and, for
     elastic cables with tensions, the load cells' window means)."""
@@ -361,7 +475,9 @@ def _turn(step: np.ndarray) -> np.ndarray:
 __all__ = [
     "AxisChart",
     "CableModelBlock",
+    "CableModelForceBlock",
     "cable_model_block",
+    "cable_model_force_block",
     "frozen_base",
     "model_robot",
     "needs_cable_model",

@@ -245,6 +245,39 @@ def cable_model_lengths(robot: Robot, position: np.ndarray,
     return cable_geometry(robot, position, rotation).lengths
 
 
+def platform_wrench(robot: Robot, rotation: np.ndarray | None, p_ddot: np.ndarray,
+                    omega: np.ndarray | None = None,
+                    omega_dot: np.ndarray | None = None) -> np.ndarray:
+    """The wrench the cables must exert on the platform (Newton-Euler about the centre of
+    mass), shape (N, dof): ``m (p_ddot - g)`` and, for a rigid platform, ``I_w omega_dot +
+    omega x I_w omega`` with ``I_w = R I R^T`` (planar: ``I omega_dot``), so that
+    ``W @ tension == platform_wrench``.
+
+    Parameters
+    ----------
+    rotation : ndarray, shape (N, d, d), or None
+        Orientations (a rigid spatial platform needs them; ignored otherwise).
+    p_ddot : ndarray, shape (N, d)
+    omega, omega_dot : ndarray, shape (N, k), optional
+        World-frame angular velocity and acceleration (``k`` = :attr:`Robot.n_rotations`);
+        zeros when not given.
+    """
+    force = robot.mass * (np.asarray(p_ddot, dtype=float) - robot.gravity)
+    if not robot.is_rigid:
+        return force
+    k = robot.n_rotations
+    w = np.zeros((force.shape[0], k)) if omega is None else np.asarray(omega, dtype=float)
+    wd = np.zeros((force.shape[0], k)) if omega_dot is None else np.asarray(omega_dot,
+                                                                            dtype=float)
+    inertia = robot.inertia_matrix
+    if robot.dimension == 2:
+        return np.concatenate([force, inertia[0, 0] * wd], axis=1)
+    R = np.broadcast_to(np.eye(3), (force.shape[0], 3, 3)) if rotation is None else rotation
+    Iw = np.einsum("kij,jl,kml->kim", R, inertia, R)
+    moment = np.einsum("kij,kj->ki", Iw, wd) + np.cross(w, np.einsum("kij,kj->ki", Iw, w))
+    return np.concatenate([force, moment], axis=1)
+
+
 # -- the sensor side ---------------------------------------------------------------------------
 @dataclass(frozen=True)
 class _SpoolArrays:
@@ -406,4 +439,5 @@ __all__ = [
     "encoder_to_length",
     "encoder_to_length_derivatives",
     "length_to_encoder",
+    "platform_wrench",
 ]

@@ -21,7 +21,7 @@ import numpy as np
 
 from cableid.errors import InfeasibleTensionError, SimulationInputError
 from cableid.io.run import Run
-from cableid.model.cable_model import cable_geometry, length_to_encoder
+from cableid.model.cable_model import cable_geometry, length_to_encoder, platform_wrench
 from cableid.model.friction import stribeck_force
 from cableid.model.kinematics import cable_lengths, length_rates, structure_matrix
 from cableid.model.robot import Robot
@@ -292,22 +292,6 @@ def orientation_states(t: np.ndarray, dimension: int, amplitude_deg: float | np.
     return so3_exp(phi), omega, omega_dot
 
 
-def platform_wrench(robot: Robot, R: np.ndarray, p_ddot: np.ndarray, omega: np.ndarray,
-                    omega_dot: np.ndarray) -> np.ndarray:
-    """The wrench the cables must exert (N, dof) (Newton-Euler about the centre of mass):
-    ``m (p_ddot - g)`` and ``I_w omega_dot + omega x I_w omega`` with ``I_w = R I R^T``."""
-    force = robot.mass * (p_ddot - robot.gravity)
-    if not robot.is_rigid:
-        return force
-    inertia = robot.inertia_matrix
-    if robot.dimension == 2:
-        return np.concatenate([force, inertia[0, 0] * omega_dot], axis=1)
-    Iw = np.einsum("kij,jl,kml->kim", R, inertia, R)
-    Iw_w = np.einsum("kij,kj->ki", Iw, omega)
-    moment = np.einsum("kij,kj->ki", Iw, omega_dot) + np.cross(omega, Iw_w)
-    return np.concatenate([force, moment], axis=1)
-
-
 def synthetic_rigid_run(
     truth: Robot,
     *,
@@ -399,7 +383,6 @@ def synthetic_rigid_run(
 
 __all__ = [
     "orientation_states",
-    "platform_wrench",
     "realising_tensions",
     "synthetic_rigid_run",
     "wrench_tensions",
