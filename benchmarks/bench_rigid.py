@@ -1,0 +1,289 @@
+"""Identification of rigid platforms, pulleys and elastic cables (#12): accuracy over seeds,
+the Cramér-Rao bound, the cost of ignoring what is there, speed.
+
+Prints the figures and writes them into ``docs/rigid.md`` between the markers
+``<!-- bench:start -->`` and ``<!-- bench:end -->``. Run: ``python benchmarks/bench_rigid.py
+[--seeds N] [--no-doc]`` (BLAS threads are pinned to one: on a shared 2-core machine the
+multi-threaded kernels are up to 100x slower).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from dataclasses import replace  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tests"))
+
+from conftest import THESIS_4_ACTUAL, THESIS_4_INITIAL, make_robot  # noqa: E402
+
+from cableid.identification import identify  # noqa: E402
+from cableid.identification.data import align  # noqa: E402
+from cableid.identification.plan import plan_for  # noqa: E402
+from cableid.identification.priors import nominal_values  # noqa: E402
+from cableid.identification.rigid import cable_model_block  # noqa: E402
+from cableid.io.robotfile import load_robot  # noqa: E402
+from cableid.model.robot import Pulley  # noqa: E402
+from cableid.simulation.sensors import SensorNoise  # noqa: E402
+from cableid.simulation.synthetic import synthetic_rigid_run, synthetic_run  # noqa: E402
+from cableid.simulation.trajectories import MultiSine  # noqa: E402
+
+DOC = REPO / "docs" / "rigid.md"
+START, END = "<!-- bench:start -->", "<!-- bench:end -->"
+ROBOTS = REPO / "data" / "robots"
+NOISE = SensorNoise(pose=3e-4, orientation=np.radians(0.05), length=2e-5, tension=0.5)
+"""The issue's sensors: pose 0.3 mm / 0.05 deg, encoders 20 um, load cells 0.5 N (1 % camera
+glitches, 5 % stamp jitter as SensorNoise's defaults)."""
+RADIUS = 0.5
+"""[m] Size of the position motion (wrench-feasible with +-20 deg rotations on every seed)."""
+ENCODER_AT_POSE = NOISE.length * np.sqrt(2.0 / 3.0)
+"""The encoder noise at the pose stamps: the 1 kHz lengths are interpolated there, and a linear
+interpolation at a uniform fraction w between two samples leaves ``(w^2 + (1 - w)^2)`` of the
+variance, 2/3 on average."""
+
+
+def robot(name: str):
+    return load_robot(ROBOTS / f"{name}.toml")
+
+
+def _truth_theta(names, truth) -> np.ndarray:
+    axes = {"x": 0, "y": 1, "z": 2}
+    out = np.full(len(names), np.nan)
+    for k, name in enumerate(names):
+        cable, _, key = name.partition(".")
+        c = truth.cables[truth.cable_index(cable)]
+        if key.startswith("anchor_"):
+            out[k] = c.anchor[axes[key[-1]]]
+        elif key.startswith("attachment_"):
+            out[k] = c.attachment[axes[key[-1]]]
+        elif key == "length_offset":
+            out[k] = c.length_offset
+    return out
+
+
+def crb(run, truth, nominal) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Cramér-Rao std of every parameter: the inverse information of the kinematic block at
+    the truth with the true sensor noise (encoders as interpolated at the pose stamps:
+    :data:`ENCODER_AT_POSE`; glitches rejected by the block's chi-square test)."""
+    data = align(run, orientation=True)
+    plan = plan_for("kinematic", data, nominal)
+    lay = plan.layout
+    block = cable_model_block(data, nominal, lay)
+    theta = nominal_values(lay, truth)
+    block.set_whitening(theta)
+    block.refine(theta)
+    block.sigma_p, block.sigma_r, block.sigma_e = NOISE.pose, NOISE.orientation, ENCODER_AT_POSE
+    block.set_whitening(theta)
+    block.tau = 1.0
+    J = block.jacobian(theta)
+    cov = np.linalg.pinv(J.T @ J, hermitian=True)
+    return np.sqrt(np.diag(cov)), lay.names
+
+
+def accuracy(name: str, seeds: int, rotation: float) -> dict:
+    truth, nominal = robot(f"{name}_rigid_actual"), robot(f"{name}_rigid_nominal")
+    errs, stds, times = [], [], []
+    names: tuple[str, ...] = ()
+    method = ""
+    crb_std = None
+    for seed in range(seeds):
+        run = synthetic_rigid_run(truth, duration=90, radius=RADIUS, rotation_deg=rotation,
+                                  seed=seed, noise=NOISE)
+        t = time.perf_counter()
+        res = identify(run, nominal)
+        times.append(time.perf_counter() - t)
+        geo = [k for k, n in enumerate(res.names) if res.units[k] == "m"]
+        names = tuple(res.names[k] for k in geo)
+        method = res.method
+        errs.append(res.theta[geo] - _truth_theta(names, truth))
+        stds.append(res.std.to_numpy()[geo])
+        if seed == 0:
+            c, cn = crb(run, truth, nominal)
+            crb_std = np.array([c[cn.index(n)] for n in names])
+    E, S = np.array(errs), np.array(stds)
+    z = np.abs(E) / S
+    spread = np.sqrt(np.mean(E**2, axis=0))
+    reported = np.sqrt(np.mean(S**2, axis=0))
+    ratio = reported / spread
+    kinds = {"anchor": [k for k, n in enumerate(names) if ".anchor_" in n],
+             "attachment": [k for k, n in enumerate(names) if ".attachment_" in n],
+             "offset": [k for k, n in enumerate(names) if n.endswith("length_offset")]}
+    out = {"robot": name, "seeds": seeds, "method": method, "rotation": rotation,
+           "time_s": float(np.median(times)),
+           "max_z": float(z.max()), "frac_within_4": float(np.mean(z < 4)),
+           "pooled_z_rms": float(np.sqrt(np.mean(z**2))),
+           "ratio_median": float(np.median(ratio)), "ratio_lo": float(np.percentile(ratio, 10)),
+           "ratio_hi": float(np.percentile(ratio, 90)),
+           "crb_ratio_median": float(np.median(S[0] / crb_std)) if crb_std is not None else 0.0,
+           "crb_ratio_hi": float(np.max(S[0] / crb_std)) if crb_std is not None else 0.0}
+    for kind, idx in kinds.items():
+        out[f"{kind}_max_err_mm"] = float(np.abs(E[:, idx]).max() * 1e3)
+        out[f"{kind}_std_mm"] = float(np.median(S[:, idx]) * 1e3)
+    print(f"  {name}: {out}", flush=True)
+    return out
+
+
+def _anchor_error(res, truth) -> float:
+    return float(np.abs(res.robot.anchors - truth.anchors).max() * 1e3)
+
+
+def ignoring() -> list[tuple[str, str, float, float]]:
+    """(case, model, max anchor error [mm], kinematic residual RMS [mm])."""
+    rows = []
+    for name in ("spatial8", "planar4"):
+        truth, nominal = robot(f"{name}_rigid_actual"), robot(f"{name}_rigid_nominal")
+        run = synthetic_rigid_run(truth, duration=90, radius=RADIUS, rotation_deg=20, seed=0,
+                                  noise=NOISE)
+        full = identify(run, nominal)
+        # the point-mass model leaves directions undetermined here (max_std inf: report them)
+        point = identify(run, nominal.as_point_mass(), method="kinematic", max_std=np.inf)
+        # a point-mass anchor stands for a - R b at the mean orientation: compare with the
+        # anchors themselves (what the file means) and report the best any point would do
+        rows.append((f"{name} rigid, +-20 deg", "full (rigid)", _anchor_error(full, truth),
+                     full.residual_rms["kinematic"] * 1e3))
+        rows.append((f"{name} rigid, +-20 deg", "point mass", _anchor_error(point, truth),
+                     point.residual_rms["kinematic"] * 1e3))
+    truth = robot("spatial4_pulleys_elastic_actual")
+    nominal = robot("spatial4_pulleys_elastic_nominal")
+    # every swivel axis to identify (the shipped nominal holds two of them at a vertical that
+    # is 1.4 deg off the truth, a model error of its own)
+    nominal = replace(nominal, cables=tuple(
+        replace(c, pulley=Pulley(radius=c.pulley.radius)) if c.pulley is not None else c
+        for c in nominal.cables))
+    rng = np.random.default_rng(0)
+    traj = MultiSine(centre=np.array([0.0, 0.0, 2.5]),
+                     amplitudes=np.array([[1.5, 1.2, 0.6], [0.8, 0.7, 0.4]]),
+                     omegas=np.array([0.21, 0.37]), phases=rng.uniform(0, 6, (2, 3)), ramp=None)
+    run = synthetic_rigid_run(truth, trajectory=traj, duration=90, seed=1, noise=NOISE)
+    case = "suspended 50 kg, ~10 m cables, pulleys 25-50 mm, EA 100 kN"
+    for label, rob in (("full (pulleys + elastic)", nominal),
+                       ("pulleys ignored", nominal.without_pulleys()),
+                       ("taken as rigid cables", nominal.without_elasticity()),
+                       ("both ignored", nominal.without_pulleys().without_elasticity())):
+        res = identify(run, rob, method="kinematic")
+        extra = ""
+        if "compliance" in res.robot.identification.get("identifiability", {}).get(
+                "undetermined", []):
+            extra = " (EA undetermined)"
+        rows.append((case, label + extra, _anchor_error(res, truth),
+                     res.residual_rms["kinematic"] * 1e3))
+        if label.startswith("full"):
+            ea = res.robot.axial_stiffness
+            ea_std = np.array([c.axial_stiffness_std for c in res.robot.cables])
+            print(f"  EA identified: {np.round(ea / 1e3, 2)} kN +- {np.round(ea_std / 1e3, 2)}")
+            rows.append((case, "full: EA error / std (max)",
+                         float(np.abs(ea - truth.axial_stiffness).max() / 1e3),
+                         float(np.abs((ea - truth.axial_stiffness) / ea_std).max())))
+    for r in rows:
+        print(f"  {r}", flush=True)
+    return rows
+
+
+def speed() -> list[tuple[str, float, int]]:
+    """identify() on 10-minute runs in memory: point mass (the thesis' planar 4-cable robot,
+    with friction from load cells) vs planar and spatial rigid platforms."""
+    out = []
+    t4 = make_robot(THESIS_4_ACTUAL, tmin=50.0, offsets=[0.3, -0.2, 0.5, 0.1])
+    n4 = make_robot(THESIS_4_INITIAL, tmin=50.0)
+    run = synthetic_run(t4, duration=600.0, seed=1)
+    t = time.perf_counter()
+    identify(run, n4)
+    out.append(("point mass, planar 4 cables (thesis robot)", time.perf_counter() - t,
+                run.pose.shape[0]))
+    for name in ("planar4", "spatial8"):
+        truth, nominal = robot(f"{name}_rigid_actual"), robot(f"{name}_rigid_nominal")
+        run = synthetic_rigid_run(truth, duration=600.0, radius=RADIUS, rotation_deg=20, seed=1,
+                                  noise=NOISE)
+        t = time.perf_counter()
+        identify(run, nominal)
+        out.append((f"rigid, {name}", time.perf_counter() - t, run.pose.shape[0]))
+    for r in out:
+        print(f"  {r}", flush=True)
+    return out
+
+
+def table(acc: list[dict], ign: list, spd: list, load: float, cmd: str) -> str:
+    lines = [f"Measured by `{cmd}` ({platform.machine()}, {os.cpu_count()} cores shared with "
+             f"other work, load average {load:.1f} at the end; BLAS on one thread).", "",
+             "**Accuracy** (90 s runs, rotation within +-20 deg about every axis / in yaw, "
+             "`identify(run, nominal)` = `--method auto`; errors against the truth over "
+             "seeds 0..S-1; the Cramér-Rao std is the inverse information of the kinematic "
+             "model at the truth with the true noise, on seed 0):", "",
+             "| robot | seeds | method | max error anchor / attachment / offset [mm] | "
+             "median std anchor / attachment / offset [mm] | max abs(error)/std | within 4 std | "
+             "reported std / actual spread (median, 10-90 %) | reported / Cramér-Rao std "
+             "(median, max) | time per fit |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for a in acc:
+        lines.append(
+            f"| {a['robot']} rigid | {a['seeds']} | {a['method']} | "
+            f"{a['anchor_max_err_mm']:.2f} / {a['attachment_max_err_mm']:.3f} / "
+            f"{a['offset_max_err_mm']:.2f} | {a['anchor_std_mm']:.2f} / "
+            f"{a['attachment_std_mm']:.3f} / {a['offset_std_mm']:.2f} | {a['max_z']:.2f} | "
+            f"{a['frac_within_4']:.1%} | {a['ratio_median']:.2f} ({a['ratio_lo']:.2f}-"
+            f"{a['ratio_hi']:.2f}) | {a['crb_ratio_median']:.2f}, {a['crb_ratio_hi']:.2f} | "
+            f"{a['time_s']:.1f} s |")
+    lines += ["", "**The cost of ignoring what is there** (same sensors, 90 s, seed 0; "
+              "`--method kinematic` for the reduced models):", "",
+              "| case | model | max anchor error [mm] | kinematic residual RMS [mm] |",
+              "|---|---|---|---|"]
+    for case, model, err, rms in ign:
+        if model.startswith("full: EA"):
+            lines.append(f"| {case} | EA identified: max error [kN], max abs(error)/std | "
+                         f"{err:.2f} kN | {rms:.2f} |")
+        else:
+            lines.append(f"| {case} | {model} | {err:.2f} | {rms:.3f} |")
+    lines += ["", "**Speed** (`identify()` on a 10-minute run in memory, pose 100 Hz, cable "
+              "state 1 kHz):", "", "| run | pose samples | time | ratio to point mass |",
+              "|---|---|---|---|"]
+    base = spd[0][1]
+    for name, t, n in spd:
+        lines.append(f"| {name} | {n} | {t:.1f} s | {t / base:.2f} |")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--no-doc", action="store_true")
+    ap.add_argument("sections", nargs="*", default=["accuracy", "ignoring", "speed"])
+    args = ap.parse_args()
+    acc, ign, spd = [], [], []
+    if "accuracy" in args.sections:
+        print("== accuracy", flush=True)
+        acc = [accuracy("spatial8", args.seeds, 20.0), accuracy("planar4", args.seeds, 20.0)]
+    if "ignoring" in args.sections:
+        print("== ignoring", flush=True)
+        ign = ignoring()
+    if "speed" in args.sections:
+        print("== speed", flush=True)
+        spd = speed()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    if acc and ign and spd:
+        text = table(acc, ign, spd, load,
+                     f"python benchmarks/bench_rigid.py --seeds {args.seeds}")
+        print(text)
+        if not args.no_doc and DOC.exists():
+            doc = DOC.read_text()
+            if START in doc and END in doc:
+                head, rest = doc.split(START, 1)
+                _, tail = rest.split(END, 1)
+                DOC.write_text(f"{head}{START}\n{text}\n{END}{tail}")
+                print(f"updated {DOC}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
