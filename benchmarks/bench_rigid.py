@@ -153,15 +153,22 @@ def ignoring() -> list[tuple[str, str, float, float]]:
         # anchors themselves (what the file means) and report the best any point would do
         rows.append((f"{name} rigid, +-20 deg", "full (rigid)", _anchor_error(full, truth),
                      full.residual_rms["kinematic"] * 1e3))
-        rows.append((f"{name} rigid, +-20 deg", "point mass", _anchor_error(point, truth),
+        eff = float(np.abs(point.robot.anchors - (truth.anchors - truth.attachments)).max()
+                    * 1e3)
+        rank = point.identifiability.rank
+        label = (f"point mass (error to a - b: {eff:.0f} mm; rank {rank}/"
+                 f"{len(point.names)}{', diverged' if eff > 1e3 else ''})")
+        rows.append((f"{name} rigid, +-20 deg", label, _anchor_error(point, truth),
                      point.residual_rms["kinematic"] * 1e3))
     truth = robot("spatial4_pulleys_elastic_actual")
     nominal = robot("spatial4_pulleys_elastic_nominal")
-    # every swivel axis to identify (the shipped nominal holds two of them at a vertical that
-    # is 1.4 deg off the truth, a model error of its own)
+    # the two swivel axes the shipped nominal gives are held at a vertical 1.4 deg off the
+    # truth (a model error of its own): give them as they are; the other two are identified
+    # (identifying all four leaves a tilt confounded with its pulley's horizontal position)
     nominal = replace(nominal, cables=tuple(
-        replace(c, pulley=Pulley(radius=c.pulley.radius)) if c.pulley is not None else c
-        for c in nominal.cables))
+        replace(c, pulley=Pulley(radius=c.pulley.radius, axis=t.pulley.axis))
+        if c.pulley is not None and c.pulley.axis is not None and t.pulley is not None else c
+        for c, t in zip(nominal.cables, truth.cables, strict=True)))
     rng = np.random.default_rng(0)
     traj = MultiSine(centre=np.array([0.0, 0.0, 2.5]),
                      amplitudes=np.array([[1.5, 1.2, 0.6], [0.8, 0.7, 0.4]]),
@@ -172,7 +179,8 @@ def ignoring() -> list[tuple[str, str, float, float]]:
                        ("pulleys ignored", nominal.without_pulleys()),
                        ("taken as rigid cables", nominal.without_elasticity()),
                        ("both ignored", nominal.without_pulleys().without_elasticity())):
-        res = identify(run, rob, method="kinematic")
+        # a reduced model may leave directions undetermined: report what it gives
+        res = identify(run, rob, method="kinematic", max_std=np.inf)
         extra = ""
         if "compliance" in res.robot.identification.get("identifiability", {}).get(
                 "undetermined", []):
@@ -244,7 +252,8 @@ def table(acc: list[dict], ign: list, spd: list, load: float, cmd: str) -> str:
             lines.append(f"| {case} | EA identified: max error [kN], max abs(error)/std | "
                          f"{err:.2f} kN | {rms:.2f} |")
         else:
-            lines.append(f"| {case} | {model} | {err:.2f} | {rms:.3f} |")
+            shown = f"{err:.2f}" if err < 1e4 else f"{err:.2g}"
+            lines.append(f"| {case} | {model} | {shown} | {rms:.3f} |")
     lines += ["", "**Speed** (`identify()` on a 10-minute run in memory, pose 100 Hz, cable "
               "state 1 kHz):", "", "| run | pose samples | time | ratio to point mass |",
               "|---|---|---|---|"]

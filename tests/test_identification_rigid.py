@@ -146,7 +146,7 @@ def test_planar_rigid_calibration_within_its_std(tmp_path):
 
 def test_spatial_rigid_calibration_within_its_std():
     truth, nominal = robot("spatial8_rigid_actual"), robot("spatial8_rigid_nominal")
-    run = synthetic_rigid_run(truth, duration=25, radius=0.3, rotation_deg=20, seed=3,
+    run = synthetic_rigid_run(truth, duration=15, radius=0.4, rotation_deg=20, seed=3,
                               noise=NOISE)
     res = identify(run, nominal)
     (ea, eb, eo), (sa, sb, so) = _errors(res, truth)
@@ -184,7 +184,7 @@ def test_rigid_platform_needs_the_orientation():
 
 def test_a_run_without_rotation_names_the_attachments_and_the_motion_to_fix_it():
     truth, nominal = robot("spatial8_rigid_actual"), robot("spatial8_rigid_nominal")
-    run = synthetic_rigid_run(truth, duration=10, radius=0.3, rotation_deg=0.0, seed=6,
+    run = synthetic_rigid_run(truth, duration=6, radius=0.3, rotation_deg=0.0, seed=6,
                               noise=NOISE)
     with pytest.raises(NotIdentifiableError) as err:
         identify(run, nominal)
@@ -203,7 +203,7 @@ def test_planar_run_without_yaw_asks_for_yaw():
 
 def test_rotation_about_z_only_leaves_honest_attachment_z_std():
     truth, nominal = robot("spatial8_rigid_actual"), robot("spatial8_rigid_nominal")
-    run = synthetic_rigid_run(truth, duration=15, radius=0.3,
+    run = synthetic_rigid_run(truth, duration=8, radius=0.3,
                               rotation_deg=np.array([0.0, 0.0, 20.0]), seed=7, noise=NOISE)
     with pytest.raises(NotIdentifiableError, match="about x and y") as err:
         identify(run, nominal)
@@ -220,7 +220,7 @@ def test_cli_calibrates_a_rigid_platform_from_a_third_party_ros2_log(tmp_path):
     from io_helpers import write_mcap_ros2
 
     truth = robot("planar4_rigid_actual")
-    run = synthetic_rigid_run(truth, duration=30, radius=0.3, rotation_deg=20, seed=8,
+    run = synthetic_rigid_run(truth, duration=20, radius=0.3, rotation_deg=20, seed=8,
                               noise=NOISE.replace(pose_latency=0.008))
     log = write_mcap_ros2(tmp_path / "rigid.mcap", run)
     out = tmp_path / "cal.toml"

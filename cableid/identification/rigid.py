@@ -125,6 +125,18 @@ def model_robot(base: Robot, layout: Layout, theta: np.ndarray, chart: AxisChart
     return rob
 
 
+def _cached_robot(block: CableModelBlock | CableModelForceBlock, theta: np.ndarray) -> Robot:
+    """:func:`model_robot` of ``block`` at ``theta``, remembered for the last ``theta`` (the
+    residuals and the Jacobian ask for it several times per evaluation; making a checked
+    robot costs more than its geometry on short runs)."""
+    key = np.asarray(theta, dtype=float).tobytes()
+    cache = block._robot_cache
+    if cache is None or cache[0] != key:
+        cache = (key, model_robot(block.base, block.layout, theta, block.chart))
+        block._robot_cache = cache
+    return cache[1]
+
+
 def _spread(W: np.ndarray, D: np.ndarray) -> np.ndarray:
     """Whitened per-cable parameter columns: ``W (N, n, n)`` times the block-diagonal
     derivative ``D (N, n, m)`` (cable i's m parameters move only residual i) -> (N, n, n*m)."""
@@ -188,6 +200,8 @@ class CableModelBlock(KinematicBlock):
         Measured tensions at the samples [N] (elastic cables stretch by ``1 + c T``).
     """
 
+    _robot_cache: tuple[bytes, Robot] | None = None
+
     def __init__(self, p: np.ndarray, position: np.ndarray, layout: Layout, sigma_p: float,
                  sigma_e: float, robot: Robot, *, t: np.ndarray | None = None,
                  name: str = "kinematic",
@@ -230,7 +244,7 @@ class CableModelBlock(KinematicBlock):
         return self.pose(theta)[0]
 
     def _robot(self, theta: np.ndarray) -> Robot:
-        return model_robot(self.base, self.layout, theta, self.chart)
+        return _cached_robot(self, theta)
 
     def _compliance(self, theta: np.ndarray) -> np.ndarray:
         return np.asarray(self.layout.get(theta, "compliance", self.c0))
@@ -365,6 +379,8 @@ class CableModelForceBlock(ForceBlock):
     t : ndarray, optional
     """
 
+    _robot_cache: tuple[bytes, Robot] | None = None
+
     def __init__(self, p: np.ndarray, rotation: np.ndarray | None, wrench: np.ndarray,
                  tension: np.ndarray, layout: Layout, robot: Robot, *,
                  t: np.ndarray | None = None) -> None:
@@ -380,7 +396,7 @@ class CableModelForceBlock(ForceBlock):
 
     def _columns(self, theta: np.ndarray, keep: np.ndarray) -> np.ndarray:
         """``T_i [u_i; r_i x u_i]`` per sample and cable, (N_kept, dof, n)."""
-        rob = model_robot(self.base, self.layout, theta, self.chart)
+        rob = _cached_robot(self, theta)
         R = None if self.rotation is None else self.rotation[keep]
         W = cable_geometry(rob, self.p[keep], R).wrench_matrix
         return W * self.tension0[keep][:, None, :]
