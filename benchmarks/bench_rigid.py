@@ -15,8 +15,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -148,7 +150,9 @@ def ignoring() -> list[tuple[str, str, float, float]]:
                                   noise=NOISE)
         full = identify(run, nominal)
         # the point-mass model leaves directions undetermined here (max_std inf: report them)
-        point = identify(run, nominal.as_point_mass(), method="kinematic", max_std=np.inf)
+        # (started where a point mass should be: the nominal anchors moved to the attachments)
+        as_point = nominal.as_point_mass().with_anchors(nominal.anchors - nominal.attachments)
+        point = identify(run, as_point, method="kinematic", max_std=np.inf)
         # a point-mass anchor stands for a - R b at the mean orientation: compare with the
         # anchors themselves (what the file means) and report the best any point would do
         rows.append((f"{name} rigid, +-20 deg", "full (rigid)", _anchor_error(full, truth),
@@ -156,8 +160,8 @@ def ignoring() -> list[tuple[str, str, float, float]]:
         eff = float(np.abs(point.robot.anchors - (truth.anchors - truth.attachments)).max()
                     * 1e3)
         rank = point.identifiability.rank
-        label = (f"point mass (error to a - b: {eff:.0f} mm; rank {rank}/"
-                 f"{len(point.names)}{', diverged' if eff > 1e3 else ''})")
+        label = (f"point mass, anchors started at a - b (error to a - b: {eff:.1f} mm; rank "
+                 f"{rank}/{len(point.names)}{', diverged' if eff > 1e3 else ''})")
         rows.append((f"{name} rigid, +-20 deg", label, _anchor_error(point, truth),
                      point.residual_rms["kinematic"] * 1e3))
     truth = robot("spatial4_pulleys_elastic_actual")
@@ -199,24 +203,37 @@ def ignoring() -> list[tuple[str, str, float, float]]:
     return rows
 
 
-def speed() -> list[tuple[str, float, int]]:
-    """identify() on 10-minute runs in memory: point mass (the thesis' planar 4-cable robot,
-    with friction from load cells) vs planar and spatial rigid platforms."""
+def speed() -> list[tuple[str, float, int, float]]:
+    """identify() on 10-minute runs in memory: (run, time [s], pose samples, ratio to the
+    point-mass figure). Point masses: the thesis' planar 4-cable robot (with friction from load
+    cells; the figure of docs/identification.md) and the spatial 8-cable frame taken as a point
+    mass; rigid: the planar and spatial platforms."""
     out = []
     t4 = make_robot(THESIS_4_ACTUAL, tmin=50.0, offsets=[0.3, -0.2, 0.5, 0.1])
     n4 = make_robot(THESIS_4_INITIAL, tmin=50.0)
     run = synthetic_run(t4, duration=600.0, seed=1)
     t = time.perf_counter()
     identify(run, n4)
-    out.append(("point mass, planar 4 cables (thesis robot)", time.perf_counter() - t,
-                run.pose.shape[0]))
-    for name in ("planar4", "spatial8"):
+    base_planar = time.perf_counter() - t
+    out.append(("point mass, planar 4 cables (thesis robot)", base_planar, run.pose.shape[0],
+                1.0))
+    truth = robot("spatial8_rigid_actual").as_point_mass()
+    nominal = robot("spatial8_rigid_nominal").as_point_mass()
+    run = synthetic_run(truth, duration=600.0, radius=0.4, seed=1, noise=NOISE, friction=False,
+                        command=False)
+    t = time.perf_counter()
+    identify(run, nominal)
+    base_spatial = time.perf_counter() - t
+    out.append(("point mass, spatial 8 cables (the spatial8 frame)", base_spatial,
+                run.pose.shape[0], 1.0))
+    for name, base in (("planar4", base_planar), ("spatial8", base_spatial)):
         truth, nominal = robot(f"{name}_rigid_actual"), robot(f"{name}_rigid_nominal")
-        run = synthetic_rigid_run(truth, duration=600.0, radius=RADIUS, rotation_deg=20, seed=1,
+        run = synthetic_rigid_run(truth, duration=600.0, radius=0.4, rotation_deg=20, seed=1,
                                   noise=NOISE)
         t = time.perf_counter()
         identify(run, nominal)
-        out.append((f"rigid, {name}", time.perf_counter() - t, run.pose.shape[0]))
+        took = time.perf_counter() - t
+        out.append((f"rigid, {name}", took, run.pose.shape[0], took / base))
     for r in out:
         print(f"  {r}", flush=True)
     return out
@@ -255,11 +272,11 @@ def table(acc: list[dict], ign: list, spd: list, load: float, cmd: str) -> str:
             shown = f"{err:.2f}" if err < 1e4 else f"{err:.2g}"
             lines.append(f"| {case} | {model} | {shown} | {rms:.3f} |")
     lines += ["", "**Speed** (`identify()` on a 10-minute run in memory, pose 100 Hz, cable "
-              "state 1 kHz):", "", "| run | pose samples | time | ratio to point mass |",
-              "|---|---|---|---|"]
-    base = spd[0][1]
-    for name, t, n in spd:
-        lines.append(f"| {name} | {n} | {t:.1f} s | {t / base:.2f} |")
+              "state 1 kHz; the rigid planar platform against the thesis' planar point mass, "
+              "the spatial one against its frame taken as a point mass):", "",
+              "| run | pose samples | time | ratio to the point mass |", "|---|---|---|---|"]
+    for name, t, n, ratio in spd:
+        lines.append(f"| {name} | {n} | {t:.1f} s | {ratio:.2f} |")
     return "\n".join(lines)
 
 
@@ -270,6 +287,8 @@ def main() -> int:
     ap.add_argument("sections", nargs="*", default=["accuracy", "ignoring", "speed"])
     args = ap.parse_args()
     acc, ign, spd = [], [], []
+    cache = Path(tempfile.gettempdir()) / "cableid_bench_rigid.json"
+    saved = json.loads(cache.read_text()) if cache.exists() else {}
     if "accuracy" in args.sections:
         print("== accuracy", flush=True)
         acc = [accuracy("spatial8", args.seeds, 20.0), accuracy("planar4", args.seeds, 20.0)]
@@ -279,10 +298,18 @@ def main() -> int:
     if "speed" in args.sections:
         print("== speed", flush=True)
         spd = speed()
+    # sections not run this time come from the last run's results (a tmp file)
+    acc = acc or saved.get("accuracy", [])
+    ign = ign or [tuple(r) for r in saved.get("ignoring", [])]
+    spd = spd or [tuple(r) for r in saved.get("speed", [])]
+    cache.write_text(json.dumps({"accuracy": acc, "ignoring": ign, "speed": spd}))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     if acc and ign and spd:
-        text = table(acc, ign, spd, load,
-                     f"python benchmarks/bench_rigid.py --seeds {args.seeds}")
+        cmd = f"python benchmarks/bench_rigid.py --seeds {args.seeds}"
+        if len(args.sections) < 3:
+            cmd += (f" {' '.join(args.sections)}`, the other sections from an earlier run of "
+                    f"`{cmd}")
+        text = table(acc, ign, spd, load, cmd)
         print(text)
         if not args.no_doc and DOC.exists():
             doc = DOC.read_text()

@@ -33,6 +33,15 @@ has measured tensions (a linear fit after the geometry), ``dynamics`` (a paramet
 fit) for ``--method dynamics`` without load cells, otherwise ``nominal`` (kept, with a note);
 ``none`` without tables or commands, and for the recursive estimators.
 
+Rigid platforms, pulleys, elastic cables (#12; ``_model_plan``, docs/rigid.md): the kinematic
+block through the one cable model (groups ``anchors``, ``attachments`` for a rigid platform,
+``offsets``, ``pulley_axes`` for axes the file does not give, ``compliance`` for elastic cables
+when the run has tensions, spools, latency) and, with load cells, the Newton-Euler force and
+moment balance (``joint``; ``auto`` fuses it where it adds information). The recursive
+estimators, ``dynamics`` and ``force`` alone are refused with a :class:`MethodError` naming the
+offline methods; a rigid platform without orientations in the run is
+:class:`NotIdentifiableError`.
+
 Pose latency (CONTRACT.md, ``[pose] latency``): when the run's latency is not known
 (``Run.pose_latency`` None, the default of a log) and it has encoder lengths, the offline plans
 estimate it with the other parameters (a ``latency`` group, last in ``theta``); a known latency
