@@ -137,11 +137,11 @@ def _cached_robot(block: CableModelBlock | CableModelForceBlock, theta: np.ndarr
     return cache[1]
 
 
-def _spread(W: np.ndarray, D: np.ndarray) -> np.ndarray:
-    """Whitened per-cable parameter columns: ``W (N, n, n)`` times the block-diagonal
-    derivative ``D (N, n, m)`` (cable i's m parameters move only residual i) -> (N, n, n*m)."""
+def _spread(W: np.ndarray, D: np.ndarray, out: np.ndarray) -> None:
+    """Whitened per-cable parameter columns into ``out`` (N, n, n*m): ``W (N, n, n)`` times the
+    block-diagonal derivative ``D (N, n, m)`` (cable i's m parameters move only residual i)."""
     N, n, m = D.shape
-    return (W[:, :, :, None] * D[:, None, :, :]).reshape(N, n, n * m)
+    np.multiply(W[:, :, :, None], D[:, None, :, :], out=out.reshape(N, n, n, m))
 
 
 def pose_noise(r: np.ndarray, J: np.ndarray, d: int,
@@ -310,9 +310,9 @@ class CableModelBlock(KinematicBlock):
         _, geo, ed, s, T = self._raw(theta, keep)
         N, n = geo.lengths.shape
         J = np.zeros((N, n, lay.size))
-        J[:, :, lay.slice("anchors")] = _spread(W, geo.d_anchor)
+        _spread(W, geo.d_anchor, J[:, :, lay.slice("anchors")])
         if "attachments" in lay:
-            J[:, :, lay.slice("attachments")] = _spread(W, geo.d_attachment)
+            _spread(W, geo.d_attachment, J[:, :, lay.slice("attachments")])
         if "offsets" in lay:
             J[:, :, lay.slice("offsets")] = -W * s[:, None, :]
         if "compliance" in lay:
@@ -320,14 +320,16 @@ class CableModelBlock(KinematicBlock):
         if "pulley_axes" in lay:
             dt = self.chart.d_tilt(lay.get(theta, "pulley_axes"))  # (n, d, d-1)
             D = np.einsum("kid,idm->kim", geo.d_pulley_axis, dt)
-            J[:, :, lay.slice("pulley_axes")] = _spread(W, D)
+            _spread(W, D, J[:, :, lay.slice("pulley_axes")])
         for g, deriv in (("spool_radius", ed.spool_radius), ("spool_buildup", ed.spool_buildup)):
             if g in lay:
                 J[:, :, lay.slice(g)] = -W * (deriv * s)[:, None, :]
         if self.motion is not None:
             dr = np.einsum("kid,kd->ki", geo.length_jacobian, self._twist(theta, keep))
             J[:, :, lay.slice("latency")] = np.einsum("kij,kj->ki", W, dr)[:, :, None]
-        return (J / np.sqrt(self.tau)).reshape(-1, lay.size)
+        if self.tau != 1.0:
+            J /= np.sqrt(self.tau)
+        return J.reshape(-1, lay.size)
 
     def refine(self, theta: np.ndarray) -> None:
         """Re-estimate the noise (position, orientation, encoder), reject outliers, set the
