@@ -292,3 +292,47 @@ def test_attachments_known_from_a_prior_need_no_rotation():
     res = identify(run, nominal, method="kinematic")
     (ea, eb, _), (sa, sb, _) = _errors(res, truth)
     assert np.all(sb <= 1.01e-4) and np.all(np.abs(ea) < 4.5 * sa)
+
+
+def test_pulley_axes_and_stiffness_identified_with_their_stds(tmp_path):
+    """The suspended robot with pulleys and elastic cables: the swivel axes the nominal does
+    not give and EA are identified (EA from the tension variation); the calibrated file
+    carries ``pulley.axis_std`` and ``axial_stiffness_std``."""
+    from dataclasses import replace
+
+    from cableid.model.robot import Pulley
+    from cableid.simulation.trajectories import MultiSine
+
+    truth = robot("spatial4_pulleys_elastic_actual")
+    nominal = robot("spatial4_pulleys_elastic_nominal")
+    # the axes the nominal gives, as they are (a given axis is taken as exact)
+    nominal = replace(nominal, cables=tuple(
+        replace(c, pulley=Pulley(radius=c.pulley.radius, axis=t.pulley.axis))
+        if c.pulley is not None and c.pulley.axis is not None and t.pulley is not None else c
+        for c, t in zip(nominal.cables, truth.cables, strict=True)))
+    traj = MultiSine(centre=np.array([0.0, 0.0, 2.5]),
+                     amplitudes=np.diag([1.0, 0.8, 0.4]), omegas=np.array([0.61, 0.83, 1.07]),
+                     phases=np.zeros((3, 3)), ramp=None)
+    run = synthetic_rigid_run(truth, trajectory=traj, duration=20, seed=11,
+                              noise=NOISE.replace(outlier_fraction=0.0))
+    res = identify(run, nominal, method="kinematic")
+    cal = res.robot
+    ea = cal.axial_stiffness
+    ea_std = np.array([c.axial_stiffness_std for c in cal.cables])
+    assert np.all(np.abs(ea - truth.axial_stiffness) < 4.5 * ea_std)
+    assert np.all(ea_std < 5e3)  # 80 kN +- 40 kN nominal: the tensions determine it
+    free = ~nominal.pulley_axis_given
+    for i in np.flatnonzero(free):
+        c = cal.cables[i]
+        assert c.pulley.axis_std is not None
+        # the tilt is weakly determined (it trades with the pulley's horizontal position):
+        # honest when the error is within its std
+        err = np.arccos(np.clip(c.pulley.axis @ truth.pulley_axes[i], -1, 1))
+        assert err < 4.5 * np.linalg.norm(c.pulley.axis_std)
+        assert np.all(np.abs(cal.anchors[i] - truth.anchors[i])
+                      < 4.5 * np.asarray(c.anchor_std) + 1e-4)
+    out = res.save(tmp_path / "cal.toml")
+    text = out.read_text()
+    assert "axial_stiffness_std" in text and "axis_std" in text
+    back = load_robot(out)
+    assert np.allclose(back.axial_stiffness, ea)
