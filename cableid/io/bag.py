@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cableid.errors import InputFileNotFoundError, LogError
-from cableid.io.files import check_readable
+from cableid.errors import InputFileNotFoundError, InputTooLargeError, LogError
+from cableid.io.files import check_readable, read_input_text
 
 METADATA = "metadata.yaml"
 """The rosbag2 metadata file that makes a directory a bag."""
@@ -53,7 +53,10 @@ class LogSource:
 def is_bag_dir(path: str | os.PathLike[str]) -> bool:
     """True when ``path`` is a directory holding a rosbag2 ``metadata.yaml``."""
     p = Path(path)
-    return p.is_dir() and (p / METADATA).is_file()
+    try:
+        return p.is_dir() and (p / METADATA).is_file()
+    except (OSError, ValueError):
+        return False
 
 
 def is_log(path: str | os.PathLike[str]) -> bool:
@@ -87,6 +90,21 @@ def log_name(path: str | os.PathLike[str]) -> str:
     return name[: -len(".mcap")] if name.endswith(".mcap") and len(name) > 5 else name
 
 
+def _is_dir(p: Path) -> bool:
+    """``p.is_dir()``, False for a path the system refuses (too long, a loop ...)."""
+    try:
+        return p.is_dir()
+    except (OSError, ValueError):
+        return False
+
+
+def _exists(p: Path) -> bool:
+    try:
+        return p.exists()
+    except (OSError, ValueError):
+        return False
+
+
 def _natural(path: Path) -> tuple[Any, ...]:
     """Sort key comparing the numbers in a file name as numbers (``rec_10`` after ``rec_9``)."""
     return tuple(int(s) if s.isdigit() else s for s in re.split(r"(\d+)", path.name))
@@ -94,15 +112,10 @@ def _natural(path: Path) -> tuple[Any, ...]:
 
 def _metadata(directory: Path) -> dict[str, Any]:
     meta = directory / METADATA
-    check_readable(meta, "rosbag2 metadata")
     try:
-        size = meta.stat().st_size
-        if size > _MAX_METADATA_BYTES:
-            raise LogError(f"{meta}: {size} bytes, more than a rosbag2 metadata file holds "
-                           f"({_MAX_METADATA_BYTES} at most)")
-        text = meta.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as err:
-        raise LogError(f"{meta}: cannot be read as text ({err})") from None
+        text = read_input_text(meta, "rosbag2 metadata", _MAX_METADATA_BYTES, error=LogError)
+    except InputTooLargeError as err:
+        raise LogError(str(err)) from None
     import yaml
 
     try:
@@ -157,7 +170,7 @@ def _bag(directory: Path) -> LogSource:
     for rel in listed:
         f = Path(rel)
         f = f if f.is_absolute() else directory / f
-        if not f.exists() and (directory / Path(rel).name).exists():
+        if not _exists(f) and _exists(directory / Path(rel).name):
             f = directory / Path(rel).name  # a bag moved with absolute paths in its metadata
         files.append(check_readable(f, f"bag file listed in {METADATA}"))
     if not files:  # metadata without a file list: the directory's MCAP files
@@ -192,8 +205,8 @@ def log_source(path: str | os.PathLike[str]) -> LogSource:
         file by file.
     """
     p = Path(path)
-    if p.is_dir():
-        if not (p / METADATA).exists():
+    if _is_dir(p):
+        if not _exists(p / METADATA):
             raise InputFileNotFoundError(
                 f"log is a directory without {METADATA}, expected an MCAP file or a rosbag2 "
                 f"directory: {p}")
