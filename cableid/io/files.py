@@ -385,8 +385,8 @@ def check_output_dir(path: str | os.PathLike[str], what: str = "output directory
     except OSError as err:
         raise OutputPathError(f"cannot write {what} {p}: {_reason(err)}") from None
     if not stat.S_ISDIR(st.st_mode):
-        raise OutputPathError(f"{what} {p} is {_kind(st.st_mode)} (a file), expected a "
-                              "directory")
+        kind = "a file" if stat.S_ISREG(st.st_mode) else _kind(st.st_mode)
+        raise OutputPathError(f"{what} {p} exists and is not a directory (it is {kind})")
     problem = _output_problem(p / "x", what)
     if problem:
         raise OutputPathError(problem.replace(f" {p / 'x'}", f" {p}"))
