@@ -386,7 +386,8 @@ def check_output_dir(path: str | os.PathLike[str], what: str = "output directory
         raise OutputPathError(f"cannot write {what} {p}: {_reason(err)}") from None
     if not stat.S_ISDIR(st.st_mode):
         kind = "a file" if stat.S_ISREG(st.st_mode) else _kind(st.st_mode)
-        raise OutputPathError(f"{what} {p} is not a directory (it is {kind}); expected a directory")
+        raise OutputPathError(f"{what} {p} is not a directory (it is {kind}); expected a "
+                              "directory")
     problem = _output_problem(p / "x", what)
     if problem:
         raise OutputPathError(problem.replace(f" {p / 'x'}", f" {p}"))
