@@ -242,7 +242,8 @@ class _Decompressor:
                         got += len(block)
             except Exception as err:  # noqa: BLE001 - zstd raises its own ZstdError
                 if not partial:
-                    raise ChunkDamageError(f"cannot be decompressed ({type(err).__name__})") from None
+                    raise ChunkDamageError(
+                        f"cannot be decompressed ({type(err).__name__})") from None
             return b"".join(out)
         if compression == "lz4":
             import lz4.frame
