@@ -324,6 +324,8 @@ def walk_records(
         if pos + 9 > end:
             return positions, pos, "record header cut off"
         op, length = unpack(buf, pos)
+        if op == 0:  # no record has opcode 0: zeroed or inflated garbage (a bomb of zeros)
+            return positions, pos, "opcode 0x00 is not a record"
         if length > end - pos - 9:
             return positions, pos, f"record (opcode 0x{op:02x}) cut off"
         nxt = pos + 9 + length
@@ -808,6 +810,15 @@ def summary_chunk_offsets(mm, size: int, hint: int | None = None) -> list[int]:
     return out
 
 
+_DATA_END = b"\x0f\x04\x00\x00\x00\x00\x00\x00\x00"
+"""A DataEnd record's opcode and length (its 4-byte CRC follows)."""
+
+
+def _after_data_end(mm, pos: int) -> bool:
+    start = pos - len(_DATA_END) - 4
+    return start >= len(MAGIC) and bytes(mm[start:start + len(_DATA_END)]) == _DATA_END
+
+
 def _summary_section(mm, size: int, hint: int | None = None) -> tuple[bytes, int, int]:
     """(summary section bytes, its start, the summary-offset section's start); empty when the
     file has no readable footer. ``hint``: where the walk found the summary to start (after
@@ -818,6 +829,11 @@ def _summary_section(mm, size: int, hint: int | None = None) -> tuple[bytes, int
     op, length, summary_start, offsets_start, _crc = _FOOTER.unpack_from(mm, footer_at)
     if op != OP_FOOTER or length != 20 or summary_start == 0:
         return b"", 0, 0
+    if hint is None and not _after_data_end(mm, summary_start):
+        # the footer's offset is off (bytes deleted or a chunk re-sized before it): the
+        # summary starts after the DataEnd record
+        at = mm.rfind(_DATA_END, len(MAGIC), footer_at)
+        hint = at + len(_DATA_END) + 4 if at >= 0 else None
     if hint is not None and hint != summary_start and len(MAGIC) <= hint < footer_at:
         summary_start = hint
         offsets_start = 0  # its offsets are off too: the section is scanned whole
