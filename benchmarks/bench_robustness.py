@@ -83,11 +83,13 @@ def _damage(kind: str, data: bytes, pos: int, rng: np.random.Generator) -> bytes
 
 
 def _streams(run) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    t0 = run.t0_ns
-    out = {"/platform/pose": (t0 + np.rint(run.pose_t * 1e9), run.pose),
-           "/cables/state": (t0 + np.rint(run.cable_t * 1e9), run.length)}
+    def ns(t: np.ndarray) -> np.ndarray:  # epoch ns as int64 (float64 would round to 256 ns)
+        return int(run.t0_ns) + np.rint(t * 1e9).astype(np.int64)
+
+    out = {"/platform/pose": (ns(run.pose_t), run.pose),
+           "/cables/state": (ns(run.cable_t), run.length)}
     if run.command is not None:
-        out["/cables/command"] = (t0 + np.rint(run.command_t * 1e9), run.command)
+        out["/cables/command"] = (ns(run.command_t), run.command)
     return out
 
 
@@ -100,8 +102,8 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as d:
         for name, (robot, enc) in BUNDLED.items():
             raw = read_raw(REPO / "data" / "logs" / f"{name}.mcap")
-            topic_of = {c[0]: c[1] for c in raw.channels}
             path = write_raw(raw, Path(d) / f"{name}.mcap", "zstd", CHUNK)
+            topic_of = {c[0]: c[1] for c in read_raw(path).channels}  # the written ids
             data = path.read_bytes()
             robot_path = REPO / "data" / "robots" / f"{robot}.toml"
             intact = _streams(read_run(path, robot_path))
