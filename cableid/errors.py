@@ -166,3 +166,12 @@ class InputTooLargeError(CableidError, ValueError):
 
 
 __all__ += ["InputTooLargeError"]
+
+
+class ChunkDamageError(LogError):
+    """A chunk of a log cannot be inflated within its limits (bad compression, a declared size
+    past the limits, more bytes than declared). The walker catches it: the chunk is skipped as
+    damage and counted, the rest of the log is read."""
+
+
+__all__ += ["ChunkDamageError"]

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from cableid.errors import LogError, NotMcapError
+from cableid.errors import ChunkDamageError, LogError, NotMcapError
 from cableid.io.files import open_input
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -197,22 +197,18 @@ def _string_map(buf, pos: int, end: int | None = None) -> tuple[dict[str, str], 
     return out, stop
 
 
-class ChunkDamage(Exception):  # noqa: N818 - internal signal, never escapes the walker
-    """A chunk cannot be inflated within its limits (caught by the walker: damage)."""
-
-
 def chunk_limit(usize: int, compressed: int) -> int:
     """Most bytes a chunk of ``compressed`` bytes declaring ``usize`` may inflate to.
 
-    Raises :class:`ChunkDamage` when the declared size itself is past the limits
-    (:data:`MAX_CHUNK_BYTES`, or :data:`MAX_CHUNK_RATIO` times the compressed size above
+    Raises :class:`~cableid.errors.ChunkDamageError` when the declared size itself is past
+    the limits (:data:`MAX_CHUNK_BYTES`, or :data:`MAX_CHUNK_RATIO` times the compressed size above
     16 MiB): a decompression bomb or a damaged header, not a chunk a writer makes.
     """
     if usize > MAX_CHUNK_BYTES:
-        raise ChunkDamage(f"declares {usize} bytes uncompressed, more than a chunk may hold "
+        raise ChunkDamageError(f"declares {usize} bytes uncompressed, more than a chunk may hold "
                           f"({MAX_CHUNK_BYTES})")
     if usize > max(_RATIO_FLOOR, MAX_CHUNK_RATIO * compressed):
-        raise ChunkDamage(f"declares {usize} bytes uncompressed from {compressed} compressed "
+        raise ChunkDamageError(f"declares {usize} bytes uncompressed from {compressed} compressed "
                           f"bytes (over {MAX_CHUNK_RATIO}:1)")
     return usize
 
@@ -246,7 +242,8 @@ class _Decompressor:
                         got += len(block)
             except Exception as err:  # noqa: BLE001 - zstd raises its own ZstdError
                 if not partial:
-                    raise ChunkDamage(f"cannot be decompressed ({type(err).__name__})") from None
+                    raise ChunkDamageError(
+                        f"cannot be decompressed ({type(err).__name__})") from None
             return b"".join(out)
         if compression == "lz4":
             import lz4.frame
@@ -257,18 +254,19 @@ class _Decompressor:
             except Exception as err:  # noqa: BLE001 - lz4 raises RuntimeError
                 if partial:
                     return b""
-                raise ChunkDamage(f"cannot be decompressed ({type(err).__name__})") from None
+                raise ChunkDamageError(f"cannot be decompressed ({type(err).__name__})") from None
         raise LogError(f"unsupported chunk compression {compression!r}; expected zstd, lz4 or none")
 
     def full(self, compression: str, data, size: int) -> bytes:
-        """The records of a whole chunk declaring ``size`` bytes; :class:`ChunkDamage` when it
-        cannot be inflated or inflates past ``size``."""
+        """The records of a whole chunk declaring ``size`` bytes;
+        :class:`~cableid.errors.ChunkDamageError` when it cannot be inflated or inflates past
+        ``size``."""
         if compression == "":
             return bytes(data)
         limit = chunk_limit(size, len(data))
         out = self._inflate(compression, data, limit, partial=False)
         if len(out) > limit:
-            raise ChunkDamage(f"inflates past its declared {size} bytes")
+            raise ChunkDamageError(f"inflates past its declared {size} bytes")
         return out
 
     def partial(self, compression: str, data, size: int | None = None) -> bytes:
@@ -279,7 +277,7 @@ class _Decompressor:
             return b""
         try:
             limit = chunk_limit(size if size is not None else 0, len(data))
-        except ChunkDamage:
+        except ChunkDamageError:
             return b""
         if size is None or size == 0:
             limit = max(_RATIO_FLOOR, min(MAX_CHUNK_BYTES, MAX_CHUNK_RATIO * len(data)))
@@ -678,7 +676,7 @@ def _chunk(mm, body: int, end: int, result: WalkResult, dec, on_batch,
         return "unknown compression (a damaged chunk header)", 0
     try:
         data = dec.full(compression, mm[data_start:data_start + n], usize)
-    except ChunkDamage as err:
+    except ChunkDamageError as err:
         return f"chunk {err}", 0
     if crc and zlib.crc32(data) != crc:
         return "chunk CRC does not match its records", 0
