@@ -256,17 +256,22 @@ def compile_times() -> None:
     }
     print(f"\n### Cold compile (empty NUMBA_CACHE_DIR, fresh process; load "
           f"{os.getloadavg()[0]:.1f}, {os.cpu_count()} cores)\n")
-    print("| kernel | wall s | then loading the cache s |")
-    print("|---|---|---|")
+    import resource
+
+    print("| kernel | cold: wall s | cold: CPU s | then loading the cache: wall s |")
+    print("|---|---|---|---|")
     for label, code in cases.items():
         with tempfile.TemporaryDirectory() as cache:
             env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-            times = []
+            times, cpus = [], []
             for _ in range(2):
                 t0 = time.perf_counter()
+                r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
                 subprocess.run([sys.executable, "-c", code], env=env, check=True)
+                r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
                 times.append(time.perf_counter() - t0)
-        print(f"| {label} | {times[0]:.1f} | {times[1]:.1f} |")
+                cpus.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
+        print(f"| {label} | {times[0]:.1f} | {cpus[0]:.1f} | {times[1]:.1f} |")
 
 
 def main() -> int:

@@ -130,8 +130,10 @@ def test_pulleys_and_elastic_cables_in_the_rigid_kernel_follow_the_cable_model(s
 
 
 def test_rigid_refusals(spatial):
-    with pytest.raises(SimulationInputError, match="pid"):
-        simulate(spatial, spatial, controller="pda", duration=0.01)
+    with pytest.raises(SimulationInputError, match="'pid' or 'pda'"):
+        simulate(spatial, spatial, controller="smsata", duration=0.01)
+    with pytest.raises(SimulationInputError, match="kalman"):
+        simulate(spatial, spatial, controller="pda", estimator="kalman", duration=0.01)
     with pytest.raises(SimulationInputError, match="rigid model"):
         simulate(spatial, spatial.as_point_mass(), duration=0.01)
     with pytest.raises(SimulationInputError, match="point mass"):
@@ -183,3 +185,29 @@ def test_kernel_controller_is_the_reference_maths(spatial):
 
     np.testing.assert_allclose(orientation_error(quat_to_matrix(qd / np.linalg.norm(qd)), R),
                                r.orientation_error[k], atol=1e-12)
+
+
+def test_rigid_pda_estimates_the_anchors_from_the_force_balance(spatial):
+    """PDA with RLS on the force balance with the attachments: with the nominal anchors
+    (3.6-4.1 cm off) on an exciting trajectory the estimates approach the truth, and the
+    tracking beats the same PD with the nominal anchors fixed; started at the truth they stay
+    there."""
+    from cableid.simulation.trajectories import named_trajectory
+
+    nominal = load_robot(ROBOTS / "spatial8_rigid_nominal.toml")
+    # exact attachments and length offsets in the model (the offsets enter the measured
+    # lengths of the force balance): the estimator identifies the anchors only
+    model = nominal.with_attachments(spatial.attachments).with_length_offsets(
+        spatial.length_offsets)
+    traj = named_trajectory("excitation", spatial, duration=30.0)
+    fixed = simulate(spatial, model, controller="pda", estimator="none", trajectory=traj,
+                     duration=30.0)
+    adapt = simulate(spatial, model, controller="pda", estimator="rls", trajectory=traj,
+                     duration=30.0)
+    err0 = np.linalg.norm(model.anchors - spatial.anchors, axis=1).max()
+    assert fixed.summary["final_anchor_error"] == pytest.approx(err0, abs=1e-12)
+    assert adapt.summary["final_anchor_error"] < 0.15 * err0  # 2.4 mm after 30 s
+    assert adapt.summary["max_error_last_5s"] < fixed.summary["max_error_last_5s"]
+    exact = simulate(spatial, spatial, controller="pda", estimator="rls", trajectory=traj,
+                     duration=5.0)
+    assert exact.summary["final_anchor_error"] < 1e-9

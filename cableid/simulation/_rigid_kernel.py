@@ -15,7 +15,7 @@ Augmented state ``X`` (``n`` cables), defined once by :func:`rigid_state_offsets
 
     p (3) | v (3) | q (4, [x, y, z, w], platform -> world) | omega (3, world frame) |
     integral of the position error (3) | integral of the orientation error (3) |
-    dynamic-friction states (n)
+    dynamic-friction states (n) | anchor estimates (3 n, cable-major) | anchor covariance (n n)
 
 The quaternion is integrated as ``q_dot = 1/2 [omega; 0] (x) q`` and renormalised after every
 RK4 step (it stays on SO(3) to round-off). Algebraic signals ``alg``, :func:`rigid_alg_offsets`::
@@ -68,7 +68,11 @@ from cableid.simulation._kernel import (
 RC_I = 11   # model body inertia, 9 slots (row-major)
 RC_QD = 20  # desired orientation quaternion, 4 slots
 RC_PLANAR = 24
-N_RCTL = 25
+RC_KIND, RC_EST, RC_BETA, RC_NORM, RC_GAMMA, RC_PMAX, RC_DYN = 25, 26, 27, 28, 29, 30, 31
+N_RCTL = 32
+# controller kinds and estimators of the rigid loop
+R_PID, R_PDA = 0, 1
+R_EST_NONE, R_EST_RLS, R_EST_GRADIENT = 0, 1, 2
 # layout of the plant array ``geo``
 RG_MASS, RG_G, RG_I, RG_IINV = 0, 1, 4, 13  # mass, gravity (3), body inertia (9), inverse (9)
 N_RGEO = 22
@@ -76,8 +80,9 @@ N_RGEO = 22
 
 @njit(**_INLINE)
 def rigid_state_offsets(n):
-    """Offsets ``(p, v, q, omega, e_int, r_int, friction_state, size)`` of the state ``X``."""
-    return 0, 3, 6, 10, 13, 16, 19, 19 + n
+    """Offsets ``(p, v, q, omega, e_int, r_int, friction_state, anchors, anchor_cov, size)`` of
+    the state ``X``."""
+    return 0, 3, 6, 10, 13, 16, 19, 19 + n, 19 + 4 * n, 19 + 4 * n + n * n
 
 
 @njit(**_INLINE)
@@ -104,6 +109,8 @@ class RigidLayout:
     e_int: slice
     r_int: slice
     friction_state: slice
+    anchors: slice
+    anchor_cov: slice
     size: int
     command: slice
     tension: slice
@@ -121,11 +128,12 @@ class RigidLayout:
     @classmethod
     def of(cls, n: int, d: int) -> RigidLayout:
         """The layout of an ``n``-cable rigid robot in ``d`` dimensions."""
-        ip, iv, iq, iw, ie, ir, iz, nx = _python(rigid_state_offsets)(n)
+        ip, iv, iq, iw, ie, ir, iz, ia, iP, nx = _python(rigid_state_offsets)(n)
         ac, at, af, al, ar, aa, aw, asl, asa, apd, aer, na = _python(rigid_alg_offsets)(n)
         return cls(n=n, d=d, p=slice(ip, ip + d), v=slice(iv, iv + d), q=slice(iq, iw),
                    omega=slice(iw, ie), e_int=slice(ie, ir), r_int=slice(ir, iz),
-                   friction_state=slice(iz, nx), size=nx, command=slice(ac, at),
+                   friction_state=slice(iz, ia), anchors=slice(ia, iP),
+                   anchor_cov=slice(iP, nx), size=nx, command=slice(ac, at),
                    tension=slice(at, af), friction=slice(af, al), length=slice(al, ar),
                    length_rate=slice(ar, aa), acceleration=slice(aa, aa + d),
                    angular_acceleration=slice(aw, asl), slack=asl, saturated=asa,
@@ -305,9 +313,14 @@ def _distribute(Wm, rows, m, n, wrench, tmin, tmax, tau, free, H, rhs, lam):
 def _rigid_deriv(t, X, dX, alg, n, d, p_anc, p_att, p_axis, p_rad, geo, m_anc, m_att, m_axis,
                  m_rad, ctl, tmin, tmax, rows, m, fcode, fprm, capstan, tkind, tprm, twp,
                  noise_p, noise_v, dt_noise, R, Rd, U, ARM, L, Um, ARMm, Lm, Wm, tau, free, H,
-                 rhs, lam, v6, traj):
-    """Right-hand side of the closed loop (plant, controller, friction); see the module."""
-    ip, iv, iq, iw, ie, ir, iz, _ = rigid_state_offsets(n)
+                 rhs, lam, v6, traj, off_true, off_model, wv, pw):
+    """Right-hand side of the closed loop (plant, controller, friction, anchor estimator); see
+    the module. The controller's anchors are the estimates in ``X`` (constant without an
+    estimator); ``m_anc`` is unused (kept for the layout of the arguments)."""
+    ip, iv, iq, iw, ie, ir, iz, ia, iP, _ = rigid_state_offsets(n)
+    for i in range(n):
+        for j in range(3):
+            m_anc[i, j] = X[ia + 3 * i + j]  # scratch: the current anchor estimates
     a_cmd, a_ten, a_fr, a_len, a_rate, a_acc, a_alp, a_slack, a_sat, a_pd, a_er, _ = \
         rigid_alg_offsets(n)
     _quat_matrix(X, iq, R)
@@ -375,11 +388,12 @@ def _rigid_deriv(t, X, dX, alg, n, d, p_anc, p_att, p_axis, p_rad, geo, m_anc, m
 
     # ---- controller: the wrench [F; tau] -------------------------------------------------
     mm = ctl[RC_MASS]
+    kin = 0.0 if ctl[RC_KIND] > 0.5 else 1.0  # PDA: no integral action
     for j in range(3):
         e = v6[j] - traj[j]
         ed = rhs[j] - traj[3 + j]
         lam[j] = (mm * (traj[6 + j] - ctl[RC_G + j]) - ctl[RC_KP] * e - ctl[RC_KV] * ed
-                  - ctl[RC_KI] * X[ie + j])
+                  - kin * ctl[RC_KI] * X[ie + j])
         dX[ie + j] = e if j < d else 0.0
         alg[a_pd + j] = traj[j]
     # model inertia in the world frame, I_w omega, omega x I_w omega
@@ -401,9 +415,10 @@ def _rigid_deriv(t, X, dX, alg, n, d, p_anc, p_att, p_axis, p_rad, geo, m_anc, m
     gyr0 = wy * iw2 - wz * iw1
     gyr1 = wz * iw0 - wx * iw2
     gyr2 = wx * iw1 - wy * iw0
-    lam[3] = -ctl[RC_KR] * er0 - ctl[RC_KW] * wx - ctl[RC_KRI] * X[ir] + gyr0
-    lam[4] = -ctl[RC_KR] * er1 - ctl[RC_KW] * wy - ctl[RC_KRI] * X[ir + 1] + gyr1
-    lam[5] = -ctl[RC_KR] * er2 - ctl[RC_KW] * wz - ctl[RC_KRI] * X[ir + 2] + gyr2
+    kri = kin * ctl[RC_KRI]
+    lam[3] = -ctl[RC_KR] * er0 - ctl[RC_KW] * wx - kri * X[ir] + gyr0
+    lam[4] = -ctl[RC_KR] * er1 - ctl[RC_KW] * wy - kri * X[ir + 1] + gyr1
+    lam[5] = -ctl[RC_KR] * er2 - ctl[RC_KW] * wz - kri * X[ir + 2] + gyr2
     dX[ir] = er0
     dX[ir + 1] = er1
     dX[ir + 2] = er2
@@ -503,6 +518,55 @@ def _rigid_deriv(t, X, dX, alg, n, d, p_anc, p_att, p_axis, p_rad, geo, m_anc, m
         al = R[a, 0] * rhs[0] + R[a, 1] * rhs[1] + R[a, 2] * rhs[2]
         dX[iw + a] = al
         alg[a_alp + a] = al
+    # ---- anchor estimator: force balance with the attachments (thesis 3.10-3.14 carried over)
+    #   sum_i w_i a_i = sum_i w_i (p + R b_i) + m (p_dd - g) / s,  w_i = (T_i / l_i) / s
+    # with the measured tensions, lengths (encoder + model offset), pose and acceleration
+    for q in range(3 * n + n * n):
+        dX[ia + q] = 0.0
+    ekind = int(ctl[RC_EST])
+    if ekind != R_EST_NONE:
+        ssum = 0.0
+        for i in range(n):
+            li = L[i] - off_true[i] + off_model[i]
+            wi = tau[i] / li
+            wv[i] = wi
+            ssum += wi
+        if ssum > 1e-9:
+            nrm = 0.0
+            for i in range(n):
+                wv[i] /= ssum
+                nrm += wv[i] * wv[i]
+            ms2 = 1.0 + ctl[RC_NORM] * nrm
+            for i in range(n):
+                s_ = 0.0
+                if ekind == R_EST_RLS:
+                    for jj in range(n):
+                        s_ += X[iP + i * n + jj] * wv[jj]
+                pw[i] = s_
+            for j in range(d if ctl[RC_PLANAR] > 0.5 else 3):
+                z = 0.0
+                for i in range(n):
+                    # the model's attachment point at the measured pose
+                    z += wv[i] * (traj[j] + ARMm[i, j])
+                if ctl[RC_DYN] > 0.5:
+                    z += mm * (alg[a_acc + j] - ctl[RC_G + j]) / ssum
+                zh = 0.0
+                for i in range(n):
+                    zh += X[ia + 3 * i + j] * wv[i]
+                err = z - zh
+                for i in range(n):
+                    if ekind == R_EST_RLS:
+                        dX[ia + 3 * i + j] = pw[i] * err / ms2
+                    else:
+                        dX[ia + 3 * i + j] = ctl[RC_GAMMA] * wv[i] * err / ms2
+            if ekind == R_EST_RLS:
+                tr = 0.0
+                for i in range(n):
+                    tr += X[iP + i * n + i]
+                beta = ctl[RC_BETA] if tr < ctl[RC_PMAX] else 0.0
+                for i in range(n):
+                    for jj in range(n):
+                        dX[iP + i * n + jj] = beta * X[iP + i * n + jj] - pw[i] * pw[jj] / ms2
     # q_dot = 1/2 [omega; 0] (x) q
     dX[iq] = 0.5 * (qw * wx + (wy * qz - wz * qy))
     dX[iq + 1] = 0.5 * (qw * wy + (wz * qx - wx * qz))
@@ -516,7 +580,7 @@ def _rigid_deriv(t, X, dX, alg, n, d, p_anc, p_att, p_axis, p_rad, geo, m_anc, m
 def _rigid_loop(X, nsteps, dt, n, d, p_anc, p_att, p_axis, p_rad, geo, m_anc, m_att, m_axis,
                 m_rad, ctl, tmin, tmax, rows, m, fcode, fprm, capstan, tkind, tprm, twp,
                 noise_p, noise_v, S, R, Rd, U, ARM, L, Um, ARMm, Lm, Wm, tau, free, H, rhs,
-                lam, v6, traj, Xs, As):
+                lam, v6, traj, off_true, off_model, wv, pw, Xs, As):
     """Classical RK4 with a fixed step, the quaternion renormalised after every step; the
     state and the algebraic signals at the start of every step go to ``Xs``, ``As``."""
     nx = X.shape[0]
@@ -540,7 +604,7 @@ def _rigid_loop(X, nsteps, dt, n, d, p_anc, p_att, p_axis, p_rad, geo, m_anc, m_
             _rigid_deriv(ts, Xt, k, alg, n, d, p_anc, p_att, p_axis, p_rad, geo, m_anc, m_att,
                          m_axis, m_rad, ctl, tmin, tmax, rows, m, fcode, fprm, capstan, tkind,
                          tprm, twp, noise_p, noise_v, dt, R, Rd, U, ARM, L, Um, ARMm, Lm, Wm,
-                         tau, free, H, rhs, lam, v6, traj)
+                         tau, free, H, rhs, lam, v6, traj, off_true, off_model, wv, pw)
             if stage == 0:
                 for q in range(nx):
                     Xs[s, q] = X[q]
@@ -580,7 +644,7 @@ def _rigid_loop(X, nsteps, dt, n, d, p_anc, p_att, p_axis, p_rad, geo, m_anc, m_
 @njit(cache=True, error_model="numpy")
 def run_rigid_rk4(X0, nsteps, dt, n, d, p_anc, p_att, p_axis, p_rad, geo, m_anc, m_att,
                   m_axis, m_rad, ctl, tmin, tmax, rows, fcode, fprm, capstan, tkind, tprm,
-                  twp, noise_p, noise_v):
+                  twp, noise_p, noise_v, off_true, off_model):
     """Integrate the rigid closed loop by RK4 with step ``dt`` [s].
 
     Returns ``(Xs (nsteps+1, nx), algs (nsteps+1, nalg))`` (layout: :class:`RigidLayout`).
@@ -606,10 +670,13 @@ def run_rigid_rk4(X0, nsteps, dt, n, d, p_anc, p_att, p_axis, p_rad, geo, m_anc,
     lam = np.empty(6)
     v6 = np.empty(9)
     traj = np.empty(9)
-    _rigid_loop(X, nsteps, dt, n, d, p_anc, p_att, p_axis, p_rad, geo, m_anc, m_att, m_axis,
+    wv = np.empty(n)
+    pw = np.empty(n)
+    anc = m_anc.copy()  # scratch for the current estimates
+    _rigid_loop(X, nsteps, dt, n, d, p_anc, p_att, p_axis, p_rad, geo, anc, m_att, m_axis,
                 m_rad, ctl, tmin, tmax, rows, rows.shape[0], fcode, fprm, capstan, tkind, tprm,
                 twp, noise_p, noise_v, S, R, Rd, U, ARM, L, Um, ARMm, Lm, Wm, tau, free, H,
-                rhs, lam, v6, traj, Xs, As)
+                rhs, lam, v6, traj, off_true, off_model, wv, pw, Xs, As)
     return Xs, As
 
 
@@ -620,8 +687,10 @@ def compile_args_example() -> tuple[Any, ...]:
     anc = np.stack([2.0 * np.cos(ang), 2.0 * np.sin(ang), np.where(ang < np.pi, 1.0, -1.0)],
                    axis=1)
     att = 0.1 * np.stack([np.cos(ang), np.sin(ang), np.zeros(n)], axis=1)
-    X0 = np.zeros(_python(rigid_state_offsets)(n)[7])
+    offs = _python(rigid_state_offsets)(n)
+    X0 = np.zeros(offs[9])
     X0[9] = 1.0
+    X0[offs[7]:offs[8]] = anc.ravel()
     geo = np.zeros(N_RGEO)
     geo[RG_MASS] = 1.0
     geo[RG_I:RG_I + 9] = np.eye(3).ravel()
@@ -633,7 +702,8 @@ def compile_args_example() -> tuple[Any, ...]:
     return (X0, 1, 1e-3, n, 3, anc, att, np.full((n, 3), np.nan), np.zeros(n), geo, anc, att,
             np.full((n, 3), np.nan), np.zeros(n), ctl, np.ones(n), np.full(n, 100.0),
             np.arange(6, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros((n, 10)),
-            np.zeros(n), 0, np.zeros(3), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
+            np.zeros(n), 0, np.zeros(3), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)),
+            np.zeros(n), np.zeros(n))
 
 
 __all__ = ["N_RCTL", "N_RGEO", "RigidLayout", "run_rigid_rk4"]

@@ -602,23 +602,27 @@ class _RigidSetup:
     info: dict[str, Any]
 
 
-def _setup_rigid(plant: Robot, robot: Robot, controller: str, *, target: Any = None,
-                 duration: float = 40.0, dt: float = 1e-3, friction: Any = None,
-                 compensation: bool = False, trajectory: Any = None,
+def _setup_rigid(plant: Robot, robot: Robot, controller: str, estimator: str = "none", *,
+                 target: Any = None, duration: float = 40.0, dt: float = 1e-3,
+                 friction: Any = None, compensation: bool = False, trajectory: Any = None,
                  sensors: SensorNoise | None = None, seed: int = 0, gains: Gains | None = None,
-                 start: Any = None, capstan: Any = None, integrator: str = "rk4",
-                 start_orientation: Any = None, target_orientation: Any = None) -> _RigidSetup:
+                 adaptation: Adaptation | None = None, start: Any = None, capstan: Any = None,
+                 integrator: str = "rk4", start_orientation: Any = None,
+                 target_orientation: Any = None) -> _RigidSetup:
     """Check a rigid-platform set-up and lay it out for :mod:`._rigid_kernel`."""
     if not robot.is_rigid:
         raise SimulationInputError(
             f"the plant {plant.name!r} has a rigid platform but the model {robot.name!r} is a "
             "point mass; give the controller a rigid model (platform = \"rigid\", its "
             "attachments and inertia)")
-    if controller != "pid":
+    if controller not in ("pid", "pda"):
         raise SimulationInputError(
-            f"controller {controller!r} is not available for rigid platforms: the thesis' "
-            "adaptive laws (pda, smsata, ba) estimate the anchors from the point-mass force "
-            "balance, which does not hold with moment arms; use controller 'pid'")
+            f"controller {controller!r} is not available for rigid platforms: the sliding-mode "
+            "and backstepping laws are derived for a point mass (no orientation part); use "
+            "'pid' or 'pda' (PD with the anchors estimated online from the force balance)")
+    if estimator == "kalman":
+        raise SimulationInputError(
+            "estimator 'kalman' is not available for rigid platforms; use rls, gradient or none")
     if integrator != "rk4":
         raise SimulationInputError(
             f"integrator {integrator!r} is not available for rigid platforms; use 'rk4'")
@@ -672,6 +676,13 @@ def _setup_rigid(plant: Robot, robot: Robot, controller: str, *, target: Any = N
     ctl[RK.RC_I:RK.RC_I + 9] = _body_inertia(robot).ravel()
     ctl[RK.RC_QD:RK.RC_QD + 4] = qd
     ctl[RK.RC_PLANAR] = float(d == 2)
+    adaptation = Adaptation() if adaptation is None else adaptation
+    ctl[[RK.RC_KIND, RK.RC_EST, RK.RC_BETA, RK.RC_NORM, RK.RC_GAMMA, RK.RC_PMAX,
+         RK.RC_DYN]] = [
+        RK.R_PDA if controller == "pda" else RK.R_PID,
+        {"none": RK.R_EST_NONE, "rls": RK.R_EST_RLS, "gradient": RK.R_EST_GRADIENT}[estimator],
+        adaptation.beta, adaptation.normalise, adaptation.gamma, adaptation.p_max,
+        float(adaptation.dynamic)]
     rows = np.arange(6, dtype=np.int64) if d == 3 else np.array([0, 1, 5], dtype=np.int64)
     fcode, fprm = _plant_friction(plant, friction)
     cap = _capstan(n, capstan)
@@ -687,12 +698,16 @@ def _setup_rigid(plant: Robot, robot: Robot, controller: str, *, target: Any = N
     X0 = np.zeros(lay.size)
     X0[lay.p] = p_start
     X0[lay.q] = q0
+    X0[lay.anchors] = _padded(robot.anchors).ravel()
+    X0[lay.anchor_cov] = (adaptation.p0 * np.eye(n)).ravel()
     tmin = np.array(robot.tension_min, dtype=float)
     tmax = np.where(np.isfinite(robot.tension_max), robot.tension_max, 1e301)
     args = (n, d, _padded(plant.anchors), _padded(plant.attachments), p_axis, p_rad, geo,
             _padded(robot.anchors), _padded(robot.attachments), m_axis, m_rad, ctl, tmin,
             tmax, rows, fcode, fprm, cap, int(tkind), np.asarray(tprm, dtype=float),
-            np.asarray(twp, dtype=float), noise_p, noise_v)
+            np.asarray(twp, dtype=float), noise_p, noise_v,
+            np.array(plant.length_offsets, dtype=float),
+            np.array(robot.length_offsets, dtype=float))
     info = {"tau0": "improved_closed_form", "compensation": False, "seed": seed,
             "trajectory": type(reference).__name__, "target_orientation": qd.tolist()}
     return _RigidSetup(X0, args, lay, nsteps, float(dt), gains, robot, info)
@@ -700,7 +715,7 @@ def _setup_rigid(plant: Robot, robot: Robot, controller: str, *, target: Any = N
 
 def _simulate_rigid(plant: Robot, robot: Robot, ctrl: str, est: str, sens: SensorNoise,
                     progress: bool, **kwargs: Any) -> SimulationResult:
-    s = _setup_rigid(plant, robot, ctrl, sensors=sens, **kwargs)
+    s = _setup_rigid(plant, robot, ctrl, est, sensors=sens, **kwargs)
     call = (s.X0, s.nsteps, s.dt, *s.args)
     with _compile_progress(RK.run_rigid_rk4, call, "rigid", progress):
         t0 = time.perf_counter()
@@ -715,7 +730,7 @@ def _simulate_rigid(plant: Robot, robot: Robot, ctrl: str, est: str, sens: Senso
         t=T, p=Xs[:, lay.p], v=Xs[:, lay.v], a=As[:, lay.acceleration], p_des=As[:, lay.p_des],
         command=As[:, lay.command], tension=As[:, lay.tension], friction=As[:, lay.friction],
         length=As[:, lay.length], length_rate=As[:, lay.length_rate],
-        anchors=np.broadcast_to(s.robot.anchors, (N, n, d)),
+        anchors=Xs[:, lay.anchors].reshape(N, n, 3)[:, :, :d],
         friction_theta=np.zeros((N, n, 5)),
         slack=As[:, lay.slack].astype(np.int64), saturated=As[:, lay.saturated].astype(np.int64),
         plant=plant, robot=s.robot, controller=ctrl, estimator=est, integrator="rk4",
@@ -892,8 +907,8 @@ def simulate(plant: Robot | str | os.PathLike[str], robot: Robot | str | os.Path
     plant of :mod:`cableid.simulation._rigid_kernel` under PID on position and orientation
     (SO(3) error); gains default to :func:`~cableid.simulation.controllers.default_gains` of
     the model's mass and inertia, the start to the plant's ``[start]`` pose and the target to
-    :func:`~cableid.simulation.trajectories.default_target`. The adaptive controllers, friction
-    compensation and Dormand-Prince are refused for them (a clear error).
+    :func:`~cableid.simulation.trajectories.default_target`. SMSatA, BA, the Kalman estimator,
+    friction compensation and Dormand-Prince are refused for them (a clear error).
 
     Returns
     -------
@@ -915,10 +930,11 @@ def simulate(plant: Robot | str | os.PathLike[str], robot: Robot | str | os.Path
     sens = SensorNoise.clean() if sensors is None else sensors
     if plant.is_rigid:
         return _simulate_rigid(
-            plant, robot, ctrl, "none", sens, progress, target=target, duration=duration,
+            plant, robot, ctrl, est, sens, progress, target=target, duration=duration,
             dt=dt, friction=friction, compensation=compensation, trajectory=trajectory,
-            seed=seed, gains=gains, start=start, capstan=capstan, integrator=integrator,
-            start_orientation=start_orientation, target_orientation=target_orientation)
+            seed=seed, gains=gains, adaptation=adaptation, start=start, capstan=capstan,
+            integrator=integrator, start_orientation=start_orientation,
+            target_orientation=target_orientation)
     if robot.is_rigid:
         raise SimulationInputError(
             f"the model {robot.name!r} has a rigid platform but the plant {plant.name!r} is a "
