@@ -149,6 +149,10 @@ def test_default_gains_place_the_poles():
     # the exact-model PD loop m e'' + kv e' + kp e = 0 has its poles at w (zeta)
     poles = np.roots([2.0, g.kv, g.kp])
     assert np.abs(poles) == pytest.approx([3.0, 3.0])
+    # the sliding mode inside its boundary layer: e'' + (lam + K1/eps) e' + K1 lam/eps e = 0
+    g1 = default_gains(2.0, bandwidth=3.0)
+    poles = np.roots([1.0, g1.lam + g1.k1 / g1.eps, g1.k1 * g1.lam / g1.eps])
+    np.testing.assert_allclose(poles, [-3.0, -3.0], atol=1e-6)
 
 
 def test_default_target_is_feasible_and_away(spatial, planar):

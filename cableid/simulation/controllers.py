@@ -123,8 +123,13 @@ def default_gains(mass: float, inertia: np.ndarray | None = None, *,
     integral gain ``Ki = Kp w / 10`` puts its zero a decade below (it removes the steady
     error of a wrong model without changing the transient). The orientation gains are the same
     with the largest principal moment of inertia ``I``: ``Kr = I w^2``, ``Kw = 2 zeta I w``,
-    ``Kri = Kr w / 10``. The backstepping gain is ``K = w`` (its double pole); the sliding-mode
-    constants keep their thesis values (they are accelerations, independent of the mass).
+    ``Kri = Kr w / 10``. The backstepping gain is ``K = w`` (its double pole). The sliding mode
+    ``F = m (-lam e_dot - K1 sat(s / eps))`` is, inside its boundary layer, the PD
+    ``Kv/m = lam + K1/eps``, ``Kp/m = K1 lam / eps``: ``lam = w`` and ``K1 = w eps`` give the
+    same double pole at ``w``, with the boundary layer ``eps = 1 m/s`` (linear while
+    ``|e_dot + w e| < 1 m/s``, beyond it the law reaches at ``K1`` m/s^2). (The thesis'
+    ``lam = 0.2, K1 = 9, eps = 5`` are a 0.2/1.8 1/s loop: on a lab robot with winch friction
+    it stalls 0.29 m short.)
 
     Parameters
     ----------
@@ -145,7 +150,8 @@ def default_gains(mass: float, inertia: np.ndarray | None = None, *,
     w, z = float(bandwidth), float(damping)
     kp = mass * w * w
     changes: dict[str, float | str] = {
-        "kp": kp, "kv": 2.0 * z * mass * w, "ki": kp * w / 10.0, "kb": w}
+        "kp": kp, "kv": 2.0 * z * mass * w, "ki": kp * w / 10.0, "kb": w,
+        "lam": w, "eps": 1.0, "k1": w * 1.0}
     if inertia is not None:
         inertia_max = float(np.max(np.linalg.eigvalsh(np.atleast_2d(inertia))))
         kr = inertia_max * w * w
