@@ -178,14 +178,15 @@ def rigid() -> None:
     from cableid.model.rotation import quat_to_matrix
 
     print("\n### Rigid platforms (exact model, PID with the default gains, RK4 1 ms)\n")
-    print("| robot | 40-s run wall s (best of 3) | target distance m | error after 10 s m | "
-          "max e last 5 s m | orientation error last 5 s deg | logged lengths vs "
-          "abs(a - p - R b) - offset, max mm |")
-    print("|---|---|---|---|---|---|---|")
+    print(f"load average {os.getloadavg()[0]:.1f}\n")
+    print("| robot | 40-s run wall s (best of 3) | CPU s | target distance m | "
+          "error after 10 s m | max e last 5 s m | orientation error last 5 s deg | "
+          "logged lengths vs abs(a - p - R b) - offset, max mm |")
+    print("|---|---|---|---|---|---|---|---|")
     for name in ("spatial8_rigid_actual", "planar4_rigid_actual"):
         r8 = load_robot(os.path.join(ROBOTS, f"{name}.toml"))
         simulate(r8, r8, duration=0.01)  # compile or load the cache
-        wall, _ = _best(lambda r8=r8: simulate(r8, r8, duration=40.0))
+        wall, cpu = _best(lambda r8=r8: simulate(r8, r8, duration=40.0))
         res = simulate(r8, r8, duration=40.0)
         s = res.summary
         dist = float(np.linalg.norm(res.p_des[-1] - res.p[0]))
@@ -198,7 +199,7 @@ def rigid() -> None:
             R = R[:, :2, :2]
         model = cable_geometry(r8, run.pose, R).lengths - r8.length_offsets
         dev = 1e3 * float(np.max(np.abs(L - model)))
-        print(f"| {r8.name} | {wall:.3f} | {dist:.3f} | {e10:.4f} | "
+        print(f"| {r8.name} | {wall:.3f} | {cpu:.3f} | {dist:.3f} | {e10:.4f} | "
               f"{s['max_error_last_5s']:.5f} | {s['max_orientation_error_last_5s_deg']:.4f} | "
               f"{dev:.3f} |")
 
