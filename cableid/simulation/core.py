@@ -57,7 +57,7 @@ THESIS_TARGET = (6.0, -10.0)
 """Default set point of planar robots (thesis ch. 4) [m]; 3-D robots default to (6, -10, 0)."""
 DEFAULT_FRICTION_CONSTANTS = (0.01, 0.05, 0.002)
 """``(vs1, vs2, psi)`` [m/s] used for compensation when the model has no friction table."""
-COMPILE_SECONDS = {"rk4": 55.0, "dopri": 40.0, "rigid": 20.0}
+COMPILE_SECONDS = {"rk4": 70.0, "dopri": 40.0, "rigid": 22.0}
 """Measured cold compile times [s] of the kernels on an idle 2-core machine (an empty
 ``NUMBA_CACHE_DIR``; ``benchmarks/bench_simulation.py --compile``, docs/simulation.md "Speed"):
 the point-mass RK4 loop, the Dormand-Prince loop, the rigid-platform loop. Compiling is
