@@ -3,8 +3,10 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# the suite runs on two workers (pytest-xdist): a 2-core machine runs it in about half the time
+TEST_WORKERS ?= 2
 
-.PHONY: venv demo test bench lint clean data
+.PHONY: venv demo test bench fuzz lint clean data
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,10 +20,13 @@ demo: $(STAMP)
 	$(BIN)/python -m cableid.demo pipelines/default.toml --out out
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
+
+fuzz: $(STAMP)
+	$(BIN)/python benchmarks/fuzz.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check cableid tests benchmarks
