@@ -180,6 +180,9 @@ def run_markdown(r: RunResult, batch: BatchResult, base: Path) -> str:
         lines.append("")
     for title, header, rows in _run_details(r):
         lines += [f"### {title}", "", _md_table(header, rows), ""]
+    statement = (r.info.get("validation") or {}).get("statement")
+    if statement:
+        lines += [f"Confidence over the calibration's uncertainty: {statement}", ""]
     for kind, title in PLOT_TITLES.items():
         if kind in r.artifacts:
             lines += [f"![{title}]({_rel(r.artifacts[kind], base, _out(batch))})", ""]
