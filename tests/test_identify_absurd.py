@@ -109,3 +109,13 @@ def test_drop_absurd_counts_and_keeps_other_units(run):
         p = run.pose.copy()
         p[5, 0] = med + factor * ABSURD_FACTOR * scale
         assert drop_absurd(replace(run, pose=p), robot)[1].get("pose", 0) == gone
+
+
+def test_drop_absurd_leaves_nan_to_the_streams_checks(run):
+    import warnings
+
+    nan = replace(run, length=np.full(run.length.shape, np.nan))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "All-NaN slice" RuntimeWarning
+        kept, dropped = drop_absurd(nan, load_robot(NOMINAL))
+    assert dropped == {} and kept.length.shape == run.length.shape

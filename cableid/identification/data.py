@@ -199,14 +199,20 @@ def align(run: Run, *, smoother: str = "auto") -> AlignedData:
 
 
 def _absurd_rows(values: np.ndarray, scale: float) -> np.ndarray:
-    """Rows (N,) of ``values`` (N, m) holding a value beyond :data:`ABSURD_FACTOR` times the
-    larger of its column's interquartile range and ``scale`` from the column's median."""
-    if values.shape[0] == 0:
-        return np.zeros(0, dtype=bool)
-    with np.errstate(invalid="ignore", over="ignore"):
-        lo, med, hi = np.nanpercentile(values, [25, 50, 75], axis=0)
-        bound = ABSURD_FACTOR * np.maximum(np.nan_to_num(hi - lo, posinf=0.0), scale)
-        return np.any(~(np.abs(values - med) <= bound), axis=1)
+    """Rows (N,) of ``values`` (N, m) holding a finite value beyond :data:`ABSURD_FACTOR` times
+    the larger of its column's interquartile range and ``scale`` from the column's median
+    (NaN is left to the streams' own checks)."""
+    bad = np.zeros(values.shape[0], dtype=bool)
+    for j in range(values.shape[1]):
+        col = values[:, j]
+        finite = np.isfinite(col)
+        if not finite.any():  # NaN is not a value (align leaves such a stream out)
+            continue
+        lo, med, hi = np.percentile(col[finite], [25, 50, 75])
+        spread = float(hi - lo) if np.isfinite(hi - lo) else 0.0
+        with np.errstate(over="ignore", invalid="ignore"):
+            bad[finite] |= ~(np.abs(col[finite] - med) <= ABSURD_FACTOR * max(spread, scale))
+    return bad
 
 
 def drop_absurd(run: Run, robot: Robot) -> tuple[Run, dict[str, int]]:
