@@ -200,8 +200,8 @@ def _string_map(buf, pos: int, end: int | None = None) -> tuple[dict[str, str], 
 def chunk_limit(usize: int, compressed: int) -> int:
     """Most bytes a chunk of ``compressed`` bytes declaring ``usize`` may inflate to.
 
-    Raises :class:`ChunkDamageError` when the declared size itself is past the limits
-    (:data:`MAX_CHUNK_BYTES`, or :data:`MAX_CHUNK_RATIO` times the compressed size above
+    Raises :class:`~cableid.errors.ChunkDamageError` when the declared size itself is past
+    the limits (:data:`MAX_CHUNK_BYTES`, or :data:`MAX_CHUNK_RATIO` times the compressed size above
     16 MiB): a decompression bomb or a damaged header, not a chunk a writer makes.
     """
     if usize > MAX_CHUNK_BYTES:
@@ -242,7 +242,8 @@ class _Decompressor:
                         got += len(block)
             except Exception as err:  # noqa: BLE001 - zstd raises its own ZstdError
                 if not partial:
-                    raise ChunkDamageError(f"cannot be decompressed ({type(err).__name__})") from None
+                    raise ChunkDamageError(
+                        f"cannot be decompressed ({type(err).__name__})") from None
             return b"".join(out)
         if compression == "lz4":
             import lz4.frame
@@ -257,8 +258,9 @@ class _Decompressor:
         raise LogError(f"unsupported chunk compression {compression!r}; expected zstd, lz4 or none")
 
     def full(self, compression: str, data, size: int) -> bytes:
-        """The records of a whole chunk declaring ``size`` bytes; :class:`ChunkDamageError` when it
-        cannot be inflated or inflates past ``size``."""
+        """The records of a whole chunk declaring ``size`` bytes;
+        :class:`~cableid.errors.ChunkDamageError` when it cannot be inflated or inflates past
+        ``size``."""
         if compression == "":
             return bytes(data)
         limit = chunk_limit(size, len(data))
@@ -320,6 +322,8 @@ def walk_records(
         if pos + 9 > end:
             return positions, pos, "record header cut off"
         op, length = unpack(buf, pos)
+        if op == 0:  # no record has opcode 0: zeroed or inflated garbage (a bomb of zeros)
+            return positions, pos, "opcode 0x00 is not a record"
         if length > end - pos - 9:
             return positions, pos, f"record (opcode 0x{op:02x}) cut off"
         nxt = pos + 9 + length
@@ -804,6 +808,15 @@ def summary_chunk_offsets(mm, size: int, hint: int | None = None) -> list[int]:
     return out
 
 
+_DATA_END = b"\x0f\x04\x00\x00\x00\x00\x00\x00\x00"
+"""A DataEnd record's opcode and length (its 4-byte CRC follows)."""
+
+
+def _after_data_end(mm, pos: int) -> bool:
+    start = pos - len(_DATA_END) - 4
+    return start >= len(MAGIC) and bytes(mm[start:start + len(_DATA_END)]) == _DATA_END
+
+
 def _summary_section(mm, size: int, hint: int | None = None) -> tuple[bytes, int, int]:
     """(summary section bytes, its start, the summary-offset section's start); empty when the
     file has no readable footer. ``hint``: where the walk found the summary to start (after
@@ -814,6 +827,11 @@ def _summary_section(mm, size: int, hint: int | None = None) -> tuple[bytes, int
     op, length, summary_start, offsets_start, _crc = _FOOTER.unpack_from(mm, footer_at)
     if op != OP_FOOTER or length != 20 or summary_start == 0:
         return b"", 0, 0
+    if hint is None and not _after_data_end(mm, summary_start):
+        # the footer's offset is off (bytes deleted or a chunk re-sized before it): the
+        # summary starts after the DataEnd record
+        at = mm.rfind(_DATA_END, len(MAGIC), footer_at)
+        hint = at + len(_DATA_END) + 4 if at >= 0 else None
     if hint is not None and hint != summary_start and len(MAGIC) <= hint < footer_at:
         summary_start = hint
         offsets_start = 0  # its offsets are off too: the section is scanned whole
