@@ -169,7 +169,9 @@ __all__ += ["InputTooLargeError"]
 
 
 class ChunkDamageError(LogError):
-    """A chunk of an MCAP file cannot be inflated within its limits: the walker catches it,
-    counts the chunk as damaged and goes on with the next one (it never reaches the user)."""
+    """A chunk of a log cannot be inflated within its limits (bad compression, a declared size
+    past the limits, more bytes than declared). The walker catches it: the chunk is skipped as
+    damage and counted, the rest of the log is read."""
+
 
 __all__ += ["ChunkDamageError"]

@@ -42,6 +42,7 @@ from cableid.identification.identifiability import (
     Identifiability,
     analyse,
     check_motion,
+    rotation_advice,
 )
 from cableid.identification.layout import Layout
 from cableid.identification.plan import METHODS, FitPlan, check_method, describe
@@ -141,7 +142,7 @@ def identify(
         return identify_selfcal(run, nominal, method=method, log_name=log_name,
                                 max_std=max_std, say=say)
     say("aligning streams")
-    data = align(run)
+    data = align(run, orientation=nominal.is_rigid)
     plan = plan_for(method, data, nominal)
     pose_report = run.report.streams.get("pose")
     spread = pose_report.axis_spread if pose_report is not None else None
@@ -156,6 +157,17 @@ def identify(
         else:
             est = fit_offline(plan, data, nominal, say=say, history_points=history_points)
         ident = analyse(est.info, est.cov, est.layout, max_std=max_std)
+        if nominal.is_rigid:  # attachments need rotation: say which, and what motion (#12)
+            span = None if data.orientation is None else data.orientation.span_deg
+            noise_r = 0.0 if data.orientation is None else data.orientation.noise
+            from cableid.identification.priors import prior_std
+
+            held = frozenset(n for n, s in zip(est.layout.names,
+                                               prior_std(est.layout, nominal), strict=True)
+                             if np.isfinite(s))
+            advice = rotation_advice(ident, est.info, est.layout, span, noise_r, held)
+            if advice is not None:
+                raise NotIdentifiableError(advice)
         require_determined(ident, est.layout, recursive=plan.recursive, max_std=max_std)
     except NotIdentifiableError as err:
         # "too little motion" is often wrong units or a wrong frame: name those instead
@@ -310,6 +322,7 @@ def _block_summaries(est: Estimate, data: AlignedData
                                 dict[str, int], dict[str, float], dict[str, Any]]:
     """Residuals, their times, RMS, samples used, noise and diagnostics of the fitted blocks."""
     from cableid.identification.blocks import ForceBlock, KinematicBlock
+    from cableid.identification.rigid import CableModelBlock
 
     residuals: dict[str, np.ndarray] = {}
     residual_t: dict[str, np.ndarray] = {}
@@ -331,6 +344,8 @@ def _block_summaries(est: Estimate, data: AlignedData
         if isinstance(b, KinematicBlock):
             noise["pose_m"] = float(b.sigma_p)
             noise["encoder_m"] = float(b.sigma_e)
+            if isinstance(b, CableModelBlock) and b.rigid:
+                noise["orientation_rad"] = float(b.sigma_r)
         elif b.name == "force":
             noise["force_N"] = float(np.sqrt(np.trace(b.cov) / b.cov.shape[0]))
     return residuals, residual_t, rms, n_samples, noise, info
@@ -393,6 +408,39 @@ def _latency(est: Estimate, data: AlignedData, run: Run, nominal: Robot
     return {"pose_latency": 0.0, "pose_latency_std": float("nan")}, notes
 
 
+def _model_values(calibrated: Robot, nominal: Robot, est: Estimate) -> Robot:
+    """``calibrated`` with the rigid platform's attachments, the swivel axes and the axial
+    stiffnesses ``est`` holds, each with its std (#12)."""
+    layout, theta, cov = est.layout, est.theta, est.cov
+    std = np.sqrt(np.clip(np.diag(cov), 0, None))
+    if "attachments" in layout:
+        calibrated = calibrated.with_attachments(layout.get(theta, "attachments"),
+                                                 layout.get(std, "attachments"))
+    if "pulley_axes" in layout:
+        from cableid.identification.rigid import AxisChart
+
+        chart = AxisChart(nominal.pulley_axes)
+        tilt = layout.get(theta, "pulley_axes")
+        sl = layout.slice("pulley_axes")
+        k = tilt.shape[1]
+        blocks = np.stack([cov[sl, sl][i * k:(i + 1) * k, i * k:(i + 1) * k]
+                           for i in range(layout.n)])
+        free = (nominal.pulley_radii > 0) & ~nominal.pulley_axis_given
+        axes_std = np.where(free[:, None], chart.std(tilt, blocks), 0.0)
+        given = calibrated.with_pulley_axes(chart.axes(tilt), axes_std)
+        # a given axis stays as the file wrote it (no std)
+        cables = [g if f else c for c, g, f in zip(calibrated.cables, given.cables, free,
+                                                   strict=True)]
+        calibrated = replace(calibrated, cables=tuple(cables))
+    if "compliance" in layout:
+        c, c_std = layout.get(theta, "compliance"), layout.get(std, "compliance")
+        elastic = np.isfinite(nominal.axial_stiffness)
+        safe = np.where(elastic & (c > 0), c, 1.0)
+        ea = np.where(elastic & (c > 0), 1.0 / safe, np.inf)
+        calibrated = calibrated.with_stiffness(ea, np.where(elastic, c_std / safe**2, 0.0))
+    return calibrated
+
+
 def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
             load_cells: LoadCellFriction | None, run: Run, data: AlignedData, nominal: Robot,
             log_name: str, absurd: dict[str, int] | None = None) -> IdentificationResult:
@@ -410,6 +458,7 @@ def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
         from cableid.identification.selfcal.result import spools_with
 
         calibrated = calibrated.with_spools(spools_with(calibrated, layout, theta, std))
+    calibrated = _model_values(calibrated, nominal, est)
     residuals, residual_t, rms, n_samples, noise, info = _block_summaries(est, data)
     frictions = [c.friction for c in nominal.cables]
     names, units, theta_all, cov_all = layout.names, layout.units, theta, cov
@@ -463,6 +512,8 @@ def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
         "camera_glitches_rejected": int(info["camera_glitches"]),
         "cableid_version": __version__,
     }
+    if data.orientation is not None:
+        table["rotation_span_deg"] = [float(x) for x in data.orientation.span_deg]
     from cableid.identification.data import absurd_note
 
     info["absurd_samples"] = dict(absurd or {})

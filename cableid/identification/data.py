@@ -19,6 +19,13 @@ from cableid.errors import IdentificationError
 from cableid.identification.smoothing import SmoothedPose, smooth_pose
 from cableid.io.run import Run
 from cableid.model.robot import Robot
+from cableid.model.rotation import (
+    orientation_matrix,
+    so3_exp,
+    so3_left_jacobian,
+    so3_log,
+    yaw_to_matrix,
+)
 
 ABSURD_FACTOR = 100.0
 """A sample further from its stream's median than this many times the larger of the stream's
@@ -59,6 +66,81 @@ def window_mean(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray,
 
 
 @dataclass(frozen=True)
+class SmoothedOrientation:
+    """The platform orientation at the pose stamps (rigid platforms).
+
+    Attributes
+    ----------
+    rotation : ndarray, shape (N, d, d)
+        The camera's orientations (platform -> world), raw.
+    angle : ndarray, shape (N, k)
+        Smoothed rotation vector relative to ``reference`` (``k = 1``: yaw [rad], unwrapped;
+        ``k = 3``: world-frame rotation vector, ``R = exp(angle) reference``).
+    omega, omega_dot : ndarray, shape (N, k)
+        Smoothed world-frame angular velocity [rad/s] and acceleration [rad/s^2].
+    reference : ndarray, shape (d, d)
+        The run's mean orientation.
+    noise : float
+        Camera orientation noise per axis [rad] (robust, from the smoother).
+    outlier : ndarray of bool, shape (N,)
+        Orientation glitches.
+    """
+
+    rotation: np.ndarray
+    angle: np.ndarray
+    omega: np.ndarray
+    omega_dot: np.ndarray
+    reference: np.ndarray
+    noise: float
+    outlier: np.ndarray
+
+    @property
+    def smoothed(self) -> np.ndarray:
+        """Smoothed orientations (N, d, d)."""
+        if self.angle.shape[1] == 1:
+            return yaw_to_matrix(self.angle[:, 0]) @ self.reference
+        return so3_exp(self.angle) @ self.reference
+
+    def turned(self, rotation: np.ndarray, step: np.ndarray) -> np.ndarray:
+        """``rotation`` (N, d, d) turned by the world-frame rotation ``step`` (N, k)."""
+        if step.shape[1] == 1:
+            return yaw_to_matrix(step[:, 0]) @ rotation
+        return so3_exp(step) @ rotation
+
+    @property
+    def span_deg(self) -> np.ndarray:
+        """The 2nd-98th percentile range of the rotation about each world axis [deg], (k,)."""
+        lo, hi = np.percentile(self.angle[~self.outlier] if np.any(~self.outlier)
+                               else self.angle, [2, 98], axis=0)
+        return np.degrees(hi - lo)
+
+
+def smooth_orientation(t: np.ndarray, quaternions: np.ndarray, dimension: int,
+                       *, method: str = "auto") -> SmoothedOrientation:
+    """Smoothed orientation, angular velocity and acceleration from the camera's quaternions
+    (planar robots: the yaw about the plane's normal)."""
+    q = np.asarray(quaternions, dtype=float)
+    if dimension == 2:
+        yaw = np.unwrap(np.arctan2(2.0 * (q[:, 3] * q[:, 2] + q[:, 0] * q[:, 1]),
+                                   1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)))
+        R = orientation_matrix(yaw, 2)
+        ref = np.eye(2)
+        sm = smooth_pose(t, yaw[:, None], method=method)
+        omega, omega_dot = sm.v, sm.a
+    else:
+        R = orientation_matrix(q, 3)
+        U, _, Vt = np.linalg.svd(R.mean(axis=0))
+        ref = U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt
+        phi = so3_log(R @ ref.T)
+        sm = smooth_pose(t, phi, method=method)
+        Jl = so3_left_jacobian(sm.p)
+        omega = np.einsum("kij,kj->ki", Jl, sm.v)
+        omega_dot = np.einsum("kij,kj->ki", Jl, sm.a)
+    return SmoothedOrientation(rotation=R, angle=sm.p, omega=omega, omega_dot=omega_dot,
+                               reference=ref, noise=float(sm.noise), outlier=sm.outlier)
+
+
+@dataclass(frozen=True)
 class AlignedData:
     """Samples at the camera stamps (N of them) and the fast cable streams.
 
@@ -92,6 +174,8 @@ class AlignedData:
     latency : float or None
         The run's pose latency when it is known (already taken out of ``t``); None when it is
         to be estimated.
+    orientation : SmoothedOrientation or None
+        The platform orientation (a run with orientations, aligned for a rigid platform).
     cable_length : ndarray, shape (Nc, n), or None
         Encoder lengths at ``cable_t`` (the rates for friction can come from them).
     """
@@ -111,6 +195,7 @@ class AlignedData:
     cable_command: np.ndarray | None
     cable_command_ok: np.ndarray
     latency: float | None = 0.0
+    orientation: SmoothedOrientation | None = None
     cable_length: np.ndarray | None = None
 
     @property
@@ -135,8 +220,9 @@ def _median_dt(t: np.ndarray) -> float:
     return float(np.median(np.diff(t))) if t.shape[0] > 1 else 1.0
 
 
-def align(run: Run, *, smoother: str = "auto") -> AlignedData:
-    """Align a run's streams on the pose stamps (see module docstring).
+def align(run: Run, *, smoother: str = "auto", orientation: bool = False) -> AlignedData:
+    """Align a run's streams on the pose stamps (see module docstring); with
+    ``orientation`` (a rigid platform) and a run that carries orientations, those too.
 
     Raises
     ------
@@ -195,18 +281,26 @@ def align(run: Run, *, smoother: str = "auto") -> AlignedData:
         command=command, ldot=ldot, force_ok=force_ok & ~sm.outlier, cable_t=run.cable_t,
         cable_tension=cable_tension, cable_velocity=run.velocity, cable_command=cable_cmd,
         cable_command_ok=cable_cmd_ok, latency=run.pose_latency, cable_length=run.length,
+        orientation=smooth_orientation(t, run.orientation, run.dimension, method=smoother)
+        if orientation and run.orientation is not None else None,
     )
 
 
 def _absurd_rows(values: np.ndarray, scale: float) -> np.ndarray:
-    """Rows (N,) of ``values`` (N, m) holding a value beyond :data:`ABSURD_FACTOR` times the
-    larger of its column's interquartile range and ``scale`` from the column's median."""
-    if values.shape[0] == 0:
-        return np.zeros(0, dtype=bool)
-    with np.errstate(invalid="ignore", over="ignore"):
-        lo, med, hi = np.nanpercentile(values, [25, 50, 75], axis=0)
-        bound = ABSURD_FACTOR * np.maximum(np.nan_to_num(hi - lo, posinf=0.0), scale)
-        return np.any(~(np.abs(values - med) <= bound), axis=1)
+    """Rows (N,) of ``values`` (N, m) holding a finite value beyond :data:`ABSURD_FACTOR` times
+    the larger of its column's interquartile range and ``scale`` from the column's median
+    (NaN is left to the streams' own checks)."""
+    bad = np.zeros(values.shape[0], dtype=bool)
+    for j in range(values.shape[1]):
+        col = values[:, j]
+        finite = np.isfinite(col)
+        if not finite.any():  # NaN is not a value (align leaves such a stream out)
+            continue
+        lo, med, hi = np.percentile(col[finite], [25, 50, 75])
+        spread = float(hi - lo) if np.isfinite(hi - lo) else 0.0
+        with np.errstate(over="ignore", invalid="ignore"):
+            bad[finite] |= ~(np.abs(col[finite] - med) <= ABSURD_FACTOR * max(spread, scale))
+    return bad
 
 
 def drop_absurd(run: Run, robot: Robot) -> tuple[Run, dict[str, int]]:
@@ -262,5 +356,5 @@ def absurd_note(absurd: dict[str, int]) -> str:
             f"{ABSURD_FACTOR:g} times the stream's spread (or the robot's size) from its median")
 
 
-__all__ = ["ABSURD_FACTOR", "AlignedData", "absurd_note", "align", "drop_absurd", "interp_columns",
-           "window_mean"]
+__all__ = ["ABSURD_FACTOR", "AlignedData", "SmoothedOrientation", "absurd_note", "align",
+           "drop_absurd", "interp_columns", "smooth_orientation", "window_mean"]

@@ -35,6 +35,15 @@ has measured tensions (a linear fit after the geometry), ``dynamics`` (a paramet
 fit) for ``--method dynamics`` without load cells, otherwise ``nominal`` (kept, with a note);
 ``none`` without tables or commands, and for the recursive estimators.
 
+Rigid platforms, pulleys, elastic cables (#12; ``_model_plan``, docs/rigid.md): the kinematic
+block through the one cable model (groups ``anchors``, ``attachments`` for a rigid platform,
+``offsets``, ``pulley_axes`` for axes the file does not give, ``compliance`` for elastic cables
+when the run has tensions, spools, latency) and, with load cells, the Newton-Euler force and
+moment balance (``joint``; ``auto`` fuses it where it adds information). The recursive
+estimators, ``dynamics`` and ``force`` alone are refused with a :class:`MethodError` naming the
+offline methods; a rigid platform without orientations in the run is
+:class:`NotIdentifiableError`.
+
 Pose latency (CONTRACT.md, ``[pose] latency``): when the run's latency is not known
 (``Run.pose_latency`` None, the default of a log) and it has encoder lengths, the offline plans
 estimate it with the other parameters (a ``latency`` group, last in ``theta``); a known latency
@@ -47,9 +56,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
-from cableid.errors import IdentificationError, MethodError
+import numpy as np
+
+from cableid.errors import IdentificationError, MethodError, NotIdentifiableError
 from cableid.identification.layout import Layout
 from cableid.identification.priors import has_priors, sensor_groups
+from cableid.identification.rigid import needs_cable_model
 from cableid.model.robot import Robot
 
 if TYPE_CHECKING:
@@ -102,18 +114,21 @@ class Carries:
         Commanded tensions.
     latency : bool
         The pose latency is unknown (to be estimated) and the run has lengths.
+    orientation : bool
+        Platform orientations (aligned for a rigid platform).
     """
 
     lengths: bool
     tension: bool
     command: bool
     latency: bool = False
+    orientation: bool = False
 
     @classmethod
     def of(cls, data: AlignedData) -> Carries:
         """What ``data`` carries."""
         return cls(lengths=data.has_lengths, tension=data.has_tension, command=data.has_command,
-                   latency=data.estimates_latency)
+                   latency=data.estimates_latency, orientation=data.orientation is not None)
 
 
 @dataclass(frozen=True)
@@ -220,6 +235,8 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
         ``auto`` on a run with neither encoder lengths nor tensions.
     """
     check_method(method)
+    if needs_cable_model(robot) and method != "selfcal":
+        return _model_plan(method, carries, robot)
     estimator = _estimator(method, carries)
     names, d = robot.cable_names, robot.dimension
     if estimator in RECURSIVE:
@@ -266,6 +283,67 @@ def _notes(method: str, friction: Friction) -> tuple[str, ...]:
     elif method == "dynamics" and friction == "none":
         notes += (NOTE_DYNAMICS_NO_TABLES,)
     return notes
+
+
+def _what(robot: Robot) -> str:
+    parts = (["a rigid platform"] if robot.is_rigid else []) + (
+        ["pulleys"] if robot.has_pulleys else []) + (
+        ["elastic cables"] if robot.has_elastic_cables else [])
+    return " and ".join(parts)
+
+
+def _model_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
+    """The plan for a robot the point-mass models would get wrong (rigid platform, pulleys,
+    elastic cables): the kinematic block through the one cable model
+    (:class:`~cableid.identification.rigid.CableModelBlock`) and, with load cells, the force
+    and moment balance (:class:`~cableid.identification.rigid.CableModelForceBlock`)."""
+    what = _what(robot)
+    if method in RECURSIVE:
+        raise MethodError(
+            f"method {method!r} is not available for a robot with {what}: the recursive "
+            "estimators run the point-mass models; use --method kinematic (or auto, joint), "
+            "the offline fit through the full cable model")
+    if method == "dynamics":
+        raise MethodError(
+            f"method 'dynamics' is not available for a robot with {what} (friction from the "
+            "dynamics is the point-mass model); use --method kinematic, joint or auto")
+    estimator = _estimator(method, carries)
+    if estimator == "force":
+        raise MethodError(
+            f"method {method!r}: the force and moment balance alone does not calibrate a robot "
+            f"with {what} reliably (it is fused with the lengths); the run needs encoder "
+            "lengths, then use --method joint or auto")
+    if robot.is_rigid and not carries.orientation:
+        raise NotIdentifiableError(
+            "the run carries no platform orientation (pose messages without a rotation): a "
+            "rigid platform's attachments and anchors need it; log the orientation, or "
+            "calibrate the robot as a point mass (platform = \"point\", anchors taken to the "
+            "attachment points)")
+    kinematic = estimator in ("kinematic", "joint")
+    force = estimator in ("force", "joint")
+    notes: list[str] = []
+    groups: tuple[str, ...] = ("anchors",) + (("attachments",) if robot.is_rigid else ())
+    groups += ("offsets",) if kinematic else ()
+    if robot.has_pulleys and not np.all(robot.pulley_axis_given[robot.pulley_radii > 0]):
+        groups += ("pulley_axes",)
+    if robot.has_elastic_cables and kinematic:
+        if carries.tension:
+            groups += ("compliance",)
+        else:
+            notes.append("elastic cables taken as unstretched: the run has no measured "
+                         "tensions")
+    if kinematic:
+        groups += sensor_groups(robot)
+    pins = "pulley_axes" in groups or "compliance" in groups
+    blocks: tuple[str, ...] = (("kinematic",) if kinematic else ()) + (
+        ("force",) if force else ()) + (("prior",) if has_priors(robot) or pins else ())
+    if carries.latency and kinematic:
+        groups += ("latency",)
+    return FitPlan(method=method, estimator=estimator, blocks=blocks,
+                   layout=Layout(robot.cable_names, robot.dimension, groups), friction="none",
+                   starts=("nominal",),
+                   fusion="informative" if method == "auto" and kinematic and force else "all",
+                   notes=tuple(notes))
 
 
 def plan_for(method: str, data: AlignedData, robot: Robot) -> FitPlan:
