@@ -129,6 +129,22 @@ def _rate(value: float, name: str) -> float:
     return float(value)
 
 
+def _setup(truth: Robot, duration: float, noise: SensorNoise | None, pose_rate: float | None,
+           cable_rate: float | None, trajectory, radius, accel, seed: int):
+    """The checked duration and rates, the sensors, the reference trajectory and the random
+    generator of a synthetic run."""
+    if isinstance(duration, bool) or not isinstance(duration, int | float) \
+            or not math.isfinite(duration) or duration <= 0:
+        raise SimulationInputError(f"duration must be a positive number of seconds, got "
+                                   f"{duration!r}")
+    noise = SensorNoise() if noise is None else noise
+    pose_rate = noise.pose_rate if pose_rate is None else _rate(pose_rate, "pose_rate")
+    cable_rate = noise.cable_rate if cable_rate is None else _rate(cable_rate, "cable_rate")
+    ref = as_trajectory(trajectory, truth, duration=duration, radius=radius, accel=accel,
+                        seed=seed)
+    return noise, pose_rate, cable_rate, ref, np.random.default_rng(seed)
+
+
 def synthetic_run(
     truth: Robot,
     *,
@@ -184,16 +200,8 @@ def synthetic_run(
     SimulationInputError
         On a non-positive duration or rate, or an unknown trajectory.
     """
-    if isinstance(duration, bool) or not isinstance(duration, int | float) \
-            or not math.isfinite(duration) or duration <= 0:
-        raise SimulationInputError(f"duration must be a positive number of seconds, got "
-                                   f"{duration!r}")
-    noise = SensorNoise() if noise is None else noise
-    pose_rate = noise.pose_rate if pose_rate is None else _rate(pose_rate, "pose_rate")
-    cable_rate = noise.cable_rate if cable_rate is None else _rate(cable_rate, "cable_rate")
-    ref = as_trajectory(trajectory, truth, duration=duration, radius=radius, accel=accel,
-                        seed=seed)
-    rng = np.random.default_rng(seed)
+    noise, pose_rate, cable_rate, ref, rng = _setup(truth, duration, noise, pose_rate,
+                                                    cable_rate, trajectory, radius, accel, seed)
     anchors = truth.anchors
     n, d = anchors.shape
 
@@ -325,16 +333,8 @@ def synthetic_rigid_run(
     SimulationInputError
         On a non-positive duration or rate, or an unknown trajectory.
     """
-    if isinstance(duration, bool) or not isinstance(duration, int | float) \
-            or not math.isfinite(duration) or duration <= 0:
-        raise SimulationInputError(f"duration must be a positive number of seconds, got "
-                                   f"{duration!r}")
-    noise = SensorNoise() if noise is None else noise
-    pose_rate = noise.pose_rate if pose_rate is None else _rate(pose_rate, "pose_rate")
-    cable_rate = noise.cable_rate if cable_rate is None else _rate(cable_rate, "cable_rate")
-    ref = as_trajectory(trajectory, truth, duration=duration, radius=radius, accel=accel,
-                        seed=seed)
-    rng = np.random.default_rng(seed)
+    noise, pose_rate, cable_rate, ref, rng = _setup(truth, duration, noise, pose_rate,
+                                                    cable_rate, trajectory, radius, accel, seed)
     d = truth.dimension
 
     def states(t: np.ndarray, latency: float):
