@@ -293,11 +293,15 @@ class ForceBlock:
         self.Wf = whitening(self.cov)
         w = r @ self.Wf.T
         chi2 = np.sum(w * w, axis=1)
-        self.keep = chi2 < stats.chi2.isf(REJECT_TAIL, self.p.shape[1])
+        self.keep = self._inliers(chi2, r.shape[1])
         self.tau = 1.0
         self.tau = max(autocorrelation_time(w[self.keep]),
                        score_inflation(self.jacobian(theta), self.residual(theta), self.n_used)
                        / self.inflation)
+
+    def _inliers(self, chi2: np.ndarray, k: int) -> np.ndarray:
+        """The samples kept: whitened squared residual (``k`` dof) below the rejection tail."""
+        return chi2 < stats.chi2.isf(REJECT_TAIL, k)
 
     @property
     def n_used(self) -> int:

@@ -37,7 +37,6 @@ from cableid.identification.blocks import (
     REJECT_TAIL,
     ForceBlock,
     KinematicBlock,
-    robust_cov,
     score_inflation,
 )
 from cableid.identification.data import AlignedData
@@ -429,22 +428,13 @@ class CableModelForceBlock(ForceBlock):
         J = np.einsum("ef,kfp->kep", self.Wf, J)
         return (J / np.sqrt(self.tau * self.inflation)).reshape(-1, lay.size)
 
-    def refine(self, theta: np.ndarray) -> None:
-        everything = np.ones(self.p.shape[0], dtype=bool)
-        r = self.raw(theta, everything)
-        self.cov = robust_cov(r[self.keep])
-        self.Wf = whitening(self.cov)
-        w = r @ self.Wf.T
-        chi2 = np.sum(w * w, axis=1)
-        self.keep = chi2 < stats.chi2.isf(REJECT_TAIL, r.shape[1])
-        if self.keep.sum() < 4 * r.shape[1]:
+    def _inliers(self, chi2: np.ndarray, k: int) -> np.ndarray:
+        keep = super()._inliers(chi2, k)
+        if keep.sum() < 4 * k:
             # a residual offset far beyond its spread (a run that does not determine the
             # geometry, e.g. without rotation): keep the samples, the diagnosis follows
-            self.keep = np.isfinite(chi2)
-        self.tau = 1.0
-        self.tau = max(autocorrelation_time(w[self.keep]),
-                       score_inflation(self.jacobian(theta), self.residual(theta), self.n_used)
-                       / self.inflation)
+            keep = np.isfinite(chi2)
+        return keep
 
 
 def cable_model_force_block(data: AlignedData, robot: Robot, layout: Layout,
