@@ -3,8 +3,11 @@ the Cramér-Rao bound, the cost of ignoring what is there, speed.
 
 Prints the figures and writes them into ``docs/rigid.md`` between the markers
 ``<!-- bench:start -->`` and ``<!-- bench:end -->``. Run: ``python benchmarks/bench_rigid.py
-[--seeds N] [--no-doc]`` (BLAS threads are pinned to one: on a shared 2-core machine the
-multi-threaded kernels are up to 100x slower).
+[--seeds N] [--no-doc]``; ``python benchmarks/bench_rigid.py recursive [--seeds N]``: the
+recursive methods through the cable model (accuracy, honesty over seeds, speed on 90-s and
+10-minute runs), between ``<!-- bench-recursive:start -->`` and
+``<!-- bench-recursive:end -->`` (BLAS threads are pinned to one: on a shared 2-core machine
+the multi-threaded kernels are up to 100x slower).
 """
 
 from __future__ import annotations
@@ -239,6 +242,109 @@ def speed() -> list[tuple[str, float, int, float]]:
     return out
 
 
+RECURSIVE = ("rls", "kalman", "gradient")
+"""The recursive methods through the cable model (``recursive`` section)."""
+REC_START, REC_END = "<!-- bench-recursive:start -->", "<!-- bench-recursive:end -->"
+
+
+def recursive(seeds: int, rotation: float = 20.0) -> tuple[list[dict], list[tuple]]:
+    """The recursive methods on the accuracy section's 90-s runs (same robots, seeds, sensors):
+    per robot and method the largest error, the median std, reported std / actual spread over
+    seeds (seeds reported as not converged left out, counted), RMS and max of error/std, the
+    time per fit; then the time of ``rls`` on a 10-minute run of each robot."""
+    rows = []
+    for name in ("spatial8", "planar4"):
+        truth, nominal = robot(f"{name}_rigid_actual"), robot(f"{name}_rigid_nominal")
+        runs = [synthetic_rigid_run(truth, duration=90, radius=RADIUS, rotation_deg=rotation,
+                                    seed=seed, noise=NOISE) for seed in range(seeds)]
+        for method in RECURSIVE:
+            errs, stds, times, warned, worst = [], [], [], 0, 0.0
+            names: tuple[str, ...] = ()
+            for run in runs:
+                t = time.perf_counter()
+                res = identify(run, nominal, method=method, history_points=0)
+                times.append(time.perf_counter() - t)
+                geo = [k for k, n in enumerate(res.names) if res.units[k] == "m"]
+                names = tuple(res.names[k] for k in geo)
+                err = res.theta[geo] - _truth_theta(names, truth)
+                worst = max(worst, float(np.abs(err).max()))
+                if not res.success:
+                    warned += 1
+                    continue
+                errs.append(err)
+                stds.append(res.std.to_numpy()[geo])
+            row = {"robot": name, "method": method, "seeds": seeds, "not_converged": warned,
+                   "max_err_mm": worst * 1e3, "time_s": float(np.median(times))}
+            if errs:
+                E, S = np.array(errs), np.array(stds)
+                z = np.abs(E) / S
+                ratio = np.sqrt(np.mean(S**2, axis=0)) / np.sqrt(np.mean(E**2, axis=0))
+                row.update({
+                    "rms_z": float(np.sqrt(np.mean(z**2))), "max_z": float(z.max()),
+                    "ratio_median": float(np.median(ratio)),
+                    "ratio_lo": float(np.percentile(ratio, 10)),
+                    "ratio_hi": float(np.percentile(ratio, 90)),
+                    "anchor_std_mm": float(np.median(S[:, [k for k, n in enumerate(names)
+                                                           if ".anchor_" in n]]) * 1e3),
+                    "attachment_std_mm": float(np.median(S[:, [k for k, n in enumerate(names)
+                                                               if ".attachment_" in n]]) * 1e3),
+                    "converged_max_err_mm": float(np.abs(E).max() * 1e3)})
+            rows.append(row)
+            print(f"  {row}", flush=True)
+    speed_rows = []
+    for name in ("planar4", "spatial8"):
+        truth, nominal = robot(f"{name}_rigid_actual"), robot(f"{name}_rigid_nominal")
+        for duration in (90.0, 600.0):
+            run = synthetic_rigid_run(truth, duration=duration, radius=0.4, rotation_deg=20,
+                                      seed=1, noise=NOISE)
+            for method in ("rls", "kalman", "auto"):
+                t = time.perf_counter()
+                res = identify(run, nominal, method=method, history_points=0)
+                took = time.perf_counter() - t
+                speed_rows.append((name, duration, method, run.pose.shape[0], took,
+                                   bool(res.success)))
+                print(f"  {speed_rows[-1]}", flush=True)
+    return rows, speed_rows
+
+
+def recursive_table(rows: list[dict], speed_rows: list[tuple], load: float, cmd: str) -> str:
+    lines = [f"Measured by `{cmd}` ({platform.machine()}, {os.cpu_count()} cores shared with "
+             f"other work, load average {load:.1f} at the end; BLAS on one thread). The "
+             "accuracy section's 90-s runs (+-20 deg, the issue's sensors), identified from the "
+             "nominal file with `--method M`; anchors, attachments and offsets; seeds reported "
+             "as not converged are counted and left out of the ratios:", "",
+             "| robot | method | not converged | max error [mm] | median std anchor / "
+             "attachment [mm] | reported std / actual spread (median, 10-90 %) | RMS, max "
+             "abs(error)/std | time per fit |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if "rms_z" in r:
+            stats = (f"{r['anchor_std_mm']:.2f} / {r['attachment_std_mm']:.3f} | "
+                     f"{r['ratio_median']:.2f} ({r['ratio_lo']:.2f}-{r['ratio_hi']:.2f}) | "
+                     f"{r['rms_z']:.2f}, {r['max_z']:.2f}")
+        else:
+            stats = "— | — | —"
+        lines.append(f"| {r['robot']} rigid | `{r['method']}` | {r['not_converged']}/"
+                     f"{r['seeds']} | {r['max_err_mm']:.3g} | {stats} | {r['time_s']:.1f} s |")
+    lines += ["", "**Speed** (`identify()` in memory, pose 100 Hz, cable state 1 kHz, seed 1; "
+              "`auto` is the offline fit for comparison):", "",
+              "| robot | run | method | pose samples | time | converged |",
+              "|---|---|---|---|---|---|"]
+    for name, duration, method, n, took, ok in speed_rows:
+        lines.append(f"| {name} rigid | {duration / 60:.3g} min | `{method}` | {n} | "
+                     f"{took:.1f} s | {'yes' if ok else 'no'} |")
+    return "\n".join(lines)
+
+
+def _write(start: str, end: str, text: str) -> None:
+    if DOC.exists():
+        doc = DOC.read_text()
+        if start in doc and end in doc:
+            head, rest = doc.split(start, 1)
+            _, tail = rest.split(end, 1)
+            DOC.write_text(f"{head}{start}\n{text}\n{end}{tail}")
+            print(f"updated {DOC}")
+
+
 def table(acc: list[dict], ign: list, spd: list, load: float, cmd: str) -> str:
     lines = [f"Measured by `{cmd}` ({platform.machine()}, {os.cpu_count()} cores shared with "
              f"other work, load average {load:.1f} at the end; BLAS on one thread).", "",
@@ -284,8 +390,22 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--no-doc", action="store_true")
-    ap.add_argument("sections", nargs="*", default=["accuracy", "ignoring", "speed"])
+    ap.add_argument("sections", nargs="*", default=["accuracy", "ignoring", "speed"],
+                    help="accuracy, ignoring, speed (the offline fit; the docs table needs "
+                    "all three) and recursive (its own table)")
     args = ap.parse_args()
+    if "recursive" in args.sections:
+        print("== recursive", flush=True)
+        rows, speed_rows = recursive(args.seeds)
+        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+        text = recursive_table(rows, speed_rows, load,
+                               f"python benchmarks/bench_rigid.py recursive --seeds {args.seeds}")
+        print(text)
+        if not args.no_doc:
+            _write(REC_START, REC_END, text)
+        args.sections = [s for s in args.sections if s != "recursive"]
+        if not args.sections:
+            return 0
     acc, ign, spd = [], [], []
     cache = Path(tempfile.gettempdir()) / "cableid_bench_rigid.json"
     saved = json.loads(cache.read_text()) if cache.exists() else {}

@@ -166,12 +166,24 @@ def test_rigid_latency_estimated():
     assert abs(tau - 0.012) < max(4 * std, 1e-3)
 
 
-def test_recursive_methods_refuse_rigid_platforms():
+def test_the_ukf_and_recursive_methods_without_lengths_refuse_rigid_platforms():
+    """The recursive methods run through the cable model (tests/test_recursive_rigid.py);
+    the UKF (point-mass model) and a run without encoder lengths stay refused."""
     truth, nominal = robot("planar4_rigid_actual"), robot("planar4_rigid_nominal")
     run = synthetic_rigid_run(truth, duration=5, radius=0.3, seed=5, noise=NOISE)
-    for method in ("rls", "ukf", "gradient"):
-        with pytest.raises(MethodError, match="kinematic"):
-            identify(run, nominal, method=method)
+    with pytest.raises(MethodError, match="ukf.*rls, kalman or gradient"):
+        identify(run, nominal, method="ukf")
+    from cableid.identification.plan import Carries, make_plan
+
+    tensions_only = Carries(lengths=False, tension=True, command=False, orientation=True)
+    for method in ("rls", "kalman", "gradient"):
+        with pytest.raises(MethodError, match="needs encoder lengths"):
+            make_plan(method, tensions_only, nominal)
+        for rob in (nominal, robot("spatial4_pulleys_elastic_nominal")):
+            plan = make_plan(method, Carries(lengths=True, tension=True, command=False,
+                                             latency=True, orientation=True), rob)
+            assert plan.recursive and plan.blocks[0] == "kinematic"
+            assert "latency" not in plan.layout  # the recursive methods report its lag
 
 
 def test_rigid_platform_needs_the_orientation():

@@ -157,7 +157,10 @@ def identify(
         else:
             est = fit_offline(plan, data, nominal, say=say, history_points=history_points)
         ident = analyse(est.info, est.cov, est.layout, max_std=max_std)
-        if nominal.is_rigid:  # attachments need rotation: say which, and what motion (#12)
+        # attachments need rotation: say which, and what motion (#12); a recursive estimate
+        # that has not converged says so instead (its noise, refined at a far estimate, makes
+        # every direction look weak)
+        if nominal.is_rigid and (not plan.recursive or est.converged):
             span = None if data.orientation is None else data.orientation.span_deg
             noise_r = 0.0 if data.orientation is None else data.orientation.noise
             from cableid.identification.priors import prior_std

@@ -39,10 +39,12 @@ Rigid platforms, pulleys, elastic cables (#12; ``_model_plan``, docs/rigid.md): 
 block through the one cable model (groups ``anchors``, ``attachments`` for a rigid platform,
 ``offsets``, ``pulley_axes`` for axes the file does not give, ``compliance`` for elastic cables
 when the run has tensions, spools, latency) and, with load cells, the Newton-Euler force and
-moment balance (``joint``; ``auto`` fuses it where it adds information). The recursive
-estimators, ``dynamics`` and ``force`` alone are refused with a :class:`MethodError` naming the
-offline methods; a rigid platform without orientations in the run is
-:class:`NotIdentifiableError`.
+moment balance (``joint``; ``auto`` fuses it where it adds information). ``rls``,
+``gradient`` and ``kalman`` run in their extended forms on the same kinematic block (the same
+groups without ``latency``; :mod:`cableid.identification.recursive_model`) and need encoder
+lengths; ``ukf`` (the point-mass model), ``dynamics`` and ``force`` alone are refused with a
+:class:`MethodError` naming the methods that run; a rigid platform without orientations in the
+run is :class:`NotIdentifiableError`.
 
 Pose latency (CONTRACT.md, ``[pose] latency``): when the run's latency is not known
 (``Run.pose_latency`` None, the default of a log) and it has encoder lengths, the offline plans
@@ -298,16 +300,22 @@ def _model_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
     (:class:`~cableid.identification.rigid.CableModelBlock`) and, with load cells, the force
     and moment balance (:class:`~cableid.identification.rigid.CableModelForceBlock`)."""
     what = _what(robot)
-    if method in RECURSIVE:
+    if method == "ukf":
         raise MethodError(
-            f"method {method!r} is not available for a robot with {what}: the recursive "
-            "estimators run the point-mass models; use --method kinematic (or auto, joint), "
-            "the offline fit through the full cable model")
+            f"method 'ukf' is not available for a robot with {what}: the unscented filter "
+            "runs the point-mass model; use --method rls, kalman or gradient (extended, "
+            "through the full cable model) or kinematic (or auto, joint), the offline fit")
+    if method in RECURSIVE and not carries.lengths:
+        raise MethodError(
+            f"method {method!r} needs encoder lengths for a robot with {what} (the recursive "
+            "estimators run the kinematic model through the full cable model; the force and "
+            "moment balance alone does not calibrate it reliably)")
     if method == "dynamics":
         raise MethodError(
             f"method 'dynamics' is not available for a robot with {what} (friction from the "
             "dynamics is the point-mass model); use --method kinematic, joint or auto")
     estimator = _estimator(method, carries)
+    recursive = estimator in RECURSIVE
     if estimator == "force":
         raise MethodError(
             f"method {method!r}: the force and moment balance alone does not calibrate a robot "
@@ -319,7 +327,7 @@ def _model_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
             "rigid platform's attachments and anchors need it; log the orientation, or "
             "calibrate the robot as a point mass (platform = \"point\", anchors taken to the "
             "attachment points)")
-    kinematic = estimator in ("kinematic", "joint")
+    kinematic = estimator in ("kinematic", "joint") or recursive
     force = estimator in ("force", "joint")
     notes: list[str] = []
     groups: tuple[str, ...] = ("anchors",) + (("attachments",) if robot.is_rigid else ())
@@ -337,7 +345,7 @@ def _model_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
     pins = "pulley_axes" in groups or "compliance" in groups
     blocks: tuple[str, ...] = (("kinematic",) if kinematic else ()) + (
         ("force",) if force else ()) + (("prior",) if has_priors(robot) or pins else ())
-    if carries.latency and kinematic:
+    if carries.latency and kinematic and not recursive:  # (the recursive ones: its lag)
         groups += ("latency",)
     return FitPlan(method=method, estimator=estimator, blocks=blocks,
                    layout=Layout(robot.cable_names, robot.dimension, groups), friction="none",

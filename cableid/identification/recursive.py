@@ -46,7 +46,10 @@ from cableid.identification.history import History
 from cableid.identification.layout import Layout
 from cableid.identification.models import autocorrelation_time
 from cableid.identification.plan import FitPlan
+from cableid.identification.priors import PriorBlock
+from cableid.identification.recursive_model import fit_model_recursive
 from cableid.identification.result import Estimate
+from cableid.identification.rigid import needs_cable_model
 from cableid.model.kinematics import unit_vectors_and_lengths
 from cableid.model.parametric import force_balance_regressor, squared_length_regressor
 from cableid.model.robot import Robot
@@ -67,6 +70,10 @@ RELINEARISE_STD = 0.01
 """[m] The rows of the next stretch are linearised at the current estimate once its largest
 std is below this (a linearisation error of ~ std^2 / length, 0.05 mm at 2 m); until then at
 the start."""
+
+MIN_COMPLIANCE = 1e-12
+"""[1/N] A recursive estimate's compliance is kept above this (EA below 1e12 N): a far,
+not-converged estimate may end below 0."""
 
 NOT_CONVERGED_STDS = 3.0
 """A recursive estimate whose Gauss-Newton step to the optimum of its data is longer than this
@@ -106,6 +113,8 @@ def fit_recursive(plan: FitPlan, data: AlignedData, robot: Robot) -> Estimate:
         convergence verdict and the estimate history (thinned to :data:`HISTORY_POINTS`
         rows).
     """
+    if needs_cable_model(robot):  # rigid platform, pulleys, elastic cables (#12)
+        return _model(plan, data, robot)
     block: Block
     if plan.blocks == ("kinematic",):
         if plan.estimator == "ukf":
@@ -125,6 +134,53 @@ def fit_recursive(plan: FitPlan, data: AlignedData, robot: Robot) -> Estimate:
                     layout=plan.layout, estimator=plan.estimator, blocks=(block,),
                     history=_thin(t, hist, plan.layout), converged=converged,
                     message=message)
+
+
+def _model(plan: FitPlan, data: AlignedData, robot: Robot) -> Estimate:
+    """A recursive plan through the one cable model: the extended estimator's two passes
+    (:func:`~cableid.identification.recursive_model.fit_model_recursive`), then the check of
+    :func:`check_model_estimate` on the block and the nominal file's prior."""
+    res, block, prior = fit_model_recursive(plan.estimator, plan.layout, data, robot)
+    theta = res.theta
+    if "compliance" in plan.layout:  # a stiffness stays positive (a far estimate may not)
+        sl = plan.layout.slice("compliance")
+        theta = theta.copy()
+        theta[sl] = np.maximum(theta[sl], MIN_COMPLIANCE)
+    cov, info, m2 = check_model_estimate(block, prior.block, theta, res.cov)
+    block.set_whitening(theta)
+    converged, message = verdict(m2, int(prior.free.sum()), plan.estimator)
+    blocks: tuple[Block, ...] = (block,) if prior.block is None else (
+        block, prior.block)  # type: ignore[assignment]  # a Block too (as offline)
+    notes = (f"{plan.estimator} in its extended form through the cable model: rows "
+             "linearised at the estimate per stretch, two passes",)
+    return Estimate(theta=theta, cov=cov, info=info, layout=plan.layout,
+                    estimator=plan.estimator, blocks=blocks,
+                    history=_thin(res.t, res.history, plan.layout), converged=converged,
+                    message=message, notes=notes)
+
+
+def check_model_estimate(block: KinematicBlock, prior: PriorBlock | None, theta: np.ndarray,
+                         cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`check_estimate` for the cable-model block with the nominal file's prior rows
+    (values it holds stay held): the Gauss-Newton step of both from ``theta`` with the noise
+    of the block's second pass, then the block refined at ``theta``, ``cov tau + s s^T``.
+
+    Returns the covariance, the information ``J^T J`` of both at ``theta`` after the
+    refinement (the offline fit's: the identifiability diagnostics read it) and ``|J s|^2``.
+    """
+    parts: list[Block] = [block] if prior is None else [
+        block, prior]  # type: ignore[list-item]  # a Block too (as offline)
+
+    def stacked() -> tuple[np.ndarray, np.ndarray]:
+        return (np.concatenate([b.jacobian(theta) for b in parts], axis=0),
+                np.concatenate([b.residual(theta) for b in parts]))
+
+    block.set_whitening(theta)
+    step, m2 = _step(*stacked())
+    block.refine(theta)
+    cov = np.asarray(cov) * max(float(block.tau), 1.0) + np.outer(step, step)
+    J, _ = stacked()
+    return cov, J.T @ J, m2
 
 
 def verdict(m2: float, n_params: int, estimator: str) -> tuple[bool, str]:
@@ -337,5 +393,6 @@ def _force_balance(plan: FitPlan, data: AlignedData, robot: Robot) -> Fit:
     return anchors.reshape(-1), cov, t, hist
 
 
-__all__ = ["HISTORY_POINTS", "NOT_CONVERGED_STDS", "RELINEARISE_FIRST", "UKF_MAX_STEPS",
-           "check_estimate", "fit_recursive", "linearised_rows", "verdict"]
+__all__ = ["HISTORY_POINTS", "MIN_COMPLIANCE", "NOT_CONVERGED_STDS", "RELINEARISE_FIRST",
+           "UKF_MAX_STEPS", "check_estimate", "check_model_estimate", "fit_recursive",
+           "linearised_rows", "verdict"]
