@@ -126,7 +126,7 @@ def identify(
     from cableid.identification.friction import friction_from_load_cells
     from cableid.identification.offline import fit_offline
     from cableid.identification.plan import plan_for
-    from cableid.identification.recursive import fit_recursive
+    from cableid.identification.recursive import fit_recursive, information_covariance
 
     check_method(method)
     nominal = robot if isinstance(robot, Robot) else load_robot(Path(robot))
@@ -168,7 +168,11 @@ def identify(
             held = frozenset(n for n, s in zip(est.layout.names,
                                                prior_std(est.layout, nominal), strict=True)
                              if np.isfinite(s))
-            advice = rotation_advice(ident, est.info, est.layout, span, noise_r, held)
+            # what the run determines: the data's information (a recursive estimate's cov
+            # also holds its distance from the optimum, which is not the motion's fault)
+            data_ident = ident if not plan.recursive else analyse(
+                est.info, information_covariance(est.info), est.layout, max_std=max_std)
+            advice = rotation_advice(data_ident, est.info, est.layout, span, noise_r, held)
             if advice is not None:
                 raise NotIdentifiableError(advice)
         require_determined(ident, est.layout, recursive=plan.recursive, max_std=max_std)

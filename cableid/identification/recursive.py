@@ -47,7 +47,7 @@ from cableid.identification.layout import Layout
 from cableid.identification.models import autocorrelation_time
 from cableid.identification.plan import FitPlan
 from cableid.identification.priors import PriorBlock
-from cableid.identification.recursive_model import fit_model_recursive
+from cableid.identification.recursive_model import fit_model_recursive, solve_step
 from cableid.identification.result import Estimate
 from cableid.identification.rigid import needs_cable_model
 from cableid.model.kinematics import unit_vectors_and_lengths
@@ -140,13 +140,17 @@ def _model(plan: FitPlan, data: AlignedData, robot: Robot) -> Estimate:
     """A recursive plan through the one cable model: the extended estimator's two passes
     (:func:`~cableid.identification.recursive_model.fit_model_recursive`), then the check of
     :func:`check_model_estimate` on the block and the nominal file's prior."""
-    res, block, prior = fit_model_recursive(plan.estimator, plan.layout, data, robot)
+    res, block, prior, settled = fit_model_recursive(plan.estimator, plan.layout, data, robot)
     theta = res.theta
-    if "compliance" in plan.layout:  # a stiffness stays positive (a far estimate may not)
+    if "compliance" in plan.layout and np.any(theta[plan.layout.slice("compliance")]
+                                              < MIN_COMPLIANCE):
+        # a stiffness stays positive (a far estimate may not)
         sl = plan.layout.slice("compliance")
         theta = theta.copy()
         theta[sl] = np.maximum(theta[sl], MIN_COMPLIANCE)
-    cov, info, m2 = check_model_estimate(block, prior.block, theta, res.cov)
+        settled = False
+    cov, info, m2 = check_model_estimate(block, prior.block, theta, res.cov,
+                                         refined=settled)
     block.set_whitening(theta)
     converged, message = verdict(m2, int(prior.free.sum()), plan.estimator)
     blocks: tuple[Block, ...] = (block,) if prior.block is None else (
@@ -160,27 +164,51 @@ def _model(plan: FitPlan, data: AlignedData, robot: Robot) -> Estimate:
 
 
 def check_model_estimate(block: KinematicBlock, prior: PriorBlock | None, theta: np.ndarray,
-                         cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+                         cov: np.ndarray, *, refined: bool = False
+                         ) -> tuple[np.ndarray, np.ndarray, float]:
     """:func:`check_estimate` for the cable-model block with the nominal file's prior rows
-    (values it holds stay held): the Gauss-Newton step of both from ``theta`` with the noise
-    of the block's second pass, then the block refined at ``theta``, ``cov tau + s s^T``.
+    (values it holds stay held): the Gauss-Newton step ``s`` of both from ``theta`` with the
+    noise the last pass ran with (``refined``: the block is refined at ``theta`` already, the
+    passes having settled) and white residuals, then the block refined at ``theta`` (noise,
+    outliers, autocorrelation time ``tau``) and ``cov tau + s s^T``. (Dividing the step's
+    information by the ``tau`` of the residuals at a far estimate would hide the distance:
+    they are as autocorrelated as the error they carry.)
 
-    Returns the covariance, the information ``J^T J`` of both at ``theta`` after the
-    refinement (the offline fit's: the identifiability diagnostics read it) and ``|J s|^2``.
+    Returns the covariance, the information at ``theta`` after the refinement (the block's
+    ``J^T J / tau`` plus the prior's: the identifiability diagnostics read it, as the offline
+    fit's) and ``|J s|^2``.
     """
-    parts: list[Block] = [block] if prior is None else [
-        block, prior]  # type: ignore[list-item]  # a Block too (as offline)
+    if not refined:
+        block.set_whitening(theta)
+    tau, block.tau = block.tau, 1.0
+    Jb, rb = block.jacobian(theta), block.residual(theta)
+    if prior is None:
+        Ap, gp = 0.0, 0.0
+    else:
+        Jp = prior.jacobian(theta)
+        Ap, gp = Jp.T @ Jp, Jp.T @ prior.residual(theta)
+    finite = bool(np.isfinite(Jb).all() and np.isfinite(rb).all())
+    Ab = Jb.T @ Jb if finite else np.zeros((theta.size, theta.size))
+    step, m2 = solve_step(Ab + Ap, Jb.T @ rb + gp) if finite else (np.zeros(theta.size),
+                                                                   float("inf"))
+    block.tau = tau
+    if not refined:
+        block.refine(theta)  # noise, outliers and autocorrelation at the estimate
+        tau, block.tau = block.tau, 1.0
+        Jb = block.jacobian(theta)
+        block.tau = tau
+        Ab = Jb.T @ Jb
+    tau = max(float(block.tau), 1.0)
+    cov = np.asarray(cov) * tau + np.outer(step, step)
+    return cov, Ab / tau + Ap, m2
 
-    def stacked() -> tuple[np.ndarray, np.ndarray]:
-        return (np.concatenate([b.jacobian(theta) for b in parts], axis=0),
-                np.concatenate([b.residual(theta) for b in parts]))
 
-    block.set_whitening(theta)
-    step, m2 = _step(*stacked())
-    block.refine(theta)
-    cov = np.asarray(cov) * max(float(block.tau), 1.0) + np.outer(step, step)
-    J, _ = stacked()
-    return cov, J.T @ J, m2
+def information_covariance(info: np.ndarray) -> np.ndarray:
+    """The covariance ``info^-1`` of an information matrix (P, P), scaled to a unit diagonal
+    before the pseudo-inverse (its null space: the directions the data do not determine)."""
+    scale = np.sqrt(np.maximum(np.diag(info), 1e-300))
+    return np.linalg.pinv(info / np.outer(scale, scale), rcond=1e-13, hermitian=True) / (
+        np.outer(scale, scale))
 
 
 def verdict(m2: float, n_params: int, estimator: str) -> tuple[bool, str]:
@@ -395,4 +423,4 @@ def _force_balance(plan: FitPlan, data: AlignedData, robot: Robot) -> Fit:
 
 __all__ = ["HISTORY_POINTS", "MIN_COMPLIANCE", "NOT_CONVERGED_STDS", "RELINEARISE_FIRST",
            "UKF_MAX_STEPS", "check_estimate", "check_model_estimate", "fit_recursive",
-           "linearised_rows", "verdict"]
+           "information_covariance", "linearised_rows", "verdict"]

@@ -239,10 +239,11 @@ def _scale(block: CableModelBlock, mask: np.ndarray, x: np.ndarray) -> np.ndarra
 
 
 def fit_model_recursive(name: str, layout: Layout, data: AlignedData, robot: Robot
-                        ) -> tuple[ModelPass, CableModelBlock, Prior]:
-    """The two extended passes of ``name`` (``rls``, ``gradient``, ``kalman``) on the aligned
-    run ``data`` of ``robot`` (the nominal one). Returns the second pass, the block (its noise
-    refined at the first pass's estimate, ``keep`` its inliers) and the prior."""
+                        ) -> tuple[ModelPass, CableModelBlock, Prior, bool]:
+    """The extended passes of ``name`` (``rls``, ``gradient``, ``kalman``) on the aligned run
+    ``data`` of ``robot`` (the nominal one). Returns the last pass, the block (``keep`` its
+    inliers), the prior and whether the block is refined at the last pass's estimate (the
+    passes settled; else its noise is the one the last pass ran with)."""
     block = cable_model_block(data, robot, layout)
     # the block's samples (encoder lengths at the pose stamps): the smoother's glitches out
     at = np.clip(np.searchsorted(data.t, block.t), 0, data.t.size - 1)
@@ -263,15 +264,19 @@ def fit_model_recursive(name: str, layout: Layout, data: AlignedData, robot: Rob
         block.refine(theta)  # noise from the residuals, glitches the camera smoother let pass
         inlier = inlier & block.keep
         block.keep = inlier.copy()
-        block.tau = 1.0
+        tau, block.tau = block.tau, 1.0
         if k > 2 and step_length(block, prior.block, theta) <= SETTLED**2 * n_free:
-            break  # at the optimum of its data, with the noise of its residuals
+            # at the optimum of its data, with the noise of its residuals: the block stays
+            # refined at the estimate (its autocorrelation time back)
+            block.tau = tau
+            block.set_whitening(theta)
+            return res, block, prior, True
         nxt = extended_pass(name, block, inlier, theta, prior, dt, follow=False)
         if not _finite(nxt):
             break
         res = nxt
     block.keep = inlier.copy()
-    return res, block, prior
+    return res, block, prior, False
 
 
 def step_length(block: CableModelBlock, prior: PriorBlock | None, theta: np.ndarray) -> float:
@@ -282,10 +287,32 @@ def step_length(block: CableModelBlock, prior: PriorBlock | None, theta: np.ndar
     block.set_whitening(theta)
     J = np.concatenate([b.jacobian(theta) for b in parts], axis=0)
     r = np.concatenate([b.residual(theta) for b in parts])
+    return normal_step(J, r)[1]
+
+
+def normal_step(J: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """The Gauss-Newton step ``s`` of whitened rows ``J`` (M, P), residuals ``r`` (M,) from
+    the normal equations (scaled to a unit diagonal, pseudo-inverse: a direction the rows do
+    not determine gets no step), ``|J s|^2`` and the information ``J^T J``; a zero step and
+    inf for rows that are not finite. (An SVD of the rows of a 10-minute run, 480 000 x 56,
+    took 2 s; the normal equations 0.2 s.)"""
+    P = J.shape[1]
     if not (np.isfinite(J).all() and np.isfinite(r).all()):
-        return float("inf")
-    s = np.linalg.lstsq(J, -r, rcond=None)[0]
-    return float(np.sum((J @ s) ** 2))
+        return np.zeros(P), float("inf"), np.zeros((P, P))
+    A = J.T @ J
+    step, m2 = solve_step(A, J.T @ r)
+    return step, m2, A
+
+
+def solve_step(A: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, float]:
+    """The step ``s`` of the normal equations ``A s = -g`` (scaled pseudo-inverse, see
+    :func:`normal_step`) and ``s^T A s``."""
+    if not (np.isfinite(A).all() and np.isfinite(g).all()):
+        return np.zeros(g.shape[0]), float("inf")
+    scale = np.sqrt(np.maximum(np.diag(A), 1e-300))
+    S = A / np.outer(scale, scale)
+    step = -(np.linalg.pinv(S, rcond=1e-12, hermitian=True) @ (g / scale)) / scale
+    return step, float(step @ A @ step)
 
 
 def _finite(res: ModelPass) -> bool:
@@ -293,4 +320,4 @@ def _finite(res: ModelPass) -> bool:
 
 
 __all__ = ["FIRST_STRETCH", "MAX_STRETCH", "ModelPass", "Prior", "extended_pass",
-           "fit_model_recursive", "stretches"]
+           "fit_model_recursive", "normal_step", "solve_step", "step_length", "stretches"]
