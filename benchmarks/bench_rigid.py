@@ -291,6 +291,7 @@ def recursive(seeds: int, rotation: float = 20.0) -> tuple[list[dict], list[tupl
                     "converged_max_err_mm": float(np.abs(E).max() * 1e3)})
             rows.append(row)
             print(f"  {row}", flush=True)
+    rows += pulleys(seeds)
     speed_rows = []
     for name in ("planar4", "spatial8"):
         truth, nominal = robot(f"{name}_rigid_actual"), robot(f"{name}_rigid_nominal")
@@ -307,6 +308,65 @@ def recursive(seeds: int, rotation: float = 20.0) -> tuple[list[dict], list[tupl
     return rows, speed_rows
 
 
+def _pulley_case(seed: int):
+    """The ``ignoring`` section's suspended pulley robot (two swivel axes free, EA 100 kN), a
+    90-s run of seed ``seed``: (truth, nominal with the given axes as the truth's, run)."""
+    truth = robot("spatial4_pulleys_elastic_actual")
+    nominal = robot("spatial4_pulleys_elastic_nominal")
+    nominal = replace(nominal, cables=tuple(
+        replace(c, pulley=Pulley(radius=c.pulley.radius, axis=t.pulley.axis))
+        if c.pulley is not None and c.pulley.axis is not None and t.pulley is not None else c
+        for c, t in zip(nominal.cables, truth.cables, strict=True)))
+    rng = np.random.default_rng(0)
+    traj = MultiSine(centre=np.array([0.0, 0.0, 2.5]),
+                     amplitudes=np.array([[1.5, 1.2, 0.6], [0.8, 0.7, 0.4]]),
+                     omegas=np.array([0.21, 0.37]), phases=rng.uniform(0, 6, (2, 3)), ramp=None)
+    return truth, nominal, synthetic_rigid_run(truth, trajectory=traj, duration=90,
+                                               seed=seed, noise=NOISE)
+
+
+def pulleys(seeds: int) -> list[dict]:
+    """``rls`` and ``kalman`` on the pulley robot over seeds: anchor (pulley position) and
+    offset errors against their stds, and the stiffnesses'."""
+    rows = []
+    cases = [_pulley_case(1 + s) for s in range(seeds)]
+    for method in ("rls", "kalman"):
+        errs, stds, times, warned, worst, ea_z = [], [], [], 0, 0.0, []
+        for truth, nominal, run in cases:
+            t = time.perf_counter()
+            res = identify(run, nominal, method=method, history_points=0, max_std=np.inf)
+            times.append(time.perf_counter() - t)
+            geo = [k for k, n in enumerate(res.names) if res.units[k] == "m"]
+            names = tuple(res.names[k] for k in geo)
+            err = res.theta[geo] - _truth_theta(names, truth)
+            worst = max(worst, float(np.abs(err).max()))
+            if not res.success:
+                warned += 1
+                continue
+            errs.append(err)
+            stds.append(res.std.to_numpy()[geo])
+            ea = res.robot.axial_stiffness
+            ea_std = np.array([c.axial_stiffness_std for c in res.robot.cables])
+            ea_z.append(np.abs(ea - truth.axial_stiffness) / ea_std)
+        row = {"robot": "spatial4 pulleys + elastic", "method": method, "seeds": seeds,
+               "not_converged": warned, "max_err_mm": worst * 1e3,
+               "time_s": float(np.median(times))}
+        if errs:
+            E, S = np.array(errs), np.array(stds)
+            z = np.abs(E) / S
+            ratio = np.sqrt(np.mean(S**2, axis=0)) / np.sqrt(np.mean(E**2, axis=0))
+            row.update({"rms_z": float(np.sqrt(np.mean(z**2))), "max_z": float(z.max()),
+                        "ratio_median": float(np.median(ratio)),
+                        "ratio_lo": float(np.percentile(ratio, 10)),
+                        "ratio_hi": float(np.percentile(ratio, 90)),
+                        "anchor_std_mm": float(np.median(S) * 1e3),
+                        "attachment_std_mm": float("nan"),
+                        "ea_max_z": float(np.max(ea_z))})
+        rows.append(row)
+        print(f"  {row}", flush=True)
+    return rows
+
+
 def recursive_table(rows: list[dict], speed_rows: list[tuple], load: float, cmd: str) -> str:
     lines = [f"Measured by `{cmd}` ({platform.machine()}, {os.cpu_count()} cores shared with "
              f"other work, load average {load:.1f} at the end; BLAS on one thread). The "
@@ -318,12 +378,15 @@ def recursive_table(rows: list[dict], speed_rows: list[tuple], load: float, cmd:
              "abs(error)/std | time per fit |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "rms_z" in r:
-            stats = (f"{r['anchor_std_mm']:.2f} / {r['attachment_std_mm']:.3f} | "
+            att = (f"{r['attachment_std_mm']:.3f}" if np.isfinite(r["attachment_std_mm"])
+                   else f"(no platform; EA max abs(error)/std {r.get('ea_max_z', 0.0):.2f})")
+            stats = (f"{r['anchor_std_mm']:.2f} / {att} | "
                      f"{r['ratio_median']:.2f} ({r['ratio_lo']:.2f}-{r['ratio_hi']:.2f}) | "
                      f"{r['rms_z']:.2f}, {r['max_z']:.2f}")
         else:
             stats = "— | — | —"
-        lines.append(f"| {r['robot']} rigid | `{r['method']}` | {r['not_converged']}/"
+        label = r["robot"] if "pulleys" in r["robot"] else f"{r['robot']} rigid"
+        lines.append(f"| {label} | `{r['method']}` | {r['not_converged']}/"
                      f"{r['seeds']} | {r['max_err_mm']:.3g} | {stats} | {r['time_s']:.1f} s |")
     lines += ["", "**Speed** (`identify()` in memory, pose 100 Hz, cable state 1 kHz, seed 1; "
               "`auto` is the offline fit for comparison):", "",

@@ -16,6 +16,12 @@ estimators of :mod:`cableid.estimators` run over the whole run.
   (:func:`cableid.model.parametric.force_balance_regressor`), one estimator sharing ``phi``
   across the d coordinates (the thesis' arrangement), cable lengths from the current anchors.
 
+* a robot the point-mass models would get wrong (rigid platform, pulleys, elastic cables;
+  :func:`~cableid.identification.rigid.needs_cable_model`): ``rls``, ``gradient``, ``kalman``
+  in their extended forms on the offline fit's
+  :class:`~cableid.identification.rigid.CableModelBlock`
+  (:mod:`cableid.identification.recursive_model`), checked by :func:`check_model_estimate`.
+
 Camera glitches flagged by the smoother are left out (these estimators have no robust loss).
 
 **Checked at the end**, whatever the estimator: the residual block of the measurement model
