@@ -76,6 +76,10 @@ the noise of its residuals) is shorter than this many stds, RMS over the free pa
 P0 = 1.0
 """Initial variance of a parameter without a prior [unit^2] (uninformative)."""
 
+SCALED_P0_MAX = 1e8
+"""Initial variance of a scaled parameter at most (one row's information is ~1 there: still
+uninformative, and the recursions' covariance stays within 16 digits of the data's)."""
+
 GRADIENT_GAIN = 6.0
 """Adaptive gain ``gamma`` of the normalised gradient law (the thesis' 6, as the point-mass
 plan); with ``alpha = 1`` on whitened rows."""
@@ -127,8 +131,8 @@ def _estimator(name: str, dt: float) -> RecursiveEstimator:
 @dataclass(frozen=True)
 class Prior:
     """The nominal file's prior as the estimators' start: ``P0`` (P, P) diagonal, the
-    pseudo-measurement rows of the finite priors ``H theta = z`` and the free mask (the
-    gradient law's gain)."""
+    pseudo-measurement rows of the finite priors ``H theta = z``, the mask of the free
+    parameters (the others held) and the prior as a block (for the checks)."""
 
     P0: np.ndarray
     H: np.ndarray
@@ -175,7 +179,8 @@ def extended_pass(name: str, block: CableModelBlock, inlier: np.ndarray, start: 
     # the estimator runs on the free parameters (the held ones stay at their values), scaled
     scale = (_scale(block, parts[0], x) if parts else np.ones(P))[free]
     est = _estimator(name, dt)
-    est.reset(x[free] / scale, prior.P0[np.ix_(free, free)] / np.outer(scale, scale))
+    P0s = prior.P0[np.ix_(free, free)] / np.outer(scale, scale)
+    est.reset(x[free] / scale, np.minimum(P0s, SCALED_P0_MAX))
     if prior.H.shape[0]:
         est.fit(prior.H[:, free] * scale, prior.z, every=max(1, prior.H.shape[0]))
     ts, hs, rows = [], [], 0
