@@ -58,6 +58,7 @@ def test_planar_rigid_recursive_estimate_within_its_std(method):
     # the summary: the samples, residual and noise of the block at the estimate
     table = res.robot.identification
     assert table["method"] == method and table["samples_used"] > 1900
+    assert "extended form through the cable model" in table["note"]
     assert 2.5e-4 < table["residual_rms"] < 4.5e-4  # the camera's 0.3 mm along the cables
     assert abs(table["noise"]["pose_m"] - 3e-4) < 6e-5
     assert table["noise"]["orientation_rad"] == pytest.approx(np.radians(0.05), rel=0.3)

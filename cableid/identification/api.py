@@ -535,7 +535,7 @@ def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
     notes += lat_notes
     if est.converged is not None:
         table["success"] = est.converged
-    if notes and (not plan.recursive or lat_notes):
+    if notes and (not plan.recursive or lat_notes or est.notes):
         table["note"] = _join(notes)
     if est.converged is None:
         success = ident.ok

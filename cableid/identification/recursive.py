@@ -161,8 +161,8 @@ def _model(plan: FitPlan, data: AlignedData, robot: Robot) -> Estimate:
     converged, message = verdict(m2, int(prior.free.sum()), plan.estimator)
     blocks: tuple[Block, ...] = (block,) if prior.block is None else (
         block, prior.block)  # type: ignore[assignment]  # a Block too (as offline)
-    notes = (f"{plan.estimator} in its extended form through the cable model: rows "
-             "linearised at the estimate per stretch, two passes",)
+    notes = (f"{plan.estimator} in its extended form through the cable model (rows linearised "
+             f"at the estimate, stretch by stretch; {res.passes} passes over the run)",)
     return Estimate(theta=theta, cov=cov, info=info, layout=plan.layout,
                     estimator=plan.estimator, blocks=blocks,
                     history=_thin(res.t, res.history, plan.layout), converged=converged,

@@ -111,6 +111,8 @@ class ModelPass:
         The estimate after each pose sample used.
     rows : int
         Data rows taken (cables times pose samples).
+    passes : int
+        Passes over the run that led to it (this one included).
     """
 
     theta: np.ndarray
@@ -118,6 +120,7 @@ class ModelPass:
     t: np.ndarray
     history: np.ndarray
     rows: int
+    passes: int = 1
 
 
 def _estimator(name: str, dt: float) -> RecursiveEstimator:
@@ -279,6 +282,7 @@ def fit_model_recursive(name: str, layout: Layout, data: AlignedData, robot: Rob
         nxt = extended_pass(name, block, inlier, theta, prior, dt, follow=False)
         if not _finite(nxt):
             break
+        nxt.passes = k
         res = nxt
     block.keep = inlier.copy()
     return res, block, prior, False
