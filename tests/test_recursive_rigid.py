@@ -195,3 +195,19 @@ def test_cli_ukf_on_a_rigid_platform_is_a_clean_method_error(tmp_path):
                    "--output", str(out), "--method", "ukf")
     assert proc.returncode == 2 and "ukf" in proc.stderr and "internal" not in proc.stderr
     assert not out.exists()
+
+
+@pytest.mark.parametrize("method", ["rls", "kalman"])
+def test_compiled_and_numpy_paths_give_the_same_estimate(method):
+    from cableid.estimators import use_engine
+
+    truth, nominal = robot("planar4_rigid_actual"), robot("planar4_rigid_nominal")
+    run = synthetic_rigid_run(truth, duration=8, radius=0.3, rotation_deg=20, seed=11,
+                              noise=NOISE)
+    with use_engine("numpy"):
+        a = identify(run, nominal, method=method, history_points=0)
+    with use_engine("compiled"):
+        b = identify(run, nominal, method=method, history_points=0)
+    std = a.std.to_numpy()
+    assert np.all(np.abs(a.theta - b.theta) < 1e-3 * std + 1e-12)
+    assert np.allclose(a.std.to_numpy(), b.std.to_numpy(), rtol=1e-3)
