@@ -23,8 +23,8 @@ estimate towards such points; the smoothed motion carries no such structure.
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
+from cableid.identification.chi2 import chi2_isf
 from cableid.identification.layout import Layout
 from cableid.identification.models import (
     autocorrelation_time,
@@ -165,7 +165,7 @@ class KinematicBlock:
         w = np.einsum("kij,kj->ki", W, r)
         chi2 = np.sum(w * w, axis=1)
         n = self.layout.n
-        self.keep = chi2 < stats.chi2.isf(REJECT_TAIL, n)
+        self.keep = chi2 < chi2_isf(REJECT_TAIL, n)
         self.W = W[self.keep]
         self.tau = 1.0
         self.tau = max(autocorrelation_time(w[self.keep]),
@@ -301,7 +301,7 @@ class ForceBlock:
 
     def _inliers(self, chi2: np.ndarray, k: int) -> np.ndarray:
         """The samples kept: whitened squared residual (``k`` dof) below the rejection tail."""
-        return chi2 < stats.chi2.isf(REJECT_TAIL, k)
+        return chi2 < chi2_isf(REJECT_TAIL, k)
 
     @property
     def n_used(self) -> int:

@@ -30,8 +30,8 @@ Models (shapes: N samples, n cables, d dimensions):
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
+from cableid.identification.chi2 import chi2_median
 from cableid.identification.layout import Layout
 from cableid.model.friction import stribeck_regressor
 from cableid.model.kinematics import unit_vectors_and_lengths
@@ -72,8 +72,8 @@ def kinematic_noise(r: np.ndarray, u: np.ndarray) -> tuple[float, float]:
     Utr = np.einsum("kid,ki->kd", u, r)
     dp = np.linalg.solve(UtU, Utr[..., None])[..., 0]
     perp = r - np.einsum("kid,kd->ki", u, dp)
-    sp2 = np.median(np.sum(dp**2, axis=1)) / stats.chi2.median(d)
-    se2 = np.median(np.sum(perp**2, axis=1)) / stats.chi2.median(n - d) if n > d else 1e-12
+    sp2 = np.median(np.sum(dp**2, axis=1)) / chi2_median(d)
+    se2 = np.median(np.sum(perp**2, axis=1)) / chi2_median(n - d) if n > d else 1e-12
     return float(np.sqrt(max(sp2, 1e-18))), float(np.sqrt(max(se2, 1e-18)))
 
 

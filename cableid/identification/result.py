@@ -12,10 +12,9 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from cableid.identification.blocks import Block
 from cableid.identification.history import History
@@ -23,6 +22,9 @@ from cableid.identification.identifiability import Identifiability
 from cableid.identification.layout import Layout
 from cableid.io.run import DamageReport
 from cableid.model.robot import Robot
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 @dataclass(frozen=True)
@@ -129,6 +131,7 @@ class IdentificationResult:
     def std(self) -> pd.Series:
         """Standard deviations of ``theta`` as a Series indexed by parameter name
         (``r.std["c1.anchor_x"]``; arithmetic with arrays is element-wise in ``names`` order)."""
+        import pandas as pd
         return pd.Series(self._std, index=pd.Index(self.names, name="parameter"), name="std")
 
     @property
@@ -143,6 +146,7 @@ class IdentificationResult:
     def to_pandas(self) -> pd.DataFrame:
         """One row per parameter (index ``parameter``): ``nominal``, ``estimate``, ``std``,
         ``change`` (estimate - nominal), ``unit`` and ``determined`` (the run determines it)."""
+        import pandas as pd
         nominal = nominal_theta(self.nominal, self.names)
         std = self._std
         undetermined = set(self.identifiability.undetermined)

@@ -31,7 +31,6 @@ re-estimated from the residuals (the per-sample least-squares pose correction gi
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 from cableid.identification.blocks import (
     REJECT_TAIL,
@@ -39,6 +38,7 @@ from cableid.identification.blocks import (
     KinematicBlock,
     score_inflation,
 )
+from cableid.identification.chi2 import chi2_isf, chi2_median
 from cableid.identification.data import AlignedData
 from cableid.identification.layout import Layout
 from cableid.identification.models import autocorrelation_time, whitening
@@ -159,15 +159,15 @@ def pose_noise(r: np.ndarray, J: np.ndarray, d: int,
         cov = sp0**2 * np.einsum("kid,kjd->kij", J[..., :d], J[..., :d]) + sr0**2 * np.einsum(
             "kid,kjd->kij", J[..., d:], J[..., d:]) + se0**2 * np.eye(n)
         w = np.einsum("kij,kj->ki", whitening(cov), r)
-        scale = np.sqrt(np.median(np.sum(w * w, axis=1)) / stats.chi2.median(n))
+        scale = np.sqrt(np.median(np.sum(w * w, axis=1)) / chi2_median(n))
         return sp0 * scale, sr0 * scale, se0
     JtJ = np.einsum("kid,kie->kde", J, J)
     dx = np.linalg.solve(JtJ, np.einsum("kid,ki->kd", J, r)[..., None])[..., 0]
     perp = r - np.einsum("kid,kd->ki", J, dx)
-    sp2 = np.median(np.sum(dx[:, :d] ** 2, axis=1)) / stats.chi2.median(d)
-    sr2 = (np.median(np.sum(dx[:, d:] ** 2, axis=1)) / stats.chi2.median(dof - d)
+    sp2 = np.median(np.sum(dx[:, :d] ** 2, axis=1)) / chi2_median(d)
+    sr2 = (np.median(np.sum(dx[:, d:] ** 2, axis=1)) / chi2_median(dof - d)
            if dof > d else 0.0)
-    se = (float(np.sqrt(max(np.median(np.sum(perp**2, axis=1)) / stats.chi2.median(n - dof),
+    se = (float(np.sqrt(max(np.median(np.sum(perp**2, axis=1)) / chi2_median(n - dof),
                             1e-18))) if n > dof else se0)
     return float(np.sqrt(max(sp2, 1e-18))), float(np.sqrt(max(sr2, 1e-18))), se
 
@@ -344,7 +344,7 @@ class CableModelBlock(KinematicBlock):
         W = whitening(self._covariance(J))
         w = np.einsum("kij,kj->ki", W, r)
         chi2 = np.sum(w * w, axis=1)
-        self.keep = chi2 < stats.chi2.isf(REJECT_TAIL, self.layout.n)
+        self.keep = chi2 < chi2_isf(REJECT_TAIL, self.layout.n)
         self.W = W[self.keep]
         self.tau = 1.0
         self.tau = max(autocorrelation_time(w[self.keep]),

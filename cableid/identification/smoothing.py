@@ -17,13 +17,14 @@ re-smooths without them.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
-import scipy.signal
-from filterpy.kalman import KalmanFilter
 
 from cableid.errors import IdentificationError, MethodError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 EXACT_MAX_SAMPLES = 2_000
 """Above this many pose samples :func:`smooth_pose` uses the steady-state path by default."""
@@ -73,6 +74,8 @@ def kalman_smooth(
     t = np.asarray(t, dtype=float)
     z = np.asarray(z, dtype=float)
     N, d = z.shape
+    from filterpy.kalman import KalmanFilter  # imported on use: filterpy loads scipy.stats
+
     kf = KalmanFilter(dim_x=3 * d, dim_z=d)
     idx = np.arange(d)
     H = np.zeros((d, 3 * d))
@@ -150,6 +153,8 @@ def steady_state_gains(dt: float, q: float, r: float) -> SteadyStateGains:
 
 def _lti(A: np.ndarray, B: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Run ``x_k = A x_{k-1} + B u_k`` from ``x_{-1} = 0``; u (N, m, ...) -> x (N, 3, ...)."""
+    import scipy.signal  # imported on use: it loads scipy.stats (a second on a CLI error path)
+
     out = np.zeros((u.shape[0], A.shape[0], *u.shape[2:]))
     for j in range(B.shape[1]):
         # output x_k (after input u_k): C = A, D = B of the shifted state x_{k-1}
@@ -277,6 +282,7 @@ class SmoothedPose:
 
     def to_pandas(self) -> pd.DataFrame:
         """Columns ``p0.., v0.., a0.., outlier`` indexed by ``t``."""
+        import pandas as pd
         d = self.p.shape[1]
         data = {}
         for name, arr in (("p", self.p), ("v", self.v), ("a", self.a)):
@@ -409,6 +415,8 @@ def rate_from_positions(t: np.ndarray, x: np.ndarray, noise: np.ndarray, target:
     Returns the rates and the mask; the rate noise of column j is
     ``noise_j / dt * sqrt(12 / (M_j (M_j^2 - 1)))``.
     """
+    import scipy.signal
+
     N, m = x.shape
     rates = np.full((N, m), np.nan)
     ok = np.zeros(N, dtype=bool)

@@ -44,15 +44,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-import pandas as pd
 
 from cableid.errors import TensionInputError
 from cableid.model.cable_model import cable_geometry
 from cableid.model.kinematics import cable_vectors
 from cableid.model.robot import Robot
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 Method = Literal["closed_form", "improved", "qp", "min_norm"]
 _METHODS = ("closed_form", "improved", "qp", "min_norm")
@@ -230,6 +232,7 @@ class TensionResult:
 
     def to_pandas(self, cable_names: tuple[str, ...] | list[str] | None = None) -> pd.DataFrame:
         """One row per pose: a tension column per cable [N], ``feasible`` and ``residual``."""
+        import pandas as pd
         t = np.atleast_2d(self.tension)
         names = list(cable_names) if cable_names else [f"c{i + 1}" for i in range(t.shape[1])]
         frame = pd.DataFrame(t, columns=[f"tension_{c}" for c in names])

@@ -49,9 +49,9 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from cableid.errors import WorkspaceError
 from cableid.model.cable_model import cable_geometry
@@ -59,6 +59,9 @@ from cableid.model.kinematics import cable_lengths, structure_matrix
 from cableid.model.robot import Robot
 from cableid.model.rotation import orientation_matrix, so3_exp, yaw_to_matrix
 from cableid.model.tension import distribute
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 MAX_CORNER_COMBINATIONS = 256
 """Largest number of anchor-box corner combinations the robust workspace enumerates."""
@@ -136,6 +139,7 @@ class WorkspaceGrid:
 
     def to_pandas(self) -> pd.DataFrame:
         """One row per grid point: ``x``, ``y`` (``z``) [m] and ``feasible``."""
+        import pandas as pd
         pts = self.points()
         frame = pd.DataFrame(pts, columns=list("xyz"[: self.dimension]))
         frame["feasible"] = self.mask.ravel()
@@ -162,6 +166,7 @@ class WorkspaceSet:
 
     def to_pandas(self) -> pd.DataFrame:
         """One row per grid point: coordinates and a bool column per region."""
+        import pandas as pd
         first = next(iter(self.regions.values()))
         frame = pd.DataFrame(first.points(), columns=list("xyz"[: first.dimension]))
         for label, grid in self.regions.items():

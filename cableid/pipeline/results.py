@@ -11,9 +11,11 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pandas as pd
+if TYPE_CHECKING:
+    import pandas as pd
+
 
 
 @dataclass(frozen=True)
@@ -138,6 +140,7 @@ class RunResult:
 
     def to_pandas(self) -> pd.DataFrame:
         """The metrics as a one-column DataFrame indexed by metric name."""
+        import pandas as pd
         return pd.DataFrame({self.name: pd.Series(dict(self.metrics), dtype=float)}).rename_axis(
             "metric")
 
@@ -222,6 +225,7 @@ class BatchResult:
 
     def to_pandas(self) -> pd.DataFrame:
         """One row per run: status, error and every metric (columns), indexed by run name."""
+        import pandas as pd
         rows = []
         for r in self.runs:
             row: dict[str, Any] = {"run": r.name, "input": r.input, "status": r.status,

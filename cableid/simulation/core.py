@@ -22,10 +22,9 @@ import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from cableid.errors import SimulationError, SimulationInputError
 from cableid.io.run import Run
@@ -49,6 +48,9 @@ from cableid.simulation.trajectories import (
     as_trajectory,
     default_target,
 )
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 ESTIMATORS = ("rls", "gradient", "kalman", "none")
 """Online anchor estimators of the ``simulate`` command line."""
@@ -368,6 +370,7 @@ class SimulationResult:
         (geometric), ``length_rate.<c>``, ``anchor.<c>.<ax>`` (the controller's estimate);
         ``slack``, ``saturated`` (cable counts).
         """
+        import pandas as pd
         axes = "xyz"[: self.p.shape[1]]
         err = self.error
         data: dict[str, np.ndarray] = {}

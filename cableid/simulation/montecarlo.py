@@ -17,10 +17,9 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from cableid.errors import SimulationInputError
 from cableid.model.robot import Robot
@@ -35,6 +34,9 @@ from cableid.simulation.core import (
     resolve_defaults,
     simulate,
 )
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 _LAUNCH = threading.Lock()  # one parallel kernel at a time (see the module docstring)
 
@@ -59,6 +61,7 @@ class MonteCarloResult:
 
     def to_pandas(self) -> pd.DataFrame:
         """One row per run: the metrics and the largest initial anchor error."""
+        import pandas as pd
         df = pd.DataFrame(self.metrics, columns=list(METRIC_COLUMNS))
         df["initial_anchor_error"] = np.max(np.linalg.norm(self.anchor_errors, axis=-1),
                                             axis=-1)

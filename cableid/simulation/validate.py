@@ -30,15 +30,17 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from cableid.errors import SimulationInputError
 from cableid.model.robot import Robot
 from cableid.simulation.core import SimulationResult, as_robot, simulate
 from cableid.simulation.montecarlo import METRIC_COLUMNS, MonteCarloResult, model_samples
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 COMPARED = ("l2_error", "max_error_last_5s", "final_error", "final_anchor_error", "energy")
 """Summary metrics compared by :class:`ValidationResult`."""
@@ -127,6 +129,7 @@ class ValidationResult:
         """One row per compared metric (index ``metric``): ``nominal``, ``calibrated``,
         ``improvement`` (nominal / calibrated) and, with samples, ``calibrated_p50``,
         ``calibrated_p95``."""
+        import pandas as pd
         a, b = self.nominal.summary, self.calibrated.summary
         imp = self.improvement
         frame = pd.DataFrame(

@@ -24,9 +24,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import stats
 
 from cableid.errors import NotIdentifiableError, TooFewPosesError
+from cableid.identification.chi2 import chi2_isf
 from cableid.identification.identifiability import MAX_STD_M, Identifiability, analyse
 from cableid.identification.models import autocorrelation_time
 from cableid.identification.priors import PIN
@@ -325,7 +325,7 @@ def self_calibrate(run: Run, robot: Robot, *, max_std: float = MAX_STD_M,
         chi = np.sum(r_w * r_w, axis=1)
         k = robot.n_cables - problem.dof
         if k >= 1 and used.n_bins > 2 * poses_needed(problem):
-            keep = chi < stats.chi2.isf(REJECT_TAIL, k)
+            keep = chi < chi2_isf(REJECT_TAIL, k)
             if not np.all(keep):
                 rejected += int((~keep).sum())
                 idx = np.flatnonzero(keep)
