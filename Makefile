@@ -3,7 +3,8 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-# the suite runs on two workers (pytest-xdist): a 2-core machine runs it in about half the time
+# the suite runs on two workers (pytest-xdist), a test file per worker at a time (a module's
+# fixtures are built once); tests/conftest.py compiles the numba kernels before they start
 TEST_WORKERS ?= 2
 
 .PHONY: venv demo test bench fuzz lint clean data
@@ -20,7 +21,7 @@ demo: $(STAMP)
 	$(BIN)/python -m cableid.demo pipelines/default.toml --out out
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -n $(TEST_WORKERS)
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py

@@ -71,3 +71,28 @@ def assert_clean_error(proc, *needles: str) -> None:
 @pytest.fixture
 def cli():
     return run_cli
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Under pytest-xdist, compile the numba kernels once in the controller before the workers
+    start (``tests/numba_warmup.py``, two groups side by side): on a fresh clone the workers and
+    the CLI subprocesses they start would otherwise each compile the same kernels (a minute of
+    CPU each) at the same time. With numba's cache warm this costs a cache load (~2 s)."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return
+    import time
+
+    t0 = time.perf_counter()
+    script = Path(__file__).with_name("numba_warmup.py")
+    sys.stderr.write("tests: compiling the numba kernels once for the workers "
+                     "(first run after a clone: about a minute; later a cache load)...\n")
+    sys.stderr.flush()
+    procs = [subprocess.Popen([sys.executable, str(script), group], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True, cwd=REPO)
+             for group in ("loops", "many")]
+    for group, proc in zip(("loops", "many"), procs, strict=True):
+        _, err = proc.communicate()
+        if proc.returncode != 0:  # the tests then compile what they need themselves
+            sys.stderr.write(f"tests: warm-up {group} failed:\n{err}\n")
+    sys.stderr.write(f"tests: kernels ready in {time.perf_counter() - t0:.0f} s\n")
+    sys.stderr.flush()

@@ -9,6 +9,8 @@ specific cableid module named (``from cableid.io import reader`` is an edge to
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -136,3 +138,15 @@ def test_no_plain_builtin_error_is_raised(name: str) -> None:
                 if isinstance(exc, ast.Name) and exc.id == name:
                     found.append(f"{mod}:{node.lineno}")
     assert found == []
+
+
+def test_a_cli_call_does_not_import_what_it_may_not_need() -> None:
+    """``cableid identify`` with a bad input stops before any work: importing the CLI and the
+    identification must not load scipy.stats, scipy.signal, filterpy, pandas, matplotlib or
+    numba (each costs a fraction of a second on every CLI call)."""
+    heavy = ("scipy.stats", "scipy.signal", "filterpy", "pandas", "matplotlib", "numba")
+    code = ("import sys, cableid.cli, cableid.identification.api; "
+            f"print(' '.join(m for m in {heavy!r} if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=Path(__file__).resolve().parents[1])
+    assert out.stdout.split() == []
