@@ -393,18 +393,53 @@ def test_dead_load_cell_leaves_the_positions(tmp_path):
     tension[:, 2] = np.nan  # load cell of c3 dead
     velocity = tr.velocity.copy()
     velocity[5:, 1] = np.nan  # the rate of c2 lost after 5 samples
+    velocity[40, 3] = np.nan  # and one sporadic NaN of c4: that sample is dropped
     bag = write_bag(tmp_path / "bag", [
         pose_topic("/p", "geometry_msgs/msg/PoseStamped", tr.tp, tr.xyz),
         joint_topic("/js", tr.tc, CABLES, tr.length, velocity, tension)])
     run = read_run(bag, ROBOT3D, TopicMap(pose="/p", cable_state="/js"))
-    np.testing.assert_array_equal(run.length, tr.length)
-    assert run.tension is None and run.velocity is None
+    keep = np.arange(600) != 40
+    np.testing.assert_array_equal(run.length, tr.length[keep])
+    # only the dead columns are masked: the other cables' tensions and rates are kept
+    assert run.tension is not None and run.velocity is not None
+    assert np.isnan(run.tension[:, 2]).all() and np.isnan(run.velocity[5:, 1]).all()
+    np.testing.assert_array_equal(run.tension[:, [0, 1, 3]], tr.tension[keep][:, [0, 1, 3]])
+    np.testing.assert_array_equal(run.velocity[:, [0, 2, 3]], tr.velocity[keep][:, [0, 2, 3]])
+    np.testing.assert_array_equal(run.velocity[:5, 1], tr.velocity[:5, 1])
     rep = run.report.streams["cable_state"]
-    assert rep.kept == 600 and rep.nonfinite == 0
-    assert rep.fields_dropped == ("velocity (c2 not finite in 99% of messages)",
-                                  "effort (c3 not finite in 100% of messages)")
+    assert rep.kept == 599 and rep.nonfinite == 1 and rep.fields_dropped == ()
+    assert rep.columns_masked == ("velocity of c2 (not finite in 99% of messages)",
+                                  "effort of c3 (not finite in 100% of messages)")
+    assert rep.to_dict()["columns_masked"] == list(rep.columns_masked)
     lines = run.report.lines()
-    assert "/js: effort (c3 not finite in 100% of messages); not used" in lines
+    assert ("/js: effort of c3 (not finite in 100% of messages); masked for that cable, the "
+            "other cables' values kept") in lines
+    # every cable's column dead: the array is left out (the positions stay)
+    bag2 = write_bag(tmp_path / "bag2", [
+        pose_topic("/p", "geometry_msgs/msg/PoseStamped", tr.tp, tr.xyz),
+        joint_topic("/js", tr.tc, CABLES, tr.length, tr.velocity,
+                    np.full_like(tr.tension, np.nan))])
+    run = read_run(bag2, ROBOT3D, TopicMap(pose="/p", cable_state="/js"))
+    assert run.tension is None and run.velocity is not None
+    assert run.report.streams["cable_state"].fields_dropped[0].startswith(
+        "effort (c1 not finite in 100% of messages")
+
+
+def test_dead_column_of_a_command_stream_is_masked(tmp_path):
+    tr = Truth()
+    cmd = tr.tension.copy()
+    cmd[100:, 1] = np.nan  # c2's command lost after 100 of 600 samples
+    bag = write_bag(tmp_path / "bag", [
+        pose_topic("/p", "geometry_msgs/msg/PoseStamped", tr.tp, tr.xyz), _joints(tr),
+        array_topic("/cmd", tr.tc, cmd)])
+    run = read_run(bag, ROBOT3D, TopicMap(pose="/p", cable_state="/joint_states",
+                                          command="/cmd"))
+    assert run.command is not None and run.command.shape == (600, 4)
+    np.testing.assert_array_equal(run.command[:, [0, 2, 3]], cmd[:, [0, 2, 3]])
+    assert np.isnan(run.command[100:, 1]).all()
+    assert run.report.streams["command"].columns_masked == (
+        "values of c2 (not finite in 83% of messages)",)
+    assert not run.report.streams_dropped
 
 
 def test_unusable_command_stream_is_left_out_and_reported(tmp_path):

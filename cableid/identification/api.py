@@ -477,7 +477,13 @@ def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
         rms["friction"] = float(np.sqrt(np.nanmean(fit.rms**2)))
         n_samples["friction"] = int(fit.samples.sum())
         noise["tension_N"] = float(np.sqrt(np.nanmean(fit.noise**2)))
-        kept = [f"{c}.{k}" for i, c in enumerate(nominal.cable_names)
+        dead = sorted({*data.missing.get("tension", ()), *data.missing.get("command", ())},
+                      key=nominal.cable_names.index)
+        if dead:
+            notes.append(f"friction of {', '.join(dead)} kept from the nominal file: the "
+                         "cable's load cell or command is dead (masked by the reader); the "
+                         "other cables' friction fitted")
+        kept = [f"{c}.{k}" for i, c in enumerate(nominal.cable_names) if c not in dead
                 for j, k in enumerate(FRICTION_IDENTIFIED) if not np.isfinite(fit.std[i, j])]
         if kept:
             notes.append("friction not determined by the run (cable moved one way only or too "

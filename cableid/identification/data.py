@@ -11,7 +11,7 @@ time base itself.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -31,6 +31,10 @@ ABSURD_FACTOR = 100.0
 """A sample further from its stream's median than this many times the larger of the stream's
 spread (interquartile range) and the robot's scale (anchor span [m] for positions, lengths and
 rates, ``tension_max`` [N] for tensions) is absurd: damaged, left out and reported."""
+
+MIN_FORCE_SAMPLES = 20
+"""Fewer pose samples than this (or than three per cable) with every cable's tension: the run
+carries no force balance (a load cell dead throughout, see :func:`align`)."""
 
 
 def interp_columns(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray,
@@ -54,14 +58,26 @@ def window_mean(t_src: np.ndarray, values: np.ndarray, t_dst: np.ndarray,
     """Mean of ``values`` (Ns, m) over ``[t - half, t + half]`` around each ``t_dst`` (N,).
 
     Cumulative sums make it O(N). Returns the means (N, m) and a mask (N,) of windows holding at
-    least one sample.
+    least one sample. A value that is not finite (a column masked for one cable by the reader:
+    a dead load cell) is left out of its column's mean; a window without a finite value of a
+    column has a NaN mean there.
     """
-    cs = np.concatenate([np.zeros((1, values.shape[1])), np.cumsum(values, axis=0)])
+    finite = np.isfinite(values)
     lo = np.searchsorted(t_src, t_dst - half, side="left")
     hi = np.searchsorted(t_src, t_dst + half, side="right")
     cnt = hi - lo
     ok = cnt > 0
-    mean = (cs[hi] - cs[lo]) / np.maximum(cnt, 1)[:, None]
+    if finite.all():
+        cs = np.concatenate([np.zeros((1, values.shape[1])), np.cumsum(values, axis=0)])
+        mean = (cs[hi] - cs[lo]) / np.maximum(cnt, 1)[:, None]
+        return mean, ok
+    cs = np.concatenate([np.zeros((1, values.shape[1])),
+                         np.cumsum(np.where(finite, values, 0.0), axis=0)])
+    cf = np.concatenate([np.zeros((1, values.shape[1]), dtype=np.int64),
+                         np.cumsum(finite, axis=0)])
+    k = cf[hi] - cf[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(k > 0, (cs[hi] - cs[lo]) / np.maximum(k, 1), np.nan)
     return mean, ok
 
 
@@ -178,6 +194,12 @@ class AlignedData:
         The platform orientation (a run with orientations, aligned for a rigid platform).
     cable_length : ndarray, shape (Nc, n), or None
         Encoder lengths at ``cable_t`` (the rates for friction can come from them).
+    missing : dict of str to tuple of str
+        Cables whose column of ``tension`` / ``command`` the reader masked (a dead load cell),
+        by stream, with why the force balance is left out (``"force"``) when too few samples
+        carry every cable's tension: ``tension`` is then None (no force block), while
+        ``cable_tension`` keeps the other cables' for their friction. NaN values stay NaN in
+        ``cable_tension``, ``cable_velocity``, ``cable_command``, ``ldot`` and ``command``.
     """
 
     t: np.ndarray
@@ -197,6 +219,7 @@ class AlignedData:
     latency: float | None = 0.0
     orientation: SmoothedOrientation | None = None
     cable_length: np.ndarray | None = None
+    missing: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     @property
     def estimates_latency(self) -> bool:
@@ -214,6 +237,15 @@ class AlignedData:
     @property
     def has_command(self) -> bool:
         return self.command is not None
+
+    @property
+    def has_load_cells(self) -> bool:
+        """Some cable's measured tension at the cable samples (its friction can be fitted)."""
+        return self.cable_tension is not None and bool(np.isfinite(self.cable_tension).any())
+
+    def force_note(self) -> str:
+        """Why the force balance is left out (a load cell dead throughout), or ""."""
+        return self.missing.get("force", ("",))[0]
 
 
 def _median_dt(t: np.ndarray) -> float:
@@ -256,10 +288,26 @@ def align(run: Run, *, smoother: str = "auto", orientation: bool = False) -> Ali
     tension = command = ldot = None
     cable_tension = run.tension
     cable_tension_ok = np.ones(run.cable_t.shape[0], dtype=bool)
+    missing: dict[str, tuple[str, ...]] = {}
     if run.tension is not None and run.tension_t is not None:
         tt = run.tension_t  # the cable state's times, or those of the load cells' own stream
         tension, ok = window_mean(tt, run.tension, t, half)
-        force_ok &= ok & (t >= tt[0]) & (t <= tt[-1])
+        ok &= (t >= tt[0]) & (t <= tt[-1])
+        # the force balance of a sample needs every cable's tension (a column the reader
+        # masked, a dead load cell, leaves its samples out; dead throughout, the force block)
+        complete = np.isfinite(tension).all(axis=1)
+        dead = _dead_cables(run.tension, run.cable_names)
+        if dead:
+            missing["tension"] = dead
+        usable = int((force_ok & ok & complete).sum())
+        if usable < max(MIN_FORCE_SAMPLES, 3 * run.n_cables):
+            missing["force"] = (
+                f"force balance left out: {usable} pose samples carry every cable's tension "
+                f"(the load cell of {', '.join(dead or _dead_cables(tension, run.cable_names))}"
+                " is dead or masked); the other cables' tensions are used for their friction",)
+            tension = None
+        else:
+            force_ok &= ok & complete
         if not run.tension_on_cable_times:
             cable_tension, cable_tension_ok = interp_columns(
                 tt, run.tension, run.cable_t, max(5 * _median_dt(tt), 5 * dtc))
@@ -270,8 +318,12 @@ def align(run: Run, *, smoother: str = "auto", orientation: bool = False) -> Ali
     if run.command is not None and run.command_t is not None and run.command_t.shape[0] > 1:
         command, ok = window_mean(run.command_t, run.command, t, half)
         cmd_ok = ok & (t >= run.command_t[0]) & (t <= run.command_t[-1])
-        if tension is None:
-            force_ok &= cmd_ok
+        dead = _dead_cables(run.command, run.cable_names)
+        if dead:
+            missing["command"] = dead
+        if tension is None and run.tension is None:
+            # the dynamics' force balance: every cable's command
+            force_ok &= cmd_ok & np.isfinite(command).all(axis=1)
         dtk = _median_dt(run.command_t)
         cable_cmd, cable_cmd_ok = interp_columns(run.command_t, run.command, run.cable_t,
                                                  max(5 * dtk, 5 * dtc))
@@ -281,9 +333,17 @@ def align(run: Run, *, smoother: str = "auto", orientation: bool = False) -> Ali
         command=command, ldot=ldot, force_ok=force_ok & ~sm.outlier, cable_t=run.cable_t,
         cable_tension=cable_tension, cable_velocity=run.velocity, cable_command=cable_cmd,
         cable_command_ok=cable_cmd_ok, latency=run.pose_latency, cable_length=run.length,
+        missing=missing,
         orientation=smooth_orientation(t, run.orientation, run.dimension, method=smoother)
         if orientation and run.orientation is not None else None,
     )
+
+
+def _dead_cables(values: np.ndarray, names: tuple[str, ...]) -> tuple[str, ...]:
+    """Cables whose column of ``values`` (N, n) is not finite at every sample."""
+    if values.shape[0] == 0:
+        return ()
+    return tuple(names[j] for j in np.flatnonzero(~np.isfinite(values).any(axis=0)))
 
 
 def _absurd_rows(values: np.ndarray, scale: float) -> np.ndarray:
@@ -356,5 +416,6 @@ def absurd_note(absurd: dict[str, int]) -> str:
             f"{ABSURD_FACTOR:g} times the stream's spread (or the robot's size) from its median")
 
 
-__all__ = ["ABSURD_FACTOR", "AlignedData", "SmoothedOrientation", "absurd_note", "align",
-           "drop_absurd", "interp_columns", "smooth_orientation", "window_mean"]
+__all__ = ["ABSURD_FACTOR", "MIN_FORCE_SAMPLES", "AlignedData", "SmoothedOrientation",
+           "absurd_note", "align", "drop_absurd", "interp_columns", "smooth_orientation",
+           "window_mean"]

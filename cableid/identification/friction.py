@@ -203,6 +203,8 @@ def cable_rates(data: AlignedData, robot: Robot, anchors: np.ndarray
     nc = data.cable_t.shape[0]
     logged = data.cable_velocity
     length = data.cable_length
+    if logged is not None and not np.isfinite(logged).all():  # a column masked by the reader
+        logged = None
     if length is None or not np.all(np.isfinite(length)) or nc < 8:
         if logged is not None:
             return logged, np.ones(nc, dtype=bool), ""
@@ -222,6 +224,8 @@ def cable_rates(data: AlignedData, robot: Robot, anchors: np.ndarray
             return logged, np.ones(nc, dtype=bool), ""
         why = (f"the log's velocity scatters by {float(np.max(spread)) * 1000:.2g} mm/s about "
                "them")
+    elif data.cable_velocity is not None:
+        why = "the log's velocity of some cable is not finite (masked by the reader)"
     else:
         why = "the log has no velocity"
     return rates, ok, (f"cable rates for friction from the encoder lengths (Savitzky-Golay, "

@@ -271,7 +271,7 @@ def build_blocks(plan: FitPlan, data: AlignedData, robot: Robot) -> list[Block]:
                                  acceleration=motion))
     if "dynamics" in plan.blocks:
         assert data.command is not None  # the plan has commands
-        if data.ldot is not None:
+        if data.ldot is not None and np.isfinite(data.ldot[fo]).all():  # (none masked)
             ld = data.ldot[fo]
         else:
             ld = length_rates(robot.anchors, p, data.smooth.v[fo])

@@ -116,6 +116,15 @@ class Carries:
         The pose latency is unknown (to be estimated) and the run has lengths.
     orientation : bool
         Platform orientations (aligned for a rigid platform).
+    load_cells : bool or None
+        Some cable's measured tension (its friction can be fitted) even where ``tension`` is
+        False (a load cell dead throughout leaves out the force balance); None: as ``tension``.
+    command_missing : tuple of str
+        Cables whose command is dead throughout (masked by the reader): no friction from the
+        dynamics, whose force balance needs every cable's command.
+    force_note : str
+        Why the run's load cells give no force balance (one dead throughout), or "": ``joint``
+        then runs the kinematic fit with this note, ``force`` fails with it.
     """
 
     lengths: bool
@@ -123,12 +132,18 @@ class Carries:
     command: bool
     latency: bool = False
     orientation: bool = False
+    load_cells: bool | None = None
+    command_missing: tuple[str, ...] = ()
+    force_note: str = ""
 
     @classmethod
     def of(cls, data: AlignedData) -> Carries:
         """What ``data`` carries."""
         return cls(lengths=data.has_lengths, tension=data.has_tension, command=data.has_command,
-                   latency=data.estimates_latency, orientation=data.orientation is not None)
+                   latency=data.estimates_latency, orientation=data.orientation is not None,
+                   load_cells=data.has_load_cells,
+                   command_missing=data.missing.get("command", ()),
+                   force_note=data.force_note())
 
 
 @dataclass(frozen=True)
@@ -214,6 +229,10 @@ def _estimator(method: str, carries: Carries) -> str:
         return "selfcal"
     if method in ("kinematic", "joint", "ukf") and not lengths:
         raise MethodError(f"method {method!r} needs encoder lengths; the run has none")
+    if method == "joint" and not tension and carries.force_note:
+        return "kinematic"  # a dead load cell: the lengths alone, with the plan's note
+    if method in ("force", "joint") and not tension and carries.force_note:
+        raise MethodError(f"method {method!r}: {carries.force_note}")
     if method in ("force", "joint") and not tension:
         raise MethodError(
             f"method {method!r} needs measured tensions (effort in the cable state); the run "
@@ -249,13 +268,16 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
     kinematic = estimator in ("kinematic", "joint", "selfcal")
     force = estimator in ("force", "joint")
     friction: Friction = "none"
+    load_cells = carries.tension if carries.load_cells is None else carries.load_cells
     if robot.has_friction and carries.command:
         # CONTRACT: friction where the log carries tension and command; from the dynamics (no
         # load cells) only on request, since the static terms are often weak there
-        if carries.tension:
+        if load_cells:  # cable by cable: a dead load cell keeps that cable's nominal friction
             friction = "load_cells"
+        elif method == "dynamics" and not carries.command_missing:
+            friction = "dynamics"
         else:
-            friction = "dynamics" if method == "dynamics" else "nominal"
+            friction = "nominal"
     blocks = (("kinematic",) if kinematic else ()) + (("force",) if force else ()) + (
         ("dynamics",) if friction == "dynamics" else ())
     groups = ("anchors",) + (("offsets",) if kinematic else ()) + (
@@ -271,13 +293,19 @@ def make_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
         method=method, estimator=estimator, blocks=blocks, layout=Layout(names, d, groups),
         friction=friction, starts=starts,
         fusion="informative" if method == "auto" and kinematic and force else "all",
-        notes=_notes(method, friction))
+        notes=_notes(method, friction, carries.command_missing)
+        + ((carries.force_note,) if carries.force_note else ()))
 
 
-def _notes(method: str, friction: Friction) -> tuple[str, ...]:
+def _notes(method: str, friction: Friction, command_missing: tuple[str, ...] = ()
+           ) -> tuple[str, ...]:
     """The plan's notes: friction kept from the nominal file, or ``dynamics`` asked for but
     not what runs (the ``[identification]`` table and the summary say so)."""
     notes: tuple[str, ...] = (NOTE_FRICTION_KEPT,) if friction == "nominal" else ()
+    if method == "dynamics" and friction == "nominal" and command_missing:
+        notes = (f"friction kept from the nominal file: the command of "
+                 f"{', '.join(command_missing)} is dead (masked by the reader) and the "
+                 "dynamics' force balance needs every cable's",)
     if method == "dynamics" and friction == "load_cells":
         notes += (NOTE_DYNAMICS_LOAD_CELLS,)
     elif method == "dynamics" and friction == "none":
@@ -334,6 +362,8 @@ def _model_plan(method: str, carries: Carries, robot: Robot) -> FitPlan:
                          "tensions")
     if kinematic:
         groups += sensor_groups(robot)
+    if carries.force_note:
+        notes.append(carries.force_note)
     pins = "pulley_axes" in groups or "compliance" in groups
     blocks: tuple[str, ...] = (("kinematic",) if kinematic else ()) + (
         ("force",) if force else ()) + (("prior",) if has_priors(robot) or pins else ())

@@ -154,6 +154,7 @@ def _stream_lines(s: Scan, role: str, t0: int, problem: CableidError | None,
               f"{r.duplicates} repeated stamps dropped" if r.duplicates else "",
               f"{r.log_time_stamps} zero stamps (log time used)" if r.log_time_stamps else "",
               *(f"{name} not used" for name in r.fields_dropped),
+              *(f"{name} masked" for name in r.columns_masked),
               f"orientation invalid in {r.orientation_invalid} samples"
               if r.orientation_invalid else ""]
     damage = [x for x in damage if x]

@@ -63,6 +63,11 @@ _DAMAGED_FRACTION = 0.5
 message's error): a systematic problem, not damage."""
 _DEAD_FRACTION = 0.5
 """A cable's column NaN in more than this fraction of a stream's messages is a dead sensor."""
+_MASK_FRACTION = 0.05
+"""A cable's column of velocity, effort, command or tension not finite in more than this
+fraction of the messages (a dead load cell, a rate lost over long stretches) is masked for that
+cable (its NaN values stay, the samples and the other cables' values are kept); sporadic NaN
+values below it drop their samples (counted)."""
 
 _POSE_KIND = {**{t: "cdr-pose" for t in cdr.POSE_TYPES},
               **{t: "json-pose" for t in jsonfmt.POSE_TYPES}}
@@ -817,17 +822,22 @@ def _optional_arrays(stamp: np.ndarray, velocity: np.ndarray | None,
                      effort: np.ndarray | None, absent: tuple[np.ndarray, np.ndarray],
                      cables: tuple[str, ...]
                      ) -> tuple[np.ndarray | None, np.ndarray | None, dict[str, int],
-                                tuple[str, ...]]:
+                                tuple[str, ...], dict[str, dict[int, str]]]:
     """Cable-state ``velocity`` / ``effort`` that some messages left empty (CONTRACT: "may be
-    empty"), or whose column of one cable is dead (NaN in most messages: a broken load cell).
+    empty"), or whose column of one cable is dead (NaN in many messages: a broken load cell).
 
     A sample whose message has no such array (``absent``, (N,) bool each) is not damaged, its
     position stands: the gaps are filled by linear interpolation in time. An array empty in
-    over half of the messages, or with a dead column, is left out of the run (the positions
-    stay). Sporadic NaN values in a present array stay NaN (damage: the caller drops and
-    counts those samples)."""
+    over half of the messages, or dead in every column, is left out of the run (the positions
+    stay). A column not finite in more than :data:`_MASK_FRACTION` of the messages is masked
+    for its cable (see :func:`_mask_columns`). Sporadic NaN values in the other columns stay
+    NaN (damage: the caller drops and counts those samples).
+
+    Returns velocity, effort, ``filled``, ``fields_dropped`` and the masked columns (array
+    name: column index: why)."""
     filled: dict[str, int] = {}
     dropped: list[str] = []
+    masked: dict[str, dict[int, str]] = {}
     out: list[np.ndarray | None] = []
     for name, arr, empty in (("velocity", velocity, absent[0]), ("effort", effort, absent[1])):
         if arr is None:
@@ -839,21 +849,46 @@ def _optional_arrays(stamp: np.ndarray, velocity: np.ndarray | None,
             out.append(None)
             continue
         present = ~empty
-        dead = _dead_columns(arr[present], cables)
+        cols, dead = _mask_columns(arr[present], cables)
         if dead:
             dropped.append(f"{name} ({dead})")
             out.append(None)
             continue
+        if cols:
+            masked[name] = cols
         if k:
             have = np.flatnonzero(present)
             order = have[np.argsort(stamp[have], kind="stable")]
             t = (stamp - stamp[order[0]]).astype(float)
             arr = arr.copy()
             for j in range(arr.shape[1]):
-                arr[empty, j] = np.interp(t[empty], t[order], arr[order, j])
+                src = order[np.isfinite(arr[order, j])]
+                arr[empty, j] = (np.interp(t[empty], t[src], arr[src, j]) if src.size
+                                 else np.nan)
             filled[name] = k
         out.append(arr)
-    return out[0], out[1], filled, tuple(dropped)
+    return out[0], out[1], filled, tuple(dropped), masked
+
+
+def _mask_columns(arr: np.ndarray, cables: tuple[str, ...]) -> tuple[dict[int, str], str]:
+    """The columns of ``arr`` (N, n) to mask for their cable (not finite in more than
+    :data:`_MASK_FRACTION` of the rows), by index: ``"of c3 (not finite in 100% of
+    messages)"``; and, when every column is dead (over :data:`_DEAD_FRACTION`), why the whole
+    array is unusable (:func:`_dead_columns`), else ""."""
+    if arr.shape[0] == 0:
+        return {}, ""
+    bad = (~np.isfinite(arr)).mean(axis=0)
+    if np.all(bad > _DEAD_FRACTION):
+        return {}, _dead_columns(arr, cables)
+    return ({int(j): f"of {cables[j]} (not finite in {bad[j]:.0%} of messages)"
+             for j in np.flatnonzero(bad > _MASK_FRACTION)}, "")
+
+
+def _finite_rows(arr: np.ndarray, masked: Sequence[int]) -> np.ndarray:
+    """(N,) rows of ``arr`` finite in every column that is not ``masked``."""
+    keep = np.ones(arr.shape[1], dtype=bool)
+    keep[list(masked)] = False
+    return np.isfinite(arr[:, keep]).all(axis=1)
 
 
 def _dead_columns(arr: np.ndarray, cables: tuple[str, ...]) -> str:
@@ -999,18 +1034,20 @@ def _clean_cable_state(acc: _JointAcc, cables: tuple[str, ...],
         position *= scale
         if velocity is not None:
             velocity *= scale
-    velocity, effort, filled, dropped = _optional_arrays(
+    velocity, effort, filled, dropped, masked = _optional_arrays(
         stamp, velocity, effort, (v_empty, e_empty), cables)
     finite = np.isfinite(position).all(axis=1)
-    for extra in (velocity, effort):
+    for name, extra in (("velocity", velocity), ("effort", effort)):
         if extra is not None:
-            finite &= np.isfinite(extra).all(axis=1)
+            finite &= _finite_rows(extra, list(masked.get(name, {})))
     c = _clean_rows(stamp, [position, velocity, effort], finite)
     position, velocity, effort = c.arrays
     report = StreamReport(
         topic=acc.topic, messages=acc.messages, kept=int(c.stamp.size), nonfinite=c.nonfinite,
         reordered=c.reordered, duplicates=c.duplicates, log_time_stamps=acc.log_time_stamps,
         encodings=tuple(sorted(acc.encodings)), filled=filled, fields_dropped=dropped,
+        columns_masked=tuple(f"{name} {why}" for name, cols in masked.items()
+                             for why in cols.values()),
         stamp_outliers=c.outliers, types=tuple(sorted(acc.types)), skipped=acc.skipped,
         ignored_joints=tuple(acc.ignored), undecodable=acc.undecodable,
     )
@@ -1046,10 +1083,10 @@ def _clean_optional(acc: _JointAcc, cables: tuple[str, ...], order: tuple[str, .
         return None, ("field effort is empty in every message" if stamp.size
                       else "no message carries the cables' joints")
     acc.parts = []
-    dead = _dead_columns(values, cables)
+    cols, dead = _mask_columns(values, cables)
     if dead:
         return None, dead
-    finite = np.isfinite(values).all(axis=1)
+    finite = _finite_rows(values, list(cols))
     c = _clean_rows(stamp, [values], finite)
     (kept,) = c.arrays
     report = StreamReport(
@@ -1058,6 +1095,8 @@ def _clean_optional(acc: _JointAcc, cables: tuple[str, ...], order: tuple[str, .
         encodings=tuple(sorted(acc.encodings)), stamp_outliers=c.outliers,
         types=tuple(sorted(acc.types)), skipped=acc.skipped, ignored_joints=tuple(acc.ignored),
         undecodable=acc.undecodable,
+        columns_masked=tuple(f"{'values' if acc.kinds == {'array'} else 'effort'} {why}"
+                             for why in cols.values()),
     )
     if c.stamp.size == 0:
         return None, _no_samples(acc, c).split(": ", 1)[1]

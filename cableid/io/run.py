@@ -67,6 +67,12 @@ class StreamReport:
     undecodable : int
         Messages dropped because they could not be decoded (damaged bytes, JSON that is not an
         object of the type, values of the wrong type); the rest of the stream is used.
+    columns_masked : tuple of str
+        One cable's column of an optional array (velocity, effort, a command or tension
+        stream's values) not finite in many messages (a dead load cell, a rate lost over long
+        stretches): masked for that cable only (its values are NaN in the run where they were
+        not finite), the samples and the other cables' columns kept
+        (``"effort of c3 (not finite in 100% of messages)"``).
     """
 
     topic: str
@@ -87,13 +93,14 @@ class StreamReport:
     orientation_invalid: int = 0
     axis_spread: tuple[float, ...] = ()
     undecodable: int = 0
+    columns_masked: tuple[str, ...] = ()
 
     @property
     def damaged(self) -> bool:
-        """True when samples were dropped, reordered or filled in."""
+        """True when samples were dropped, reordered or filled in, or a column masked."""
         return bool(self.nonfinite or self.reordered or self.duplicates or self.filled
                     or self.fields_dropped or self.stamp_outliers or self.orientation_invalid
-                    or self.undecodable)
+                    or self.undecodable or self.columns_masked)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (TOML/JSON friendly)."""
@@ -112,6 +119,7 @@ class StreamReport:
             "ignored_joints": list(self.ignored_joints),
             "orientation_invalid": self.orientation_invalid,
             "undecodable_dropped": self.undecodable,
+            "columns_masked": list(self.columns_masked),
         }
 
 
@@ -197,6 +205,9 @@ class DamageReport:
             for name in s.fields_dropped:
                 why = "" if "(" in name else " empty in most messages"
                 out.append(f"{s.topic}: {name}{why}; not used")
+            for name in s.columns_masked:
+                out.append(f"{s.topic}: {name}; masked for that cable, the other cables' "
+                           "values kept")
             if s.stamp_outliers:
                 out.append(f"{s.topic}: dropped {s.stamp_outliers} samples with stamps far "
                            "(over an hour) from the rest of the stream")

@@ -206,7 +206,9 @@ def pose_samples(run: Run, robot: Robot, *, max_bins: int = MAX_BINS,
     tb = np.add.reduceat(t, bstart) / count
     pos = mean(raw)
     em = mean(e)
-    tension = None if run.tension is None else mean(run.tension)
+    # a load cell the reader masked (dead): no force rows (the lengths stand alone)
+    tension = (None if run.tension is None or not np.isfinite(run.tension).all()
+               else mean(run.tension))
     rest = np.zeros(B, dtype=bool)
     rest[label[starts[rest_seg]]] = True
     # scatter of single samples inside bins: about the mean at rest, about a line in time
