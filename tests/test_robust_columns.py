@@ -65,6 +65,11 @@ def files(tmp_path_factory, sim):
         out[name] = write_mcap(work / f"{name}.mcap", pose_msgs(run, "cdr")
                                + joint_msgs(run, names, STATE, "cdr", seed=2, with_velocity=True)
                                + joint_msgs(run, names, COMMAND, "cdr", seed=3))
+    # no load cells (friction from the dynamics), c2's velocity NaN throughout, JSON
+    out["velocity_dynamics"] = write_mcap(
+        work / "velocity_dynamics.mcap", pose_msgs(dead_v, "json")
+        + joint_msgs(dead_v, names, STATE, "json", seed=2, with_velocity=True, with_effort=False)
+        + joint_msgs(dead_v, names, COMMAND, "json", seed=3))
     return out, robot
 
 
@@ -100,9 +105,14 @@ def _friction_err(res, i: int) -> tuple[float, float]:
     return float(max(z)), True
 
 
-def test_dead_load_cell_identifies_and_fits_the_other_cables_friction(files):
+@pytest.fixture(scope="module")
+def intact(files):
     logs, robot = files
-    intact = identify(logs["intact"], robot, method="joint")
+    return identify(logs["intact"], robot, method="auto")
+
+
+def test_dead_load_cell_identifies_and_fits_the_other_cables_friction(files, intact):
+    logs, robot = files
     for method in ("auto", "joint"):
         res = identify(logs["effort"], robot, method=method)
         table = res.robot.identification
@@ -136,15 +146,20 @@ def test_nan_velocity_of_one_cable_friction_from_the_encoders(files):
         assert fitted and z <= 4.5, (i, z)
 
 
-def test_dead_command_of_one_cable(files):
+def test_dead_command_of_one_cable(files, intact):
     logs, robot = files
     res = identify(logs["command"], robot, method="auto")
-    notes = " ".join(str(v) for k, v in res.robot.identification.items() if "note" in k)
-    # c2's command is there for its first 2 s only: c2 fitted from those, or kept with a note
     for i in (0, 2):
         z, fitted = _friction_err(res, i)
         assert fitted and z <= 4.5, (i, z)
-    assert "friction" in notes or _friction_err(res, 1)[1]
+    # c2's command is there for its first 2 s of 12 only: c2 fitted from those, its std
+    # about sqrt(6) times the intact run's (the std reflects the data used)
+    z, fitted = _friction_err(res, 1)
+    assert fitted and z <= 4.5, z
+    for k in ("static_pos", "coulomb_pos", "viscous"):
+        ratio = (getattr(res.robot.cables[1].friction, f"{k}_std")
+                 / getattr(intact.robot.cables[1].friction, f"{k}_std"))
+        assert 1.8 < ratio < 4.0, (k, ratio)
 
 
 def test_cli_reports_the_dead_column_on_stderr(files, tmp_path):
@@ -184,3 +199,22 @@ def test_window_mean_leaves_out_masked_values():
             np.testing.assert_allclose(mean[k, 1], v[f, 1].mean(), rtol=1e-12, atol=1e-12)
         else:
             assert np.isnan(mean[k, 1])
+
+
+def test_cli_nan_velocity_of_one_cable_friction_from_the_dynamics(files, tmp_path):
+    logs, robot = files
+    out = tmp_path / "cal.toml"
+    proc = run_cli("identify", logs["velocity_dynamics"], "--robot", robot, "--output", out,
+                   "--method", "dynamics")
+    assert proc.returncode == 0, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if "velocity of c2" in ln]
+    assert len(lines) == 1 and "not finite in 100% of messages" in lines[0], proc.stderr
+    with open(out, "rb") as fh:
+        cal = tomllib.load(fh)
+    assert cal["identification"]["damage"]["cable_state"]["columns_masked"] == [
+        "velocity of c2 (not finite in 100% of messages)"]
+    # every cable's friction from the dynamics (c2's rates from the model), near the truth
+    for i, c in enumerate(cal["cables"]):
+        for k in ("static_pos", "coulomb_pos", "viscous"):
+            truth = getattr(FRICTION[i], k)
+            assert abs(c["friction"][k] - truth) <= 4.5 * c["friction"][f"{k}_std"], (i, k)

@@ -271,10 +271,9 @@ def build_blocks(plan: FitPlan, data: AlignedData, robot: Robot) -> list[Block]:
                                  acceleration=motion))
     if "dynamics" in plan.blocks:
         assert data.command is not None  # the plan has commands
-        if data.ldot is not None and np.isfinite(data.ldot[fo]).all():  # (none masked)
-            ld = data.ldot[fo]
-        else:
-            ld = length_rates(robot.anchors, p, data.smooth.v[fo])
+        ld = length_rates(robot.anchors, p, data.smooth.v[fo])
+        if data.ldot is not None:  # the log's rates; a column the reader masked: the model's
+            ld = np.where(np.isfinite(data.ldot[fo]), data.ldot[fo], ld)
         phi, valid = friction_phi(robot, ld)
         blocks.append(ForceBlock(p, acc, data.command[fo], robot.mass, robot.gravity, layout,
                                  phi=phi * valid[..., None], encoder=enc_f, t=data.t[fo],
