@@ -143,6 +143,15 @@ def test_force_balance_at_rest_fixes_the_tilt():
     assert sorted(ident["gauge_free"]) == ["rotation about z", "translation x",
                                            "translation y", "translation z"]
     assert "force" in ident["residuals"]
+    # one load cell dead (a column the reader masks): the force rows are left out, the lengths
+    # alone calibrate (the tilt is a gauge direction again), nothing NaN
+    dead = replace(run, tension=run.tension.copy())
+    dead.tension[:, 2] = np.nan
+    r = identify(dead, hangprinter(HP + NOMINAL_ERROR))
+    ident = r.robot.identification
+    assert "force" not in ident["residuals"]
+    assert "rotation about x" in ident["gauge_free"]
+    assert np.isfinite(r.robot.anchors).all()
 
 
 def test_scale_is_a_gauge_direction_when_every_spool_radius_is_identified():
