@@ -442,6 +442,22 @@ def test_dead_column_of_a_command_stream_is_masked(tmp_path):
     assert not run.report.streams_dropped
 
 
+def test_a_long_nan_stretch_is_masked_a_sporadic_nan_drops_its_sample(tmp_path):
+    tr = Truth()
+    tension = tr.tension.copy()
+    tension[200:320, 0] = np.nan  # c1's load cell out for 20 % of the run
+    tension[[50, 450], 3] = np.nan  # two sporadic NaN of c4 (0.3 %)
+    bag = write_bag(tmp_path / "bag", [
+        pose_topic("/p", "geometry_msgs/msg/PoseStamped", tr.tp, tr.xyz),
+        joint_topic("/js", tr.tc, CABLES, tr.length, tr.velocity, tension)])
+    run = read_run(bag, ROBOT3D, TopicMap(pose="/p", cable_state="/js"))
+    keep = ~np.isin(np.arange(600), [50, 450])
+    rep = run.report.streams["cable_state"]
+    assert rep.nonfinite == 2 and rep.kept == 598
+    assert rep.columns_masked == ("effort of c1 (not finite in 20% of messages)",)
+    np.testing.assert_array_equal(run.tension, tension[keep])  # NaN where c1 was out
+
+
 def test_unusable_command_stream_is_left_out_and_reported(tmp_path):
     tr = Truth()
     bag = write_bag(tmp_path / "bag", [
