@@ -18,7 +18,11 @@ in units of the intact calibration's std. Outcomes:
   (damage report, absurd samples left out, not converged);
 - ``beyond std, silent``: moved by more than its std without any warning: the figure.
 
-    python benchmarks/bench_bitflips.py [--flips 200] [--log thesis3_excitation]
+With ``--only-changed`` the flips that leave every used value as it was are not counted:
+trials go on until ``--flips`` flips changed what the run holds (at most 20 times as many
+attempts).
+
+    python benchmarks/bench_bitflips.py [--flips 200] [--log thesis3_excitation] [--only-changed]
 """
 
 from __future__ import annotations
@@ -89,6 +93,7 @@ def main() -> int:
     ap.add_argument("--flips", type=int, default=200)
     ap.add_argument("--log", default="thesis3_excitation", choices=sorted(BUNDLED))
     ap.add_argument("--seed", type=int, default=15)
+    ap.add_argument("--only-changed", action="store_true")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     robot_name, enc = BUNDLED[args.log]
@@ -108,7 +113,10 @@ def main() -> int:
         ref, std = _params(intact)
         chunks = [p for p, _n in _chunks(data)]
         bad = Path(d) / "bad.mcap"
-        for trial in range(args.flips):
+        trial = attempts = 0
+        while trial < args.flips and attempts < 20 * args.flips:
+            attempts += 1
+            trial += 1
             pos = chunks[int(rng.integers(len(chunks)))]
             usize, _crc, comp, start, n = _chunk_parts(data, pos)
             inner = bytearray(_decompress(comp, data[start:start + n], usize))
@@ -119,7 +127,10 @@ def main() -> int:
             try:
                 run = read_run(bad, robot)
                 if _same_read(run, intact_run):
-                    counts["same read"] += 1
+                    if args.only_changed:
+                        trial -= 1
+                    else:
+                        counts["same read"] += 1
                     continue
                 res = identify(run, robot)
             except CableidError:
@@ -139,8 +150,9 @@ def main() -> int:
                 counts["beyond std, silent"] += 1
                 silent.append(f"trial {trial}: chunk at {pos}, byte {k} bit {bit}: "
                               f"{z:.2f} std")
-    print(f"{args.log} ({enc}), {len(chunks)} chunks of 64 KB, {args.flips} single-bit flips "
-          f"in chunks with CRC 0 (seed {args.seed}):")
+    which = (f" that changed a used value (of {attempts} flips)" if args.only_changed else "")
+    print(f"{args.log} ({enc}), {len(chunks)} chunks of 64 KB, {trial} single-bit flips "
+          f"in chunks with CRC 0{which} (seed {args.seed}):")
     for k, v in counts.items():
         print(f"  {k:20s} {v:4d}")
     print(f"  largest move within std: {worst_within:.2f} std ({warned_within} of them with a "
