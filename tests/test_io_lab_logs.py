@@ -446,6 +446,7 @@ def test_a_long_nan_stretch_is_masked_a_sporadic_nan_drops_its_sample(tmp_path):
     tr = Truth()
     tension = tr.tension.copy()
     tension[200:320, 0] = np.nan  # c1's load cell out for 20 % of the run
+    tension[300:320, 0] = np.inf  # (saturated at its end)
     tension[[50, 450], 3] = np.nan  # two sporadic NaN of c4 (0.3 %)
     bag = write_bag(tmp_path / "bag", [
         pose_topic("/p", "geometry_msgs/msg/PoseStamped", tr.tp, tr.xyz),
@@ -455,7 +456,9 @@ def test_a_long_nan_stretch_is_masked_a_sporadic_nan_drops_its_sample(tmp_path):
     rep = run.report.streams["cable_state"]
     assert rep.nonfinite == 2 and rep.kept == 598
     assert rep.columns_masked == ("effort of c1 (not finite in 20% of messages)",)
-    np.testing.assert_array_equal(run.tension, tension[keep])  # NaN where c1 was out
+    expect = tension[keep]
+    expect[~np.isfinite(expect[:, 0]), 0] = np.nan
+    np.testing.assert_array_equal(run.tension, expect)  # NaN where c1 was out
 
 
 def test_unusable_command_stream_is_left_out_and_reported(tmp_path):

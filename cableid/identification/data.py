@@ -300,11 +300,13 @@ def align(run: Run, *, smoother: str = "auto", orientation: bool = False) -> Ali
         if dead:
             missing["tension"] = dead
         usable = int((force_ok & ok & complete).sum())
-        if usable < max(MIN_FORCE_SAMPLES, 3 * run.n_cables):
+        masked = ~np.isfinite(run.tension).all(axis=0)
+        if masked.any() and usable < max(MIN_FORCE_SAMPLES, 3 * run.n_cables):
+            which = dead or tuple(run.cable_names[j] for j in np.flatnonzero(masked))
             missing["force"] = (
                 f"force balance left out: {usable} pose samples carry every cable's tension "
-                f"(the load cell of {', '.join(dead or _dead_cables(tension, run.cable_names))}"
-                " is dead or masked); the other cables' tensions are used for their friction",)
+                f"(the load cell of {', '.join(which)} is dead or masked); the other cables' "
+                "tensions are used for their friction",)
             tension = None
         else:
             force_ok &= ok & complete

@@ -856,6 +856,7 @@ def _optional_arrays(stamp: np.ndarray, velocity: np.ndarray | None,
             continue
         if cols:
             masked[name] = cols
+            arr = _nan_masked(arr, list(cols))
         if k:
             have = np.flatnonzero(present)
             order = have[np.argsort(stamp[have], kind="stable")]
@@ -882,6 +883,16 @@ def _mask_columns(arr: np.ndarray, cables: tuple[str, ...]) -> tuple[dict[int, s
         return {}, _dead_columns(arr, cables)
     return ({int(j): f"of {cables[j]} (not finite in {bad[j]:.0%} of messages)"
              for j in np.flatnonzero(bad > _MASK_FRACTION)}, "")
+
+
+def _nan_masked(arr: np.ndarray, masked: Sequence[int]) -> np.ndarray:
+    """``arr`` with the values of its ``masked`` columns that are not finite (inf too) NaN."""
+    if not masked:
+        return arr
+    arr = arr.copy()
+    for j in masked:
+        arr[~np.isfinite(arr[:, j]), j] = np.nan
+    return arr
 
 
 def _finite_rows(arr: np.ndarray, masked: Sequence[int]) -> np.ndarray:
@@ -1087,6 +1098,7 @@ def _clean_optional(acc: _JointAcc, cables: tuple[str, ...], order: tuple[str, .
     if dead:
         return None, dead
     finite = _finite_rows(values, list(cols))
+    values = _nan_masked(values, list(cols))
     c = _clean_rows(stamp, [values], finite)
     (kept,) = c.arrays
     report = StreamReport(
