@@ -37,6 +37,7 @@ from cableid.identification.models import (
     length_positions,
     whitening,
 )
+from cableid.identification.normal_equations import dense_normal_equations
 from cableid.model.kinematics import length_covariance, unit_vectors_and_lengths
 
 REJECT_TAIL = 1e-4
@@ -96,6 +97,17 @@ class KinematicBlock:
                                              (p.shape[0], encoder.shape[1], encoder.shape[1]))
         self.t = np.arange(p.shape[0], dtype=float) if t is None else t
         self._tau_cache: tuple[float, np.ndarray] | None = None
+
+    accumulates = False
+    """Whether the offline fit should ask :meth:`normal_equations` rather than stack the
+    Jacobian (see :func:`~cableid.identification.offline.pick_solver`)."""
+
+    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``J^T J``, ``J^T r`` and cost per stretch of kept samples bounded by ``edges``
+        (:func:`~cableid.identification.normal_equations.dense_normal_equations`)."""
+        return dense_normal_equations(self.jacobian(theta), self.residual(theta), self.n_used,
+                                      edges)
 
     @property
     def p(self) -> np.ndarray:
@@ -231,6 +243,17 @@ class ForceBlock:
         self.inflation = 1.0
         self.acceleration = acceleration if "latency" in layout else None
 
+    accumulates = False
+    """Whether the offline fit should ask :meth:`normal_equations` rather than stack the
+    Jacobian (see :func:`~cableid.identification.offline.pick_solver`)."""
+
+    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``J^T J``, ``J^T r`` and cost per stretch of kept samples bounded by ``edges``
+        (:func:`~cableid.identification.normal_equations.dense_normal_equations`)."""
+        return dense_normal_equations(self.jacobian(theta), self.residual(theta), self.n_used,
+                                      edges)
+
     def p_ddot(self, theta: np.ndarray, keep: np.ndarray) -> np.ndarray:
         """Platform acceleration (N_kept, d) at the cable streams' time."""
         if self.acceleration is None:
@@ -337,11 +360,19 @@ def score_inflation(J: np.ndarray, r: np.ndarray, n_samples: int, batches: int =
         return 1.0
     rows = J.shape[0] // n_samples
     g = np.einsum("krp,kr->kp", J.reshape(n_samples, rows, -1), r.reshape(n_samples, rows))
+    return score_spread_inflation(g, J.T @ J, batches)
+
+
+def score_spread_inflation(g: np.ndarray, info: np.ndarray, batches: int = 20) -> float:
+    """:func:`score_inflation` from the per-sample scores ``g`` (N, P) and the information
+    ``info = J^T J`` (P, P) (a block that never forms its whole Jacobian)."""
+    n_samples = g.shape[0]
+    if n_samples < 4 * batches:
+        return 1.0
     edges = np.linspace(0, n_samples, batches + 1).astype(int)
     G = np.add.reduceat(g, edges[:-1], axis=0)
     G = G - G.mean(axis=0)
     S = G.T @ G * batches / (batches - 1)
-    info = J.T @ J
     Ci = np.linalg.pinv(info, hermitian=True)
     rank = max(1, int(np.linalg.matrix_rank(info, hermitian=True)))
     return max(1.0, float(np.trace(Ci @ S)) / rank)
@@ -369,4 +400,4 @@ def birge_ratio(force: ForceBlock, theta: np.ndarray, cov: np.ndarray) -> float:
 
 
 __all__ = ["REJECT_TAIL", "Block", "ForceBlock", "KinematicBlock", "birge_ratio", "robust_cov",
-           "score_inflation"]
+           "score_inflation", "score_spread_inflation"]

@@ -33,6 +33,10 @@ from cableid.identification.data import AlignedData
 from cableid.identification.history import History
 from cableid.identification.layout import Layout
 from cableid.identification.models import friction_phi
+from cableid.identification.normal_equations import (
+    information_covariance,
+    levenberg_marquardt,
+)
 from cableid.identification.plan import FORCE_GAIN, FitPlan
 from cableid.identification.priors import PriorBlock, nominal_values
 from cableid.identification.result import Estimate
@@ -91,11 +95,14 @@ def _stack_jac(blocks: list[Block], theta: np.ndarray) -> np.ndarray:
 
 
 def _solve(blocks: list[Block], theta: np.ndarray, loss: str,
-           lower: np.ndarray | None = None) -> optimize.OptimizeResult:
-    del lower
-    # "lm" (MINPACK, QR) for plain least squares on every sample; "trf" (robust loss) runs on a
-    # subset, where its dense SVD per iteration is cheap
+           solver: str = "lm") -> optimize.OptimizeResult:
+    # plain least squares on every sample: "lm" (MINPACK, QR of the stacked Jacobian) or
+    # "normal" (Levenberg-Marquardt on the blocks' accumulated normal equations); "trf" (robust
+    # loss) runs on a subset, where its dense SVD per iteration is cheap
     kw: dict[str, Any]
+    if loss == "linear" and solver == "normal":
+        return levenberg_marquardt(blocks, theta, ftol=1e-12, xtol=1e-12, gtol=1e-12,
+                                   max_nfev=100)
     if loss == "linear":
         kw = {"method": "lm", "ftol": 1e-12, "xtol": 1e-12, "gtol": 1e-12}
     else:
@@ -114,10 +121,13 @@ def _solve(blocks: list[Block], theta: np.ndarray, loss: str,
 def covariance(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Covariance ``(J^T J)^-1`` (pseudo-inverse where singular) and information ``J^T J``."""
     info = J.T @ J
-    scale = np.sqrt(np.maximum(np.diag(info), 1e-300))
-    scaled = info / np.outer(scale, scale)
-    cov = np.linalg.pinv(scaled, rcond=1e-13, hermitian=True) / np.outer(scale, scale)
-    return cov, info
+    return information_covariance(info), info
+
+
+def pick_solver(blocks: list[Block]) -> str:
+    """``normal`` when a block accumulates its normal equations chunk by chunk (the cable-model
+    blocks: many parameters per sample), else ``lm`` (MINPACK on the stacked Jacobian)."""
+    return "normal" if any(b.accumulates for b in blocks) else "lm"
 
 
 def fit_nls(
@@ -127,6 +137,7 @@ def fit_nls(
     robust: bool = True,
     passes: int = 2,
     callback: Callable[[str], None] | None = None,
+    solver: str = "auto",
 ) -> NLSFit:
     """Fit ``theta`` to the whitened residual blocks (see module docstring).
 
@@ -142,12 +153,19 @@ def fit_nls(
         Number of noise-refinement + least-squares passes after the first.
     callback : callable, optional
         Called with a short stage name as the fit proceeds (progress reporting).
+    solver : str
+        The least-squares passes on all inliers: ``lm`` (MINPACK's Levenberg-Marquardt on the
+        stacked Jacobian), ``normal`` (Levenberg-Marquardt on the normal equations the blocks
+        accumulate chunk by chunk, :mod:`~cableid.identification.normal_equations`; the same
+        minimum and covariance) or ``auto`` (:func:`pick_solver`).
 
     Returns
     -------
     NLSFit
     """
     theta = np.asarray(theta0, dtype=float).copy()
+    if solver == "auto":
+        solver = pick_solver(blocks)
     # the robust pass only has to find the basin and expose the glitches: run it on a
     # regular subset of at most ROBUST_SAMPLES samples per block
     for b in blocks:
@@ -168,14 +186,17 @@ def fit_nls(
     for _ in range(passes):
         for b in blocks:
             b.refine(theta)
-        res = _solve(blocks, theta, "linear")
+        res = _solve(blocks, theta, "linear", solver)
         theta = res.x
         nfev += int(res.nfev)
         history.append(theta.copy())
         if callback:
             callback("refined fit")
-    J = _stack_jac(blocks, theta)
-    cov, info = covariance(J)
+    if solver == "normal" and passes > 0:
+        info = res.info  # J^T J at res.x, accumulated
+        cov = information_covariance(info)
+    else:
+        cov, info = covariance(_stack_jac(blocks, theta))
     return NLSFit(theta=theta, cov=cov, info=info, blocks=blocks, success=bool(res.success),
                   message=str(res.message), nfev=nfev, cost=float(res.cost), history=history)
 
@@ -378,36 +399,34 @@ def std_gain(force: Block, kin_fit: NLSFit, theta: np.ndarray, layout: Layout) -
 def growing_window_history(blocks: list[Block], fit: NLSFit, layout: Layout,
                            points: int) -> History | None:
     """Growing-window estimates: one Gauss-Newton step from the final estimate on the data
-    up to each time, with its covariance (``(sum J^T J)^-1`` of the window)."""
+    up to each time, with its covariance (``(sum J^T J)^-1`` of the window); each block's
+    normal equations per stretch of time (its samples after the previous window's end up to
+    this one's)."""
     if points < 2 or not blocks:
         return None
     theta = fit.theta
-    rows_t, Js, rs = [], [], []
-    for b in blocks:
-        J = b.jacobian(theta)
-        r = b.residual(theta)
-        per = J.shape[0] // max(b.n_used, 1)
-        rows_t.append(np.repeat(b.t[b.keep], per))
-        Js.append(J)
-        rs.append(r)
-    t_all = np.concatenate(rows_t)
-    J = np.concatenate(Js)
-    r = np.concatenate(rs)
-    order = np.argsort(t_all, kind="stable")
-    t_all, J, r = t_all[order], J[order], r[order]
-    t_end = np.linspace(t_all[0], t_all[-1], points + 1)[1:]
-    idx = np.searchsorted(t_all, t_end, side="right")
+    times = [b.t[b.keep] for b in blocks]
+    if not any(t.size for t in times):
+        return None
+    t_end = np.linspace(min(float(t.min()) for t in times if t.size),
+                        max(float(t.max()) for t in times if t.size), points + 1)[1:]
     P = layout.size
+    info_k, grad_k = np.zeros((points, P, P)), np.zeros((points, P))
+    for b, t in zip(blocks, times, strict=True):
+        if t.size and np.any(np.diff(t) < 0):
+            return None  # windows of samples out of time order are not stretches of the run
+        edges = np.concatenate([[0], np.searchsorted(t, t_end, side="right")])
+        edges[-1] = t.size  # the last window holds everything
+        A, g, _ = b.normal_equations(theta, edges)
+        info_k += A
+        grad_k += g
     hist = np.full((points, P), np.nan)
     hstd = np.full((points, P), np.nan)
     info = np.zeros((P, P))
     grad = np.zeros(P)
-    lo = 0
-    for k, hi in enumerate(idx):
-        Jk = J[lo:hi]
-        info += Jk.T @ Jk
-        grad += Jk.T @ r[lo:hi]
-        lo = hi
+    for k in range(points):
+        info += info_k[k]
+        grad += grad_k[k]
         diag = np.diag(info)
         if np.any(diag <= 0):
             continue
@@ -430,6 +449,7 @@ __all__ = [
     "fit_offline",
     "force_balance_start",
     "growing_window_history",
+    "pick_solver",
     "squared_lengths_start",
     "starting_point",
     "std_gain",

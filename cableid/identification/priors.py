@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from cableid.identification.layout import Layout
+from cableid.identification.normal_equations import dense_normal_equations
 from cableid.model.robot import Robot
 
 SPOOL_GROUPS = ("spool_radius", "spool_buildup")
@@ -162,6 +163,17 @@ class PriorBlock:
         self.keep = np.ones(self.index.size, dtype=bool)
         self.t = np.zeros(self.index.size)
         self.tau = 1.0
+
+    accumulates = False
+    """Whether the offline fit should ask :meth:`normal_equations` rather than stack the
+    Jacobian (see :func:`~cableid.identification.offline.pick_solver`)."""
+
+    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``J^T J``, ``J^T r`` and cost per stretch of kept samples bounded by ``edges``
+        (:func:`~cableid.identification.normal_equations.dense_normal_equations`)."""
+        return dense_normal_equations(self.jacobian(theta), self.residual(theta), self.n_used,
+                                      edges)
 
     @classmethod
     def of(cls, layout: Layout, robot: Robot) -> PriorBlock:

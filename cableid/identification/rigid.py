@@ -37,7 +37,7 @@ from cableid.identification.blocks import (
     REJECT_TAIL,
     ForceBlock,
     KinematicBlock,
-    score_inflation,
+    score_spread_inflation,
 )
 from cableid.identification.data import AlignedData
 from cableid.identification.layout import Layout
@@ -53,6 +53,10 @@ from cableid.model.cable_model import (
 )
 from cableid.model.robot import Robot
 from cableid.model.rotation import so3_exp, yaw_to_matrix
+
+CHUNK_VALUES = 1 << 18
+"""Jacobian entries per chunk of samples in the accumulated normal equations (2 MB: the chunk
+stays in cache while ``J^T J`` is formed)."""
 
 
 def needs_cable_model(robot: Robot) -> bool:
@@ -221,6 +225,11 @@ class CableModelBlock(KinematicBlock):
         self.c0 = nominal_compliance(robot)
         self.chart = AxisChart(base.pulley_axes)
         self._pose_cache: tuple[float, np.ndarray, np.ndarray | None] | None = None
+        # a rigid platform: the offline fit accumulates the normal equations chunk by chunk
+        # (many parameters per sample). Robots with only pulleys / elastic cables keep MINPACK:
+        # on runs that leave a pulley tilt weakly determined neither solver converges in its
+        # 100 evaluations, and the two stop at different points of the valley
+        self.accumulates = robot.is_rigid
 
     # -- the model ---------------------------------------------------------------------------
     def pose(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -292,7 +301,7 @@ class CableModelBlock(KinematicBlock):
         parts = [v[keep] + tau * acc[keep]]
         if self.rigid:
             if self.angular is None:
-                parts.append(np.zeros((int(keep.sum()), self.base.n_rotations)))
+                parts.append(np.zeros((parts[0].shape[0], self.base.n_rotations)))
             else:
                 w, wd = self.angular
                 parts.append(w[keep] + tau * wd[keep])
@@ -304,9 +313,12 @@ class CableModelBlock(KinematicBlock):
         dr = np.einsum("kid,kd->ki", geo.length_jacobian, self._twist(theta, self.keep))
         return (np.einsum("kij,kj->ki", self.W, dr) / np.sqrt(self.tau)).ravel()
 
-    def jacobian(self, theta: np.ndarray) -> np.ndarray:
-        lay, W, keep = self.layout, self.W, self.keep
-        _, geo, ed, s, T = self._raw(theta, keep)
+    def _rows(self, theta: np.ndarray, keep: np.ndarray, W: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """Whitened residuals (S, n) and Jacobian (S, n, P) of the samples ``keep`` (a mask or
+        indices of the run, ``S`` of them) with their whitening matrices ``W`` (S, n, n)."""
+        lay = self.layout
+        r, geo, ed, s, T = self._raw(theta, keep)
         N, n = geo.lengths.shape
         J = np.zeros((N, n, lay.size))
         _spread(W, geo.d_anchor, J[:, :, lay.slice("anchors")])
@@ -326,9 +338,53 @@ class CableModelBlock(KinematicBlock):
         if self.motion is not None:
             dr = np.einsum("kid,kd->ki", geo.length_jacobian, self._twist(theta, keep))
             J[:, :, lay.slice("latency")] = np.einsum("kij,kj->ki", W, dr)[:, :, None]
+        rw = np.einsum("kij,kj->ki", W, r)
         if self.tau != 1.0:
             J /= np.sqrt(self.tau)
-        return J.reshape(-1, lay.size)
+            rw /= np.sqrt(self.tau)
+        return rw, J
+
+    def jacobian(self, theta: np.ndarray) -> np.ndarray:
+        return self._rows(theta, self.keep, self.W)[1].reshape(-1, self.layout.size)
+
+
+    def _chunks(self, edges: np.ndarray | None) -> list[tuple[int, int, int]]:
+        """``(stretch, first, end)`` kept-sample positions of chunks of at most
+        :data:`CHUNK_VALUES` Jacobian entries within each stretch ``edges[s]:edges[s+1]``."""
+        e = np.array([0, self.n_used]) if edges is None else np.asarray(edges)
+        step = max(64, CHUNK_VALUES // max(self.layout.n * self.layout.size, 1))
+        return [(s, lo, min(lo + step, int(e[s + 1])))
+                for s in range(e.size - 1) for lo in range(int(e[s]), int(e[s + 1]), step)]
+
+    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``J^T J`` (S, P, P), ``J^T r`` (S, P) and the cost (S,) of the kept samples in the
+        stretches bounded by ``edges`` (positions among the kept samples; default all),
+        assembled chunk by chunk: the whole Jacobian is never formed."""
+        P = self.layout.size
+        S = 1 if edges is None else len(edges) - 1
+        A, g, c = np.zeros((S, P, P)), np.zeros((S, P)), np.zeros(S)
+        idx = np.flatnonzero(self.keep)
+        for s, lo, hi in self._chunks(edges):
+            rw, J = self._rows(theta, idx[lo:hi], self.W[lo:hi])
+            J2, r2 = J.reshape(-1, P), rw.ravel()
+            A[s] += J2.T @ J2
+            g[s] += J2.T @ r2
+            c[s] += 0.5 * float(r2 @ r2)
+        return A, g, c
+
+    def scores(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per-sample scores ``J_k^T r_k`` (N_kept, P) and the information ``J^T J`` (P, P),
+        chunk by chunk (:func:`~cableid.identification.blocks.score_inflation`'s inputs)."""
+        P = self.layout.size
+        G, A = np.empty((self.n_used, P)), np.zeros((P, P))
+        idx = np.flatnonzero(self.keep)
+        for _, lo, hi in self._chunks(None):
+            rw, J = self._rows(theta, idx[lo:hi], self.W[lo:hi])
+            G[lo:hi] = np.einsum("krp,kr->kp", J, rw)
+            J2 = J.reshape(-1, P)
+            A += J2.T @ J2
+        return G, A
 
     def refine(self, theta: np.ndarray) -> None:
         """Re-estimate the noise (position, orientation, encoder), reject outliers, set the
@@ -348,7 +404,7 @@ class CableModelBlock(KinematicBlock):
         self.W = W[self.keep]
         self.tau = 1.0
         self.tau = max(autocorrelation_time(w[self.keep]),
-                       score_inflation(self.jacobian(theta), self.residual(theta), self.n_used))
+                       score_spread_inflation(*self.scores(theta)))
 
 
 class CableModelForceBlock(ForceBlock):
