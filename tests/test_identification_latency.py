@@ -139,3 +139,51 @@ def test_a_spatial_robot_seen_with_its_axes_turned():
                        match=r"set \[pose\] rotation = \[\[0.0, 0.0, 1.0\], \[1.0, 0.0, 0.0\], "
                              r"\[0.0, 1.0, 0.0\]\]"):  # turn.T: robot = turn^T mocap
         identify(replace(run, pose=run.pose @ turn.T), nominal)
+
+
+def _suspended_run(amplitudes, omegas, duration=40.0):
+    from cableid.simulation.synthetic import synthetic_rigid_run
+    from cableid.simulation.trajectories import MultiSine
+
+    truth = load_robot(REPO / "data/robots/spatial4_pulleys_elastic_actual.toml")
+    traj = MultiSine(centre=np.array([0.0, 0.0, 2.5]), amplitudes=amplitudes, omegas=omegas,
+                     phases=np.random.default_rng(1).uniform(0, 6, amplitudes.shape), ramp=None)
+    return synthetic_rigid_run(truth, trajectory=traj, duration=duration, seed=1)
+
+
+SAME_FREQUENCIES = (np.array([[1.5, 1.2, 0.6], [0.8, 0.7, 0.4]]), np.array([0.21, 0.37]))
+
+
+@pytest.mark.parametrize("strict", [True, False])
+def test_a_large_motion_with_the_axes_moving_together_is_not_named_a_frame(strict):
+    """+-1.5 m on ~10 m cables, the same two frequencies on every axis: the linear regression
+    of the length changes on the pose changes is far from -u (it once named a 180 deg turn
+    about z); the nominal geometry fits best in the pose's own frame, so nothing is named."""
+    from cableid.identification.data import align
+    from cableid.identification.diagnose import units_and_frame
+
+    nominal = load_robot(REPO / "data/robots/spatial4_pulleys_elastic_nominal.toml")
+    data = align(_suspended_run(*SAME_FREQUENCIES))
+    assert units_and_frame(data, nominal, None, strict=strict) is None
+
+
+@pytest.mark.parametrize("turn", [
+    [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],   # 90 deg about z
+    [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]],  # 180 deg about z
+    [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]],   # y and z swapped
+])
+def test_the_same_motion_truly_turned_is_named_with_its_rotation(turn):
+    from cableid.identification.data import align
+    from cableid.identification.diagnose import units_and_frame
+
+    nominal = load_robot(REPO / "data/robots/spatial4_pulleys_elastic_nominal.toml")
+    run = _suspended_run(*SAME_FREQUENCIES)
+    R = np.array(turn)
+    turned = replace(run, pose=(run.pose - [0.0, 0.0, 2.5]) @ R.T)  # mocap = R robot
+    found = units_and_frame(align(turned), nominal, None, strict=True)
+    assert found is not None and found.kind == "axes"
+    assert f"set [pose] rotation = {_matrix_text(R.T)}" in found.message
+
+
+def _matrix_text(m):
+    return "[" + ", ".join("[" + ", ".join(f"{v:.1f}" for v in r) + "]" for r in m) + "]"

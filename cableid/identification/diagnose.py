@@ -42,6 +42,9 @@ if TYPE_CHECKING:
     from cableid.identification.blocks import KinematicBlock
 
 AXES = "xyz"
+FRAME_CONFIRM = 3.0
+"""A frame change or sign is named only when the nominal geometry fits the lengths with it at
+least this many times better (RMS) than in the pose's own frame (:func:`_geometric_rms`)."""
 _TO_PLANE = {
     # planar robot seen by a frame whose vertical is z: p_robot = R p_mocap
     1: ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0)),  # robot y = mocap z (x-z plane)
@@ -135,21 +138,27 @@ def _plane(robot: Robot, spread: tuple[float, ...] | None) -> Mismatch | None:
 def _geometric_rms(P: np.ndarray, gain: float, pose: np.ndarray, encoder: np.ndarray,
                    robot: Robot, p_star: np.ndarray, iterations: int = 6) -> float:
     """RMS [m] of ``|a_i - (P p + t)| - gain e_i - o_i`` for the nominal anchors, with the
-    translation ``t`` and offsets ``o`` fitted (Gauss-Newton from ``p_star``)."""
+    translation ``t`` and offsets ``o`` fitted (Gauss-Newton from ``p_star`` and from its
+    mirror through the anchors' centre: lengths alone do not tell a suspended platform from
+    its mirror image above the anchors, and only one of them moves as the pose says)."""
     d, n = robot.dimension, robot.n_cables
     q = pose @ P.T
-    x = np.r_[p_star - q.mean(axis=0), robot.length_offsets]
     e = gain * encoder
-    r = np.zeros_like(e)
-    for _ in range(iterations):
-        u, lengths = unit_vectors_and_lengths(robot.anchors, q + x[:d])
-        r = lengths - e - x[d:]
-        J = np.concatenate([-u, -np.broadcast_to(np.eye(n), (q.shape[0], n, n))], axis=2)
-        step, *_ = np.linalg.lstsq(J.reshape(-1, d + n), -r.ravel(), rcond=None)
-        x = x + step
-        if not np.all(np.isfinite(x)):
-            return float("inf")
-    return float(np.sqrt(np.mean(r**2)))
+    best = float("inf")
+    for start in (p_star, 2.0 * robot.anchors.mean(axis=0) - p_star):
+        x = np.r_[start - q.mean(axis=0), robot.length_offsets]
+        r = np.zeros_like(e)
+        for _ in range(iterations):
+            u, lengths = unit_vectors_and_lengths(robot.anchors, q + x[:d])
+            r = lengths - e - x[d:]
+            J = np.concatenate([-u, -np.broadcast_to(np.eye(n), (q.shape[0], n, n))], axis=2)
+            step, *_ = np.linalg.lstsq(J.reshape(-1, d + n), -r.ravel(), rcond=None)
+            x = x + step
+            if not np.all(np.isfinite(x)):
+                break
+        if np.all(np.isfinite(x)):
+            best = min(best, float(np.sqrt(np.mean(r**2))))
+    return best
 
 
 def units_and_frame(data: AlignedData, robot: Robot,
@@ -235,6 +244,25 @@ def units_and_frame(data: AlignedData, robot: Robot,
     framed = not np.array_equal(Pm, np.eye(d)) and identity_score - score > gap \
         and score < (0.1 if strict else 0.2)
     signed = np.array_equal(Pm, np.eye(d)) and s < 0 and identity_score - score > gap
+    if framed or signed:
+        # the regression is linear: a large motion on a short-cabled robot (the directions
+        # turning over the run) or one that moves the axes together can fit a wrong frame or
+        # sign better than the right one. Name one only where the nominal geometry fits the
+        # lengths in it much better than in the pose's own frame, and take the hypothesis it
+        # fits best
+        pick = slice(None, None, max(1, int(ok.sum()) // 500))
+        pose_s, enc_s = data.pose[ok][pick], lengths[pick]
+        fits = [(_geometric_rms(c[3], c[4] / scale, pose_s, enc_s, robot, p_star), c[1], c[2])
+                for c in candidates]
+        k = min(range(len(fits)), key=lambda j: fits[j])
+        as_is = next(f[0] for f, c in zip(fits, candidates, strict=True)
+                     if np.array_equal(c[3], np.eye(d)) and c[4] > 0)
+        _, _, _, Pm, s = candidates[k]
+        if not as_is > FRAME_CONFIRM * fits[k][0]:
+            framed = signed = False
+        else:
+            framed = not np.array_equal(Pm, np.eye(d))
+            signed = not framed and s < 0
     if not (scaled or framed or signed):
         return None
     parts = []
