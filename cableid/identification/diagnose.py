@@ -252,13 +252,13 @@ def units_and_frame(data: AlignedData, robot: Robot,
         # fits best
         pick = slice(None, None, max(1, int(ok.sum()) // 500))
         pose_s, enc_s = data.pose[ok][pick], lengths[pick]
-        fits = [(_geometric_rms(c[3], c[4] / scale, pose_s, enc_s, robot, p_star), c[1], c[2])
-                for c in candidates]
-        k = min(range(len(fits)), key=lambda j: fits[j])
-        as_is = next(f[0] for f, c in zip(fits, candidates, strict=True)
+        geo = [_geometric_rms(c[3], c[4] / scale, pose_s, enc_s, robot, p_star)
+               for c in candidates]
+        k = min(range(len(geo)), key=lambda j: (geo[j], candidates[j][1:3]))
+        as_is = next(g for g, c in zip(geo, candidates, strict=True)
                      if np.array_equal(c[3], np.eye(d)) and c[4] > 0)
         _, _, _, Pm, s = candidates[k]
-        if not as_is > FRAME_CONFIRM * fits[k][0]:
+        if not as_is > FRAME_CONFIRM * geo[k]:
             framed = signed = False
         else:
             framed = not np.array_equal(Pm, np.eye(d))
