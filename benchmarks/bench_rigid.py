@@ -116,6 +116,10 @@ def accuracy(name: str, seeds: int, rotation: float) -> dict:
             crb_std = np.array([c[cn.index(n)] for n in names])
     E, S = np.array(errs), np.array(stds)
     z = np.abs(E) / S
+    # a systematic bias shows as a mean signed error/std away from 0 over the seeds: with
+    # honest stds sqrt(seeds) * mean is N(0, 1) per parameter
+    bias = np.sqrt(seeds) * np.mean(E / S, axis=0)
+    worst = np.unravel_index(int(np.argmax(z)), z.shape)
     spread = np.sqrt(np.mean(E**2, axis=0))
     reported = np.sqrt(np.mean(S**2, axis=0))
     ratio = reported / spread
@@ -129,7 +133,11 @@ def accuracy(name: str, seeds: int, rotation: float) -> dict:
            "ratio_median": float(np.median(ratio)), "ratio_lo": float(np.percentile(ratio, 10)),
            "ratio_hi": float(np.percentile(ratio, 90)),
            "crb_ratio_median": float(np.median(S[0] / crb_std)) if crb_std is not None else 0.0,
-           "crb_ratio_hi": float(np.max(S[0] / crb_std)) if crb_std is not None else 0.0}
+           "crb_ratio_hi": float(np.max(S[0] / crb_std)) if crb_std is not None else 0.0,
+           "worst": f"{names[worst[1]]} seed {worst[0]}", "n_estimates": int(z.size),
+           "n_beyond_4": int(np.sum(z >= 4)),
+           "bias_max": float(np.max(np.abs(bias))), "bias_worst": names[int(np.argmax(
+               np.abs(bias)))], "bias_rms": float(np.sqrt(np.mean(bias**2)))}
     for kind, idx in kinds.items():
         out[f"{kind}_max_err_mm"] = float(np.abs(E[:, idx]).max() * 1e3)
         out[f"{kind}_std_mm"] = float(np.median(S[:, idx]) * 1e3)
