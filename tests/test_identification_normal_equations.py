@@ -74,19 +74,20 @@ def test_an_undetermined_direction_is_left_alone():
     np.testing.assert_allclose(res.x, [2.5, -0.5], atol=1e-12)
 
 
-def _rigid_block(rob, N=300, seed=0):
+def _rigid_block(rob, N=300, seed=0, groups=("anchors", "attachments", "offsets", "latency")):
     rng = np.random.default_rng(seed)
     d = rob.dimension
     t = np.linspace(0.0, 4.0, N)
     R, w, wd = orientation_states(t, d, 15.0, seed)
-    lay = Layout(rob.cable_names, d, ("anchors", "attachments", "offsets", "latency"))
+    lay = Layout(rob.cable_names, d, groups)
     block = rigid.CableModelBlock(0.2 * rng.uniform(-1, 1, (N, d)),
                                   rng.uniform(2, 6, (N, rob.n_cables)), lay, 3e-4, 2e-5, rob,
                                   t=t, motion=(rng.normal(0, 0.3, (N, d)),
                                                rng.normal(0, 1, (N, d))),
                                   rotation=R, angular=(w, wd), sigma_r=1e-3)
     theta = nominal_values(lay, rob)
-    theta[lay.slice("latency")] = 0.02
+    if "latency" in lay:
+        theta[lay.slice("latency")] = 0.02
     block.set_whitening(theta)
     block.keep[::7] = False  # a few rejected samples: chunks index the kept ones
     block.W = block.W[block.keep]
@@ -158,3 +159,21 @@ def test_rigid_fits_pick_the_normal_equations_and_point_masses_minpack():
     data = align(synthetic_run(pm, duration=5.0, seed=0))
     blocks = offline.build_blocks(plan_for("kinematic", data, pm), data, pm)
     assert offline.pick_solver(blocks) == "lm"
+
+
+@pytest.mark.parametrize("latency", [True, False])
+def test_residual_lag_from_the_chunks_equals_the_whole_jacobians(latency, monkeypatch):
+    from cableid.identification.diagnose import residual_lag
+
+    groups = ("anchors", "attachments", "offsets") + (("latency",) if latency else ())
+    block, theta = _rigid_block(load_robot(ROBOTS / "planar4_rigid_nominal.toml"),
+                                groups=groups)
+    monkeypatch.setattr(rigid, "CHUNK_VALUES", 1)
+    lag, std = residual_lag(block, theta)
+    J = block.jacobian(theta)
+    A = J if latency else np.column_stack([J, block.latency_column(theta)])
+    k = block.layout.slice("latency").start if latency else A.shape[1] - 1
+    cov = information_covariance(A.T @ A)
+    step = -cov @ (A.T @ block.residual(theta))
+    assert lag == pytest.approx(step[k], rel=1e-8, abs=1e-12)
+    assert std == pytest.approx(np.sqrt(cov[k, k]), rel=1e-8)

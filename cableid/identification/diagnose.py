@@ -295,19 +295,17 @@ def residual_lag(block: KinematicBlock, theta: np.ndarray) -> tuple[float, float
     when the pose lags the encoders by more than the latency in ``theta`` (or 0). The block
     needs the smoothed motion (it has it when built by the offline fit).
     """
-    J = block.jacobian(theta)
-    j = block.latency_column(theta)
-    r = block.residual(theta)
     if "latency" in block.layout:
-        A = J
+        extra = None
         k = block.layout.slice("latency").start
     else:
-        A = np.column_stack([J, j])
-        k = A.shape[1] - 1
-    info = A.T @ A
+        extra = block.latency_column(theta)[:, None]
+        k = block.layout.size
+    infos, grads, _ = block.normal_equations(theta, extra=extra)  # [J, j]^T [J, j], ^T r
+    info, grad = infos[0], grads[0]
     scale = np.sqrt(np.maximum(np.diag(info), 1e-300))
     cov = np.linalg.pinv(info / np.outer(scale, scale), hermitian=True) / np.outer(scale, scale)
-    step = -cov @ (A.T @ r)
+    step = -cov @ grad
     return float(step[k]), float(np.sqrt(max(cov[k, k], 0.0)))
 
 

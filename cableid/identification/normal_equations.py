@@ -42,12 +42,13 @@ class Accumulating(Protocol):
 
     def residual(self, theta: np.ndarray) -> np.ndarray: ...
 
-    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None
+    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None,
+                         extra: np.ndarray | None = None
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
 def dense_normal_equations(J: np.ndarray, r: np.ndarray, n_samples: int,
-                           edges: np.ndarray | None = None
+                           edges: np.ndarray | None = None, extra: np.ndarray | None = None
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Information, gradient and cost per stretch of samples from a whole whitened Jacobian.
 
@@ -60,6 +61,8 @@ def dense_normal_equations(J: np.ndarray, r: np.ndarray, n_samples: int,
     n_samples : int
     edges : ndarray of int, shape (S + 1,), optional
         Sample positions bounding the stretches (default: one stretch, ``[0, n_samples]``).
+    extra : ndarray, shape (n_samples * rows, k), optional
+        Whitened columns appended to ``J`` (a parameter the block does not hold).
 
     Returns
     -------
@@ -71,6 +74,8 @@ def dense_normal_equations(J: np.ndarray, r: np.ndarray, n_samples: int,
         ``r^T r / 2``.
     """
     rows = J.shape[0] // max(n_samples, 1)
+    if extra is not None:
+        J = np.column_stack([J, extra])
     e = np.array([0, n_samples]) if edges is None else np.asarray(edges)
     S, P = e.size - 1, J.shape[1]
     A, g, c = np.zeros((S, P, P)), np.zeros((S, P)), np.zeros(S)

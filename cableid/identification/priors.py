@@ -168,12 +168,14 @@ class PriorBlock:
     """Whether the offline fit should ask :meth:`normal_equations` rather than stack the
     Jacobian (see :func:`~cableid.identification.offline.pick_solver`)."""
 
-    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None
+    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None,
+                         extra: np.ndarray | None = None
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``J^T J``, ``J^T r`` and cost per stretch of kept samples bounded by ``edges``
-        (:func:`~cableid.identification.normal_equations.dense_normal_equations`)."""
+        (``extra``: whitened columns appended to ``J``; see
+        :func:`~cableid.identification.normal_equations.dense_normal_equations`)."""
         return dense_normal_equations(self.jacobian(theta), self.residual(theta), self.n_used,
-                                      edges)
+                                      edges, extra)
 
     @classmethod
     def of(cls, layout: Layout, robot: Robot) -> PriorBlock:

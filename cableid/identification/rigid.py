@@ -356,18 +356,24 @@ class CableModelBlock(KinematicBlock):
         return [(s, lo, min(lo + step, int(e[s + 1])))
                 for s in range(e.size - 1) for lo in range(int(e[s]), int(e[s + 1]), step)]
 
-    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None
+    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None,
+                         extra: np.ndarray | None = None
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``J^T J`` (S, P, P), ``J^T r`` (S, P) and the cost (S,) of the kept samples in the
         stretches bounded by ``edges`` (positions among the kept samples; default all),
-        assembled chunk by chunk: the whole Jacobian is never formed."""
-        P = self.layout.size
+        assembled chunk by chunk: the whole Jacobian is never formed. ``extra`` (N_kept * n,
+        k): whitened columns appended to ``J`` (P then counts them)."""
+        n = self.layout.n
+        k = 0 if extra is None else extra.shape[1]
+        P = self.layout.size + k
         S = 1 if edges is None else len(edges) - 1
         A, g, c = np.zeros((S, P, P)), np.zeros((S, P)), np.zeros(S)
         idx = np.flatnonzero(self.keep)
         for s, lo, hi in self._chunks(edges):
             rw, J = self._rows(theta, idx[lo:hi], self.W[lo:hi])
-            J2, r2 = J.reshape(-1, P), rw.ravel()
+            J2, r2 = J.reshape(-1, self.layout.size), rw.ravel()
+            if extra is not None:
+                J2 = np.column_stack([J2, extra[lo * n: hi * n]])
             A[s] += J2.T @ J2
             g[s] += J2.T @ r2
             c[s] += 0.5 * float(r2 @ r2)
