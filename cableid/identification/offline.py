@@ -11,7 +11,11 @@ whitened by its noise model, with ``scipy.optimize.least_squares``:
    information of each block divided by the integrated autocorrelation time of its residuals
    (smoothed accelerations are not white);
 3. plain least squares on the inliers, twice, the covariance ``(J^T J)^-1`` of the whitened
-   Jacobian at the solution.
+   Jacobian at the solution. The solver (:func:`pick_solver`): MINPACK's Levenberg-Marquardt
+   on the stacked Jacobian, or, for blocks that accumulate their normal equations chunk by
+   chunk (a rigid platform's), :func:`~cableid.identification.normal_equations.
+   levenberg_marquardt` on ``J^T J`` and ``J^T r`` (the same minimum and covariance; the
+   whole Jacobian is never formed).
 
 :func:`fit_offline` carries out a plan: it builds the plan's blocks, picks the starting point,
 fits the lengths first when the plan is staged (then weighs the force model against them and,
