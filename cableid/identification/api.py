@@ -126,7 +126,7 @@ def identify(
     from cableid.identification.friction import friction_from_load_cells
     from cableid.identification.offline import fit_offline
     from cableid.identification.plan import plan_for
-    from cableid.identification.recursive import fit_recursive
+    from cableid.identification.recursive import fit_recursive, information_covariance
 
     check_method(method)
     nominal = robot if isinstance(robot, Robot) else load_robot(Path(robot))
@@ -157,7 +157,10 @@ def identify(
         else:
             est = fit_offline(plan, data, nominal, say=say, history_points=history_points)
         ident = analyse(est.info, est.cov, est.layout, max_std=max_std)
-        if nominal.is_rigid:  # attachments need rotation: say which, and what motion (#12)
+        # attachments need rotation: say which, and what motion (#12); a recursive estimate
+        # that has not converged says so instead (its noise, refined at a far estimate, makes
+        # every direction look weak)
+        if nominal.is_rigid and (not plan.recursive or est.converged):
             span = None if data.orientation is None else data.orientation.span_deg
             noise_r = 0.0 if data.orientation is None else data.orientation.noise
             from cableid.identification.priors import prior_std
@@ -165,7 +168,11 @@ def identify(
             held = frozenset(n for n, s in zip(est.layout.names,
                                                prior_std(est.layout, nominal), strict=True)
                              if np.isfinite(s))
-            advice = rotation_advice(ident, est.info, est.layout, span, noise_r, held)
+            # what the run determines: the data's information (a recursive estimate's cov
+            # also holds its distance from the optimum, which is not the motion's fault)
+            data_ident = ident if not plan.recursive else analyse(
+                est.info, information_covariance(est.info), est.layout, max_std=max_std)
+            advice = rotation_advice(data_ident, est.info, est.layout, span, noise_r, held)
             if advice is not None:
                 raise NotIdentifiableError(advice)
         require_determined(ident, est.layout, recursive=plan.recursive, max_std=max_std)
@@ -528,7 +535,7 @@ def _result(plan: FitPlan, est: Estimate, ident: Identifiability,
     notes += lat_notes
     if est.converged is not None:
         table["success"] = est.converged
-    if notes and (not plan.recursive or lat_notes):
+    if notes and (not plan.recursive or lat_notes or est.notes):
         table["note"] = _join(notes)
     if est.converged is None:
         success = ident.ok

@@ -16,6 +16,12 @@ estimators of :mod:`cableid.estimators` run over the whole run.
   (:func:`cableid.model.parametric.force_balance_regressor`), one estimator sharing ``phi``
   across the d coordinates (the thesis' arrangement), cable lengths from the current anchors.
 
+* a robot the point-mass models would get wrong (rigid platform, pulleys, elastic cables;
+  :func:`~cableid.identification.rigid.needs_cable_model`): ``rls``, ``gradient``, ``kalman``
+  in their extended forms on the offline fit's
+  :class:`~cableid.identification.rigid.CableModelBlock`
+  (:mod:`cableid.identification.recursive_model`), checked by :func:`check_model_estimate`.
+
 Camera glitches flagged by the smoother are left out (these estimators have no robust loss).
 
 **Checked at the end**, whatever the estimator: the residual block of the measurement model
@@ -46,7 +52,10 @@ from cableid.identification.history import History
 from cableid.identification.layout import Layout
 from cableid.identification.models import autocorrelation_time
 from cableid.identification.plan import FitPlan
+from cableid.identification.priors import PriorBlock
+from cableid.identification.recursive_model import fit_model_recursive, solve_step
 from cableid.identification.result import Estimate
+from cableid.identification.rigid import needs_cable_model
 from cableid.model.kinematics import unit_vectors_and_lengths
 from cableid.model.parametric import force_balance_regressor, squared_length_regressor
 from cableid.model.robot import Robot
@@ -67,6 +76,10 @@ RELINEARISE_STD = 0.01
 """[m] The rows of the next stretch are linearised at the current estimate once its largest
 std is below this (a linearisation error of ~ std^2 / length, 0.05 mm at 2 m); until then at
 the start."""
+
+MIN_COMPLIANCE = 1e-12
+"""[1/N] A recursive estimate's compliance is kept above this (EA below 1e12 N): a far,
+not-converged estimate may end below 0."""
 
 NOT_CONVERGED_STDS = 3.0
 """A recursive estimate whose Gauss-Newton step to the optimum of its data is longer than this
@@ -106,6 +119,8 @@ def fit_recursive(plan: FitPlan, data: AlignedData, robot: Robot) -> Estimate:
         convergence verdict and the estimate history (thinned to :data:`HISTORY_POINTS`
         rows).
     """
+    if needs_cable_model(robot):  # rigid platform, pulleys, elastic cables (#12)
+        return _model(plan, data, robot)
     block: Block
     if plan.blocks == ("kinematic",):
         if plan.estimator == "ukf":
@@ -125,6 +140,81 @@ def fit_recursive(plan: FitPlan, data: AlignedData, robot: Robot) -> Estimate:
                     layout=plan.layout, estimator=plan.estimator, blocks=(block,),
                     history=_thin(t, hist, plan.layout), converged=converged,
                     message=message)
+
+
+def _model(plan: FitPlan, data: AlignedData, robot: Robot) -> Estimate:
+    """A recursive plan through the one cable model: the extended estimator's two passes
+    (:func:`~cableid.identification.recursive_model.fit_model_recursive`), then the check of
+    :func:`check_model_estimate` on the block and the nominal file's prior."""
+    res, block, prior, settled = fit_model_recursive(plan.estimator, plan.layout, data, robot)
+    theta = res.theta
+    if "compliance" in plan.layout and np.any(theta[plan.layout.slice("compliance")]
+                                              < MIN_COMPLIANCE):
+        # a stiffness stays positive (a far estimate may not)
+        sl = plan.layout.slice("compliance")
+        theta = theta.copy()
+        theta[sl] = np.maximum(theta[sl], MIN_COMPLIANCE)
+        settled = False
+    cov, info, m2 = check_model_estimate(block, prior.block, theta, res.cov,
+                                         refined=settled)
+    block.set_whitening(theta)
+    converged, message = verdict(m2, int(prior.free.sum()), plan.estimator)
+    blocks: tuple[Block, ...] = (block,) if prior.block is None else (
+        block, prior.block)  # type: ignore[assignment]  # a Block too (as offline)
+    notes = (f"{plan.estimator} in its extended form through the cable model (rows linearised "
+             f"at the estimate, stretch by stretch; {res.passes} passes over the run)",)
+    return Estimate(theta=theta, cov=cov, info=info, layout=plan.layout,
+                    estimator=plan.estimator, blocks=blocks,
+                    history=_thin(res.t, res.history, plan.layout), converged=converged,
+                    message=message, notes=notes)
+
+
+def check_model_estimate(block: KinematicBlock, prior: PriorBlock | None, theta: np.ndarray,
+                         cov: np.ndarray, *, refined: bool = False
+                         ) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`check_estimate` for the cable-model block with the nominal file's prior rows
+    (values it holds stay held): the Gauss-Newton step ``s`` of both from ``theta`` with the
+    noise the last pass ran with (``refined``: the block is refined at ``theta`` already, the
+    passes having settled) and white residuals, then the block refined at ``theta`` (noise,
+    outliers, autocorrelation time ``tau``) and ``cov tau + s s^T``. (Dividing the step's
+    information by the ``tau`` of the residuals at a far estimate would hide the distance:
+    they are as autocorrelated as the error they carry.)
+
+    Returns the covariance, the information at ``theta`` after the refinement (the block's
+    ``J^T J / tau`` plus the prior's: the identifiability diagnostics read it, as the offline
+    fit's) and ``|J s|^2``.
+    """
+    if not refined:
+        block.set_whitening(theta)
+    tau, block.tau = block.tau, 1.0
+    Jb, rb = block.jacobian(theta), block.residual(theta)
+    if prior is None:
+        Ap, gp = 0.0, 0.0
+    else:
+        Jp = prior.jacobian(theta)
+        Ap, gp = Jp.T @ Jp, Jp.T @ prior.residual(theta)
+    finite = bool(np.isfinite(Jb).all() and np.isfinite(rb).all())
+    Ab = Jb.T @ Jb if finite else np.zeros((theta.size, theta.size))
+    step, m2 = solve_step(Ab + Ap, Jb.T @ rb + gp) if finite else (np.zeros(theta.size),
+                                                                   float("inf"))
+    block.tau = tau
+    if not refined:
+        block.refine(theta)  # noise, outliers and autocorrelation at the estimate
+        tau, block.tau = block.tau, 1.0
+        Jb = block.jacobian(theta)
+        block.tau = tau
+        Ab = Jb.T @ Jb
+    tau = max(float(block.tau), 1.0)
+    cov = np.asarray(cov) * tau + np.outer(step, step)
+    return cov, Ab / tau + Ap, m2
+
+
+def information_covariance(info: np.ndarray) -> np.ndarray:
+    """The covariance ``info^-1`` of an information matrix (P, P), scaled to a unit diagonal
+    before the pseudo-inverse (its null space: the directions the data do not determine)."""
+    scale = np.sqrt(np.maximum(np.diag(info), 1e-300))
+    return np.linalg.pinv(info / np.outer(scale, scale), rcond=1e-13, hermitian=True) / (
+        np.outer(scale, scale))
 
 
 def verdict(m2: float, n_params: int, estimator: str) -> tuple[bool, str]:
@@ -337,5 +427,6 @@ def _force_balance(plan: FitPlan, data: AlignedData, robot: Robot) -> Fit:
     return anchors.reshape(-1), cov, t, hist
 
 
-__all__ = ["HISTORY_POINTS", "NOT_CONVERGED_STDS", "RELINEARISE_FIRST", "UKF_MAX_STEPS",
-           "check_estimate", "fit_recursive", "linearised_rows", "verdict"]
+__all__ = ["HISTORY_POINTS", "MIN_COMPLIANCE", "NOT_CONVERGED_STDS", "RELINEARISE_FIRST",
+           "UKF_MAX_STEPS", "check_estimate", "check_model_estimate", "fit_recursive",
+           "information_covariance", "linearised_rows", "verdict"]
