@@ -31,8 +31,10 @@ START, END = "<!-- suite:start -->", "<!-- suite:end -->"
 def _timed(cmd: list[str], cwd: Path) -> tuple[float, int, str]:
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
-    tail = (proc.stdout + proc.stderr).strip().splitlines()[-1:] or [""]
-    return time.perf_counter() - t0, proc.returncode, tail[0]
+    # pytest's summary line ("1100 passed, 2 skipped in ...") or the last line of the output
+    lines = (proc.stdout + "\n" + proc.stderr).strip().splitlines()
+    summary = [ln for ln in lines if " passed" in ln or " failed" in ln] or lines[-1:] or [""]
+    return time.perf_counter() - t0, proc.returncode, summary[-1]
 
 
 def _cpu() -> str:

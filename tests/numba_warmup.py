@@ -2,8 +2,9 @@
 
 ``python tests/numba_warmup.py GROUP``: ``loops`` compiles the point-mass closed loops (RK4 and
 Dormand-Prince), the rigid-platform loop and the recursive estimators; ``many`` the parallel
-Monte Carlo loop. The two take about the same time (measured cold, CPU: RK4 32 s, rigid 14 s,
-estimators 4 s, Dormand-Prince a few s once RK4's callees are compiled; Monte Carlo 49 s).
+Monte Carlo loop and the kernels the tests call directly. Measured cold on an idle machine
+(CPU): ``loops`` about 80 s (RK4 alone about 60 s), ``many`` 43 s (it compiles the RK4 loop
+again, inside the parallel one: in the same process after ``loops`` it would wait for it).
 ``tests/conftest.py`` runs the two groups side by side in the pytest-xdist controller, so that
 the workers (and the CLI subprocesses they start) load the compiled kernels instead of each
 compiling them at the same time on a fresh clone.
@@ -34,13 +35,23 @@ def _loops() -> None:
 
 def _many() -> None:
     from cableid.model.robot import Cable, Robot
+    from cableid.simulation import _kernel as K
     from cableid.simulation import monte_carlo
+    from cableid.simulation.core import _setup
+    from cableid.simulation.trajectories import Excitation
 
     cables = tuple(Cable(name=f"c{i + 1}", anchor=np.array(a), tension_min=10.0,
                          tension_max=1000.0)
                    for i, a in enumerate(([-1.0, -1.0], [1.0, -1.0], [0.0, 1.0])))
     robot = Robot(name="warm-up", dimension=2, mass=1.0, gravity=np.zeros(2), cables=cables)
     monte_carlo(robot, n_runs=2, duration=2e-3, threads=1)
+    # the kernels the tests call directly (this process has the right-hand side compiled now)
+    s = _setup(robot, robot, "pid", "none", target=(0.0, 0.0), duration=2e-3, integrator="dopri")
+    K.deriv_only(0.0, s.X0, s.dt, *s.args)
+    kind, tp, wp = Excitation().kernel_params(2)
+    K.traj_many(np.linspace(0.0, 1.0, 3), kind, tp, wp, 2)
+    K._static_friction(K.FR_COULOMB_VISCOUS, np.zeros(10), 0.1)
+    K._dyn_friction(K.FR_LUGRE, np.ones(6), 0.1, 0.0)
 
 
 GROUPS = {"loops": _loops, "many": _many}
