@@ -1,10 +1,11 @@
 """Compile (or load from numba's cache) the kernels the test suite runs, once, before it starts.
 
 ``python tests/numba_warmup.py GROUP``: ``loops`` compiles the point-mass closed loops (RK4 and
-Dormand-Prince), the rigid-platform loop and the recursive estimators; ``many`` the parallel
-Monte Carlo loop and the kernels the tests call directly. Measured cold on an idle machine
-(CPU): ``loops`` about 80 s (RK4 alone about 60 s), ``many`` 43 s (it compiles the RK4 loop
-again, inside the parallel one: in the same process after ``loops`` it would wait for it).
+Dormand-Prince) and the recursive estimators; ``many`` the parallel Monte Carlo loop, the
+kernels the tests call directly and the rigid-platform loop. Measured cold on an idle machine
+(CPU): RK4 about 60 s, Dormand-Prince 5 s after it, estimators 4 s; Monte Carlo 43 s (it
+compiles the RK4 loop again, inside the parallel one: in the same process after ``loops`` it
+would wait for it), rigid 15 s.
 ``tests/conftest.py`` runs the two groups side by side in the pytest-xdist controller, so that
 the workers (and the CLI subprocesses they start) load the compiled kernels instead of each
 compiling them at the same time on a fresh clone.
@@ -20,12 +21,10 @@ import numpy as np
 def _loops() -> None:
     from cableid.estimators import make_estimator
     from cableid.estimators.base import use_engine
-    from cableid.simulation import _rigid_kernel as RK
     from cableid.simulation import warm_up
 
     warm_up(integrator="rk4")
     warm_up(integrator="dopri")
-    RK.run_rigid_rk4(*RK.compile_args_example())
     rng = np.random.default_rng(0)
     Phi, Z = rng.standard_normal((8, 3)), rng.standard_normal((8, 1))
     with use_engine("compiled"):
@@ -36,6 +35,7 @@ def _loops() -> None:
 def _many() -> None:
     from cableid.model.robot import Cable, Robot
     from cableid.simulation import _kernel as K
+    from cableid.simulation import _rigid_kernel as RK
     from cableid.simulation import monte_carlo
     from cableid.simulation.core import _setup
     from cableid.simulation.trajectories import Excitation
@@ -52,6 +52,7 @@ def _many() -> None:
     K.traj_many(np.linspace(0.0, 1.0, 3), kind, tp, wp, 2)
     K._static_friction(K.FR_COULOMB_VISCOUS, np.zeros(10), 0.1)
     K._dyn_friction(K.FR_LUGRE, np.ones(6), 0.1, 0.0)
+    RK.run_rigid_rk4(*RK.compile_args_example())
 
 
 GROUPS = {"loops": _loops, "many": _many}

@@ -142,9 +142,11 @@ def test_no_plain_builtin_error_is_raised(name: str) -> None:
 
 def test_a_cli_call_does_not_import_what_it_may_not_need() -> None:
     """``cableid identify`` with a bad input stops before any work: importing the CLI and the
-    identification must not load scipy.stats, scipy.signal, filterpy, pandas, matplotlib or
-    numba (each costs a fraction of a second on every CLI call)."""
-    heavy = ("scipy.stats", "scipy.signal", "filterpy", "pandas", "matplotlib", "numba")
+    identification must not load scipy.optimize, scipy.special, scipy.stats, scipy.signal,
+    filterpy, pandas, matplotlib or numba (each costs a fraction of a second on every CLI
+    call; the suite makes a few hundred)."""
+    heavy = ("scipy.optimize", "scipy.special", "scipy.stats", "scipy.signal", "filterpy",
+             "pandas", "matplotlib", "numba")
     code = ("import sys, cableid.cli, cableid.identification.api; "
             f"print(' '.join(m for m in {heavy!r} if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -7,11 +7,11 @@ what ``scipy.stats.chi2`` evaluates underneath.
 
 from __future__ import annotations
 
-from scipy import special
-
 
 def chi2_isf(q: float, k: float) -> float:
     """The chi-square value with ``k`` degrees of freedom exceeded with probability ``q``."""
+    from scipy import special  # on use: importing it costs a CLI call 0.2 s
+
     return float(2.0 * special.gammainccinv(0.5 * k, q))
 
 

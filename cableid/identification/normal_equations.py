@@ -24,10 +24,12 @@ information however it was built.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
-from scipy.optimize import OptimizeResult
+
+if TYPE_CHECKING:
+    from scipy.optimize import OptimizeResult
 
 RCOND = 1e-13
 """Eigenvalues of the scaled information below this fraction of the largest are not
@@ -214,6 +216,8 @@ def levenberg_marquardt(blocks: Sequence[Accumulating], theta0: np.ndarray, *,
                 2: "ftol: the predicted reduction of the cost is below ftol",
                 3: "xtol: the step is below xtol of the parameters",
                 4: "no step reduces the cost further (the minimum within rounding)"}
+    from scipy.optimize import OptimizeResult  # on use: scipy.optimize costs a CLI call 0.3 s
+
     return OptimizeResult(x=x, cost=cost, info=A, grad=g, nfev=nfev, njev=njev,
                           status=status, success=status > 0, message=messages[status])
 

@@ -27,10 +27,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy import optimize
 
 from cableid.identification.blocks import Block, ForceBlock, KinematicBlock
 from cableid.identification.data import AlignedData
@@ -54,6 +53,9 @@ from cableid.model.cable_model import encoder_lengths
 from cableid.model.kinematics import length_rates, unit_vectors_and_lengths
 from cableid.model.parametric import force_balance_regressor, squared_length_regressor
 from cableid.model.robot import Robot
+
+if TYPE_CHECKING:
+    from scipy import optimize
 
 ROBUST_SAMPLES = 1000
 """At most this many samples per block enter the first, robust pass."""
@@ -112,6 +114,8 @@ def _solve(blocks: list[Block], theta: np.ndarray, loss: str,
     else:
         kw = {"method": "trf", "loss": loss, "f_scale": 3.0, "ftol": 1e-8, "xtol": 1e-8,
               "gtol": 1e-8}
+    from scipy import optimize  # on use: scipy.optimize costs a CLI call 0.3 s
+
     return optimize.least_squares(
         lambda x: _stack(blocks, x),
         theta,
