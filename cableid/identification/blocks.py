@@ -37,7 +37,7 @@ from cableid.identification.models import (
     length_positions,
     whitening,
 )
-from cableid.identification.normal_equations import dense_normal_equations
+from cableid.identification.normal_equations import DenseNormalEquations
 from cableid.model.kinematics import length_covariance, unit_vectors_and_lengths
 
 REJECT_TAIL = 1e-4
@@ -56,7 +56,7 @@ def robust_cov(r: np.ndarray) -> np.ndarray:
     return c + 1e-18 * np.eye(r.shape[1])
 
 
-class KinematicBlock:
+class KinematicBlock(DenseNormalEquations):
     """Whitened kinematic residuals at the pose stamps.
 
     Parameters
@@ -97,19 +97,6 @@ class KinematicBlock:
                                              (p.shape[0], encoder.shape[1], encoder.shape[1]))
         self.t = np.arange(p.shape[0], dtype=float) if t is None else t
         self._tau_cache: tuple[float, np.ndarray] | None = None
-
-    accumulates = False
-    """Whether the offline fit should ask :meth:`normal_equations` rather than stack the
-    Jacobian (see :func:`~cableid.identification.offline.pick_solver`)."""
-
-    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None,
-                         extra: np.ndarray | None = None
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``J^T J``, ``J^T r`` and cost per stretch of kept samples bounded by ``edges``
-        (``extra``: whitened columns appended to ``J``; see
-        :func:`~cableid.identification.normal_equations.dense_normal_equations`)."""
-        return dense_normal_equations(self.jacobian(theta), self.residual(theta), self.n_used,
-                                      edges, extra)
 
     @property
     def p(self) -> np.ndarray:
@@ -194,7 +181,7 @@ class KinematicBlock:
         return float(np.sqrt(np.mean(self.raw(theta) ** 2)))
 
 
-class ForceBlock:
+class ForceBlock(DenseNormalEquations):
     """Whitened force-balance residuals at the pose stamps.
 
     Parameters
@@ -244,19 +231,6 @@ class ForceBlock:
         self.t = np.arange(p.shape[0], dtype=float) if t is None else t
         self.inflation = 1.0
         self.acceleration = acceleration if "latency" in layout else None
-
-    accumulates = False
-    """Whether the offline fit should ask :meth:`normal_equations` rather than stack the
-    Jacobian (see :func:`~cableid.identification.offline.pick_solver`)."""
-
-    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None,
-                         extra: np.ndarray | None = None
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``J^T J``, ``J^T r`` and cost per stretch of kept samples bounded by ``edges``
-        (``extra``: whitened columns appended to ``J``; see
-        :func:`~cableid.identification.normal_equations.dense_normal_equations`)."""
-        return dense_normal_equations(self.jacobian(theta), self.residual(theta), self.n_used,
-                                      edges, extra)
 
     def p_ddot(self, theta: np.ndarray, keep: np.ndarray) -> np.ndarray:
         """Platform acceleration (N_kept, d) at the cable streams' time."""

@@ -49,6 +49,33 @@ class Accumulating(Protocol):
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
+class DenseNormalEquations:
+    """The normal equations of a block from its whole Jacobian (every block but the ones that
+    accumulate them chunk by chunk, which override both members)."""
+
+    accumulates = False
+    """Whether the offline fit should ask :meth:`normal_equations` rather than stack the
+    Jacobian (see :func:`~cableid.identification.offline.pick_solver`)."""
+
+    @property
+    def n_used(self) -> int:
+        raise NotImplementedError
+
+    def jacobian(self, theta: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def residual(self, theta: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None,
+                         extra: np.ndarray | None = None
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``J^T J``, ``J^T r`` and cost per stretch of kept samples bounded by ``edges``
+        (``extra``: whitened columns appended to ``J``; see :func:`dense_normal_equations`)."""
+        return dense_normal_equations(self.jacobian(theta), self.residual(theta), self.n_used,
+                                      edges, extra)
+
+
 def dense_normal_equations(J: np.ndarray, r: np.ndarray, n_samples: int,
                            edges: np.ndarray | None = None, extra: np.ndarray | None = None
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from cableid.identification.layout import Layout
-from cableid.identification.normal_equations import dense_normal_equations
+from cableid.identification.normal_equations import DenseNormalEquations
 from cableid.model.robot import Robot
 
 SPOOL_GROUPS = ("spool_radius", "spool_buildup")
@@ -138,7 +138,7 @@ def has_priors(robot: Robot) -> bool:
     return any(finite) or bool(sensor_groups(robot))
 
 
-class PriorBlock:
+class PriorBlock(DenseNormalEquations):
     """The prior as residual rows of the pose-based fit: ``(theta_k - nominal_k) / std_k`` for
     every parameter with a finite prior (``std_k = PIN`` for values known exactly).
 
@@ -163,19 +163,6 @@ class PriorBlock:
         self.keep = np.ones(self.index.size, dtype=bool)
         self.t = np.zeros(self.index.size)
         self.tau = 1.0
-
-    accumulates = False
-    """Whether the offline fit should ask :meth:`normal_equations` rather than stack the
-    Jacobian (see :func:`~cableid.identification.offline.pick_solver`)."""
-
-    def normal_equations(self, theta: np.ndarray, edges: np.ndarray | None = None,
-                         extra: np.ndarray | None = None
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``J^T J``, ``J^T r`` and cost per stretch of kept samples bounded by ``edges``
-        (``extra``: whitened columns appended to ``J``; see
-        :func:`~cableid.identification.normal_equations.dense_normal_equations`)."""
-        return dense_normal_equations(self.jacobian(theta), self.residual(theta), self.n_used,
-                                      edges, extra)
 
     @classmethod
     def of(cls, layout: Layout, robot: Robot) -> PriorBlock:
