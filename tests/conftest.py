@@ -74,13 +74,20 @@ def cli():
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """Under pytest-xdist, compile the numba kernels once in the controller before the workers
-    start (``tests/numba_warmup.py``, two groups side by side): on a fresh clone the workers and
-    the CLI subprocesses they start would otherwise each compile the same kernels (a minute of
-    CPU each) at the same time. With numba's cache warm this costs a cache load (~2 s)."""
+    """Under pytest-xdist, give each worker one BLAS thread and compile the numba kernels once
+    in the controller before the workers start (``tests/numba_warmup.py``, two groups side by
+    side): on a fresh clone the workers and the CLI subprocesses they start would otherwise
+    each compile the same kernels (a minute of CPU each) at the same time. With numba's cache
+    warm this costs a cache load (~2 s)."""
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return
     import time
+
+    # one BLAS thread per worker (and per CLI subprocess): two workers on two cores, each with
+    # OpenBLAS's default of a thread per core, spend much of their CPU spinning against each
+    # other (measured: the suite took 3.3-4.0 min with the cache warm, 2.2 min with this)
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
 
     t0 = time.perf_counter()
     script = Path(__file__).with_name("numba_warmup.py")
