@@ -173,7 +173,12 @@ def test_residual_lag_from_the_chunks_equals_the_whole_jacobians(latency, monkey
     J = block.jacobian(theta)
     A = J if latency else np.column_stack([J, block.latency_column(theta)])
     k = block.layout.slice("latency").start if latency else A.shape[1] - 1
-    cov = information_covariance(A.T @ A)
+    N = A.T @ A
+    cov = information_covariance(N)
     step = -cov @ (A.T @ block.residual(theta))
-    assert lag == pytest.approx(step[k], rel=1e-8, abs=1e-12)
-    assert std == pytest.approx(np.sqrt(cov[k, k]), rel=1e-8)
+    # the chunks sum J^T J in another order: the solve amplifies that rounding by the scaled
+    # condition number (about 4e8 here; measured differences 7e-9 to 5e-8 relative, by BLAS)
+    d = np.sqrt(np.diag(N))
+    rel = 10 * np.linalg.cond(N / np.outer(d, d)) * np.finfo(float).eps
+    assert lag == pytest.approx(step[k], rel=rel, abs=1e-12)
+    assert std == pytest.approx(np.sqrt(cov[k, k]), rel=rel)
