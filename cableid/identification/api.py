@@ -124,9 +124,10 @@ def identify(
     """
     from cableid.identification.data import align, drop_absurd
     from cableid.identification.friction import friction_from_load_cells
+    from cableid.identification.normal_equations import information_covariance
     from cableid.identification.offline import fit_offline
     from cableid.identification.plan import plan_for
-    from cableid.identification.recursive import fit_recursive, information_covariance
+    from cableid.identification.recursive import fit_recursive
 
     check_method(method)
     nominal = robot if isinstance(robot, Robot) else load_robot(Path(robot))

@@ -137,12 +137,13 @@ def total_cost(blocks: Sequence[Accumulating], theta: np.ndarray) -> float:
     return c if np.isfinite(c) else np.inf
 
 
-def information_covariance(info: np.ndarray) -> np.ndarray:
+def information_covariance(info: np.ndarray, rcond: float = RCOND) -> np.ndarray:
     """Covariance ``info^-1`` (P, P) of the whitened fit: the pseudo-inverse (relative
-    cut-off :data:`RCOND`) of the information scaled to a unit diagonal, scaled back."""
+    cut-off ``rcond``, default :data:`RCOND`) of the information scaled to a unit diagonal,
+    scaled back (its null space: the directions the data do not determine)."""
     scale = np.sqrt(np.maximum(np.diag(info), 1e-300))
     scaled = info / np.outer(scale, scale)
-    return np.asarray(np.linalg.pinv(scaled, rcond=RCOND, hermitian=True)
+    return np.asarray(np.linalg.pinv(scaled, rcond=rcond, hermitian=True)
                       / np.outer(scale, scale))
 
 

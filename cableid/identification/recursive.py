@@ -51,6 +51,7 @@ from cableid.identification.data import AlignedData
 from cableid.identification.history import History
 from cableid.identification.layout import Layout
 from cableid.identification.models import autocorrelation_time
+from cableid.identification.normal_equations import information
 from cableid.identification.plan import FitPlan
 from cableid.identification.priors import PriorBlock
 from cableid.identification.recursive_model import fit_model_recursive, solve_step
@@ -187,34 +188,23 @@ def check_model_estimate(block: KinematicBlock, prior: PriorBlock | None, theta:
     if not refined:
         block.set_whitening(theta)
     tau, block.tau = block.tau, 1.0
-    Jb, rb = block.jacobian(theta), block.residual(theta)
-    if prior is None:
-        Ap, gp = 0.0, 0.0
-    else:
-        Jp = prior.jacobian(theta)
-        Ap, gp = Jp.T @ Jp, Jp.T @ prior.residual(theta)
-    finite = bool(np.isfinite(Jb).all() and np.isfinite(rb).all())
-    Ab = Jb.T @ Jb if finite else np.zeros((theta.size, theta.size))
-    step, m2 = solve_step(Ab + Ap, Jb.T @ rb + gp) if finite else (np.zeros(theta.size),
-                                                                   float("inf"))
+    # the normal equations chunk by chunk (the cable-model block never forms its Jacobian)
+    Ab, gb, _ = information([block], theta)
+    Ap, gp = (0.0, 0.0) if prior is None else information([prior], theta)[:2]
+    finite = bool(np.isfinite(Ab).all() and np.isfinite(gb).all())
+    if not finite:
+        Ab = np.zeros((theta.size, theta.size))
+    step, m2 = solve_step(Ab + Ap, gb + gp) if finite else (np.zeros(theta.size),
+                                                            float("inf"))
     block.tau = tau
     if not refined:
         block.refine(theta)  # noise, outliers and autocorrelation at the estimate
         tau, block.tau = block.tau, 1.0
-        Jb = block.jacobian(theta)
+        Ab = information([block], theta)[0]
         block.tau = tau
-        Ab = Jb.T @ Jb
     tau = max(float(block.tau), 1.0)
     cov = np.asarray(cov) * tau + np.outer(step, step)
     return cov, Ab / tau + Ap, m2
-
-
-def information_covariance(info: np.ndarray) -> np.ndarray:
-    """The covariance ``info^-1`` of an information matrix (P, P), scaled to a unit diagonal
-    before the pseudo-inverse (its null space: the directions the data do not determine)."""
-    scale = np.sqrt(np.maximum(np.diag(info), 1e-300))
-    return np.linalg.pinv(info / np.outer(scale, scale), rcond=1e-13, hermitian=True) / (
-        np.outer(scale, scale))
 
 
 def verdict(m2: float, n_params: int, estimator: str) -> tuple[bool, str]:
@@ -429,4 +419,4 @@ def _force_balance(plan: FitPlan, data: AlignedData, robot: Robot) -> Fit:
 
 __all__ = ["HISTORY_POINTS", "MIN_COMPLIANCE", "NOT_CONVERGED_STDS", "RELINEARISE_FIRST",
            "UKF_MAX_STEPS", "check_estimate", "check_model_estimate", "fit_recursive",
-           "information_covariance", "linearised_rows", "verdict"]
+           "linearised_rows", "verdict"]

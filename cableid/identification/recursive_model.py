@@ -51,6 +51,7 @@ import numpy as np
 from cableid.estimators import RecursiveEstimator, make_estimator
 from cableid.identification.data import AlignedData
 from cableid.identification.layout import Layout
+from cableid.identification.normal_equations import information, information_covariance
 from cableid.identification.priors import PIN, PriorBlock, nominal_values, prior_std
 from cableid.identification.rigid import CableModelBlock, cable_model_block
 from cableid.model.robot import Robot
@@ -294,33 +295,17 @@ def step_length(block: CableModelBlock, prior: PriorBlock | None, theta: np.ndar
     information (inf for rows that are not finite)."""
     parts: list[CableModelBlock | PriorBlock] = [block] if prior is None else [block, prior]
     block.set_whitening(theta)
-    J = np.concatenate([b.jacobian(theta) for b in parts], axis=0)
-    r = np.concatenate([b.residual(theta) for b in parts])
-    return normal_step(J, r)[1]
-
-
-def normal_step(J: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
-    """The Gauss-Newton step ``s`` of whitened rows ``J`` (M, P), residuals ``r`` (M,) from
-    the normal equations (scaled to a unit diagonal, pseudo-inverse: a direction the rows do
-    not determine gets no step), ``|J s|^2`` and the information ``J^T J``; a zero step and
-    inf for rows that are not finite. (An SVD of the rows of a 10-minute run, 480 000 x 56,
-    took 2 s; the normal equations 0.2 s.)"""
-    P = J.shape[1]
-    if not (np.isfinite(J).all() and np.isfinite(r).all()):
-        return np.zeros(P), float("inf"), np.zeros((P, P))
-    A = J.T @ J
-    step, m2 = solve_step(A, J.T @ r)
-    return step, m2, A
+    A, g, _ = information(parts, theta)  # the block's chunk by chunk: no whole Jacobian
+    return solve_step(A, g)[1]
 
 
 def solve_step(A: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, float]:
-    """The step ``s`` of the normal equations ``A s = -g`` (scaled pseudo-inverse, see
-    :func:`normal_step`) and ``s^T A s``."""
+    """The Gauss-Newton step ``s`` of the normal equations ``A s = -g`` (the information
+    scaled to a unit diagonal, pseudo-inverse: a direction the rows do not determine gets no
+    step) and ``s^T A s``; a zero step and inf where ``A`` or ``g`` is not finite."""
     if not (np.isfinite(A).all() and np.isfinite(g).all()):
         return np.zeros(g.shape[0]), float("inf")
-    scale = np.sqrt(np.maximum(np.diag(A), 1e-300))
-    S = A / np.outer(scale, scale)
-    step = -(np.linalg.pinv(S, rcond=1e-12, hermitian=True) @ (g / scale)) / scale
+    step = -information_covariance(A, rcond=1e-12) @ g
     return step, float(step @ A @ step)
 
 
@@ -329,4 +314,4 @@ def _finite(res: ModelPass) -> bool:
 
 
 __all__ = ["FIRST_STRETCH", "MAX_STRETCH", "ModelPass", "Prior", "extended_pass",
-           "fit_model_recursive", "normal_step", "solve_step", "step_length", "stretches"]
+           "fit_model_recursive", "solve_step", "step_length", "stretches"]
